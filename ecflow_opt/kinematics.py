@@ -1,0 +1,133 @@
+"""Forward kinematics: numeric (pinocchio) and symbolic (CasADi, transcribed from the pinocchio Model).
+
+``pinocchio.casadi`` is not in the PyPI wheels, so the symbolic FK is transcribed here from the model's
+joint placements ``M_i`` (relative to the parent joint), joint types and axes. For joint i with parent
+λ(i):  oM_i(q) = oM_λ(i)(q) · M_i · X_i(q_i),  with X_i a rotation by q_i about the unit axis a
+(Rodrigues: R = I + sin q K + (1 − cos q) K², K = [a]×) for revolute and continuous joints, or a
+translation q_i a for prismatic joints. A frame f on joint j has oM_f = oM_j · M_f (fixed joints of a
+URDF are frames). Continuous joints use one angle in ``q``; pinocchio's (cos, sin) pair is built from it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import casadi as ca
+import numpy as np
+import pinocchio as pin
+
+from .errors import RobotModelError
+from .robot import Robot
+
+_AXIS = {"X": np.array([1.0, 0.0, 0.0]), "Y": np.array([0.0, 1.0, 0.0]), "Z": np.array([0.0, 0.0, 1.0])}
+
+
+def _subspace_axis(joint) -> np.ndarray:
+    """The joint's motion subspace S (6,) = (linear, angular), read off pinocchio (the axis of an
+    unbounded unaligned joint is not exposed in Python)."""
+    data = joint.createData()
+    joint.calc(data, np.array([1.0, 0.0]) if joint.nq == 2 else np.zeros(1))  # (cos, sin) or q at zero
+    return np.asarray(data.S, dtype=float).reshape(6)
+
+
+def _joint_kind(joint) -> tuple[str, np.ndarray]:
+    """('revolute' | 'continuous' | 'prismatic', unit axis) of a pinocchio joint model."""
+    name = joint.shortname()
+    if name in ("JointModelRX", "JointModelRY", "JointModelRZ"):
+        return "revolute", _AXIS[name[-1]]
+    if name in ("JointModelRUBX", "JointModelRUBY", "JointModelRUBZ"):
+        return "continuous", _AXIS[name[-1]]
+    if name in ("JointModelPX", "JointModelPY", "JointModelPZ"):
+        return "prismatic", _AXIS[name[-1]]
+    if name in ("JointModelRevoluteUnaligned", "JointModelRevoluteUnboundedUnaligned"):
+        return ("revolute" if name == "JointModelRevoluteUnaligned" else "continuous"), _subspace_axis(joint)[3:]
+    if name == "JointModelPrismaticUnaligned":
+        return "prismatic", _subspace_axis(joint)[:3]
+    raise RobotModelError(f"joint type {name} is not supported (revolute, continuous, prismatic, fixed only)")
+
+
+def pinocchio_configuration(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """Map ``q`` (one coordinate per DoF) to pinocchio's configuration vector (cos/sin for continuous)."""
+    model = robot.model
+    if model.nq == model.nv:
+        return np.asarray(q, dtype=float)
+    out = np.zeros(model.nq)
+    for j in range(1, model.njoints):
+        jm = model.joints[j]
+        if jm.nq == 2:
+            out[jm.idx_q], out[jm.idx_q + 1] = np.cos(q[jm.idx_v]), np.sin(q[jm.idx_v])
+        else:
+            out[jm.idx_q] = q[jm.idx_v]
+    return out
+
+
+def frame_poses(robot: Robot, q: object, frames: Sequence[str] | None = None) -> np.ndarray:
+    """Numeric world poses of frames (default: every link in ``robot.links``) via pinocchio.
+
+    Args:
+        robot: the robot.
+        q: arm configuration, (n,).
+        frames: frame names; default the robot's links.
+
+    Returns:
+        (F, 4, 4) homogeneous transforms, world from frame.
+    """
+    qv = np.asarray(q, dtype=float).reshape(robot.n_dof)
+    ids = [link.frame_id for link in robot.links] if frames is None else [robot.frame_id(f) for f in frames]
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, pinocchio_configuration(robot, qv))
+    return np.stack([data.oMf[i].homogeneous for i in ids])
+
+
+def _rotation(axis: np.ndarray, angle):
+    """Rodrigues' rotation about a constant unit axis by a symbolic angle (3x3 CasADi expression)."""
+    K = ca.DM([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    K2 = ca.DM(np.outer(axis, axis) - np.eye(3))  # K² for a unit axis
+    return ca.DM.eye(3) + ca.sin(angle) * K + (1.0 - ca.cos(angle)) * K2
+
+
+def symbolic_frame_poses(robot: Robot, q, frame_ids: Sequence[int]) -> list[tuple[object, object]]:
+    """Symbolic world poses (R 3x3, p 3x1) of pinocchio frames for a CasADi configuration ``q`` (n x 1).
+
+    Works with ``casadi.SX`` and ``casadi.MX``. Joints are evaluated once each and shared by frames.
+    """
+    model = robot.model
+    needed: set[int] = set()
+    for fid in frame_ids:
+        j = model.frames[fid].parentJoint
+        while j > 0 and j not in needed:
+            needed.add(j)
+            j = model.parents[j]
+    poses: dict[int, tuple[object, object]] = {0: (ca.DM.eye(3), ca.DM.zeros(3, 1))}
+    for j in sorted(needed):  # pinocchio orders joints so that parents come first
+        R_par, p_par = poses[model.parents[j]]
+        M = model.jointPlacements[j]
+        R = R_par @ ca.DM(M.rotation)
+        p = p_par + R_par @ ca.DM(M.translation)
+        kind, axis = _joint_kind(model.joints[j])
+        qj = q[model.joints[j].idx_v]
+        if kind == "prismatic":
+            p = p + R @ ca.DM(axis) * qj
+        else:
+            R = R @ _rotation(axis, qj)
+        poses[j] = (R, p)
+    out = []
+    for fid in frame_ids:
+        f = model.frames[fid]
+        R_j, p_j = poses[f.parentJoint]
+        out.append((R_j @ ca.DM(f.placement.rotation), p_j + R_j @ ca.DM(f.placement.translation)))
+    return out
+
+
+def casadi_fk(robot: Robot, frames: Sequence[str] | None = None) -> ca.Function:
+    """CasADi function ``q -> (T_1, ..., T_F)``: world poses (4x4) of frames, default every link.
+
+    Outputs are named after the frames. Built with SX symbols; call it with numbers, SX or MX.
+    """
+    names = list(robot.link_names if frames is None else frames)
+    ids = [robot.frame_id(f) for f in names]
+    q = ca.SX.sym("q", robot.n_dof)
+    outs = []
+    for R, p in symbolic_frame_poses(robot, q, ids):
+        outs.append(ca.vertcat(ca.horzcat(R, p), ca.DM([[0.0, 0.0, 0.0, 1.0]])))
+    return ca.Function("fk", [q], outs, ["q"], [n.replace("/", "_") for n in names])

@@ -1,0 +1,136 @@
+"""Pinocchio models from compiled MuJoCo models, so that kinematics equal the simulator's exactly.
+
+pinocchio's MJCF parser returns an empty model for Meta-World's Sawyer XML (includes and defaults), so we
+read the compiled ``mujoco.MjModel`` instead: each body of the robot's subtree becomes a body frame, each
+hinge/slide joint a revolute/prismatic pinocchio joint about its axis through its anchor ``jnt_pos``.
+A MuJoCo body with joints k = 1..K moves as  X_parent · X_body · Π_k [T(p_k) · J_k(q_k) · T(−p_k)].
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import MissingDependencyError, RobotModelError
+from ..robot import Robot, build_robot
+from . import require_mujoco
+
+_AXES = {(1.0, 0.0, 0.0): "X", (0.0, 1.0, 0.0): "Y", (0.0, 0.0, 1.0): "Z"}
+
+
+def _se3(quat_wxyz: np.ndarray, pos: np.ndarray) -> pin.SE3:
+    w, x, y, z = quat_wxyz / np.linalg.norm(quat_wxyz)
+    return pin.SE3(pin.Quaternion(w, x, y, z).toRotationMatrix(), np.asarray(pos, dtype=float))
+
+
+def _joint_model(kind: str, axis: np.ndarray):
+    key = tuple(float(a) for a in np.round(axis, 12))
+    if key in _AXES:
+        return getattr(pin, f"JointModel{'R' if kind == 'hinge' else 'P'}{_AXES[key]}")()
+    axis = axis / np.linalg.norm(axis)
+    return pin.JointModelRevoluteUnaligned(axis) if kind == "hinge" else pin.JointModelPrismaticUnaligned(axis)
+
+
+def pinocchio_from_mujoco(mj_model, root_body: str):
+    """Transcribe the kinematic subtree rooted at ``root_body`` of a compiled MuJoCo model.
+
+    Returns:
+        (model, geometry): the pinocchio model (one body frame per MuJoCo body, named alike) and, per body
+        name, the (placement relative to the parent joint, corners of each rendered geom's AABB).
+    """
+    mujoco = require_mujoco()
+    try:
+        root = mj_model.body(root_body).id
+    except KeyError:
+        raise RobotModelError(f"MJCF model has no body {root_body!r}") from None
+    # pose of the root in the world: product of fixed body placements (no joint may lie above the root)
+    chain, b = [], root
+    while b != 0:
+        if mj_model.body_jntnum[b] and b != root:
+            raise RobotModelError(f"body {mj_model.body(b).name!r} above the root {root_body!r} has joints")
+        chain.append(b)
+        b = mj_model.body_parentid[b]
+    M_root = pin.SE3.Identity()
+    for b in reversed(chain[1:]):
+        M_root = M_root * _se3(mj_model.body_quat[b], mj_model.body_pos[b])
+
+    model = pin.Model()
+    model.name = root_body
+    # body -> (parent joint, body placement relative to that joint, body frame id)
+    where: dict[int, tuple[int, pin.SE3, int]] = {}
+    geometry: dict[str, list[tuple[pin.SE3, np.ndarray]]] = {}
+    unit = np.array([[i >> 2 & 1, i >> 1 & 1, i & 1] for i in range(8)]) * 2.0 - 1.0
+    for b in range(root, mj_model.nbody):
+        parent = mj_model.body_parentid[b]
+        if b != root and parent not in where:
+            continue  # not in the subtree
+        joint, M, prev_frame = (0, M_root, 0) if b == root else where[parent]
+        M = M * _se3(mj_model.body_quat[b], mj_model.body_pos[b])
+        for j in range(mj_model.body_jntadr[b], mj_model.body_jntadr[b] + mj_model.body_jntnum[b]):
+            jtype = mj_model.jnt_type[j]
+            if jtype not in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
+                raise RobotModelError(
+                    f"joint {mj_model.joint(j).name!r}: only hinge and slide joints are supported"
+                )
+            if abs(mj_model.qpos0[mj_model.jnt_qposadr[j]]) > 0.0:
+                raise RobotModelError(f"joint {mj_model.joint(j).name!r}: a non-zero 'ref' is not supported")
+            kind = "hinge" if jtype == mujoco.mjtJoint.mjJNT_HINGE else "slide"
+            anchor = pin.SE3(np.eye(3), mj_model.jnt_pos[j].astype(float))
+            lo, hi = mj_model.jnt_range[j] if mj_model.jnt_limited[j] else (-np.inf, np.inf)
+            big = np.array([1e10])
+            joint = model.addJoint(
+                joint, _joint_model(kind, mj_model.jnt_axis[j].astype(float)), M * anchor,
+                mj_model.joint(j).name, big, big, np.array([lo]), np.array([hi]),
+            )
+            prev_frame = model.addJointFrame(joint, prev_frame)
+            M = anchor.inverse()
+        inertia = pin.Inertia(
+            float(mj_model.body_mass[b]),
+            mj_model.body_ipos[b].astype(float),
+            np.diag(mj_model.body_inertia[b]).astype(float),
+        )
+        model.appendBodyToJoint(joint, inertia, M)
+        frame = model.addBodyFrame(mj_model.body(b).name, joint, M, prev_frame)
+        where[b] = (joint, M, frame)
+        for g in range(mj_model.body_geomadr[b], mj_model.body_geomadr[b] + mj_model.body_geomnum[b]):
+            if mj_model.geom_rgba[g, 3] <= 0.0 or mj_model.geom_group[g] > 2:
+                continue  # not rendered with MuJoCo's default geom groups
+            center, half = mj_model.geom_aabb[g, :3], mj_model.geom_aabb[g, 3:]
+            corners = center + unit * half
+            geometry.setdefault(mj_model.body(b).name, []).append(
+                (M * _se3(mj_model.geom_quat[g], mj_model.geom_pos[g]), corners)
+            )
+    return model, geometry
+
+
+def robot_from_mujoco(mj_model, config: dict, where: str = "MJCF model") -> Robot:
+    """Build a :class:`Robot` from a compiled MuJoCo model and a robot config (``source.mjcf.root_body``,
+    ``eef_frame``, ``gripper``, ``limits``)."""
+    root = config.get("source", {}).get("mjcf", {}).get("root_body") or config.get("root_body")
+    if not root:
+        raise RobotModelError(f"{where}: the config must name the robot's root body (source.mjcf.root_body)")
+    model, geometry = pinocchio_from_mujoco(mj_model, root)
+    return build_robot(config.get("name", root), model, geometry, config, where)
+
+
+def mjcf_robot(config: dict) -> Robot:
+    """Load the robot a config's ``source.mjcf`` names (``package`` + ``path``, or an absolute ``path``)."""
+    mujoco = require_mujoco()
+    src = config["source"]["mjcf"]
+    path = Path(src["path"])
+    if "package" in src:
+        try:
+            pkg = __import__(src["package"])
+        except ImportError as exc:
+            raise MissingDependencyError(src["package"], "sim") from exc
+        path = Path(os.path.dirname(pkg.__file__)) / path
+    if not path.is_file():
+        raise RobotModelError(f"MJCF file {path} not found")
+    try:
+        mj_model = mujoco.MjModel.from_xml_path(str(path))
+    except ValueError as exc:
+        raise RobotModelError(f"{path}: MuJoCo could not compile it: {exc}") from exc
+    return robot_from_mujoco(mj_model, config, str(path))

@@ -1,0 +1,1 @@
+"""Robot configuration files (YAML), installed as the data package ``ecflow_opt.robots``."""

@@ -1,0 +1,114 @@
+"""Symbolic (CasADi) forward kinematics against pinocchio's numeric FK."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from ecflow_opt import casadi_fk, frame_poses, load_robot
+from ecflow_opt.kinematics import pinocchio_configuration, symbolic_frame_poses
+
+
+def _compare_all_links(robot, n_configs: int, seed: int) -> float:
+    rng = np.random.default_rng(seed)
+    frames = list(dict.fromkeys([*robot.link_names, robot.eef_frame]))
+    fk = casadi_fk(robot, frames)
+    worst = 0.0
+    for _ in range(n_configs):
+        q = robot.random_configuration(rng)
+        symbolic = np.stack([np.array(T) for T in fk(q)])
+        numeric = frame_poses(robot, q, frames)
+        worst = max(worst, float(np.abs(symbolic - numeric).max()))
+    return worst
+
+
+def test_casadi_fk_matches_pinocchio_franka(franka):
+    assert _compare_all_links(franka, 200, seed=0) < 1e-9
+
+
+def test_casadi_fk_matches_pinocchio_sawyer(sawyer):
+    assert _compare_all_links(sawyer, 200, seed=1) < 1e-9
+
+
+URDF_ALL_JOINT_TYPES = """<?xml version="1.0"?>
+<robot name="mixed">
+  <link name="base"><collision><geometry><box size="0.1 0.1 0.1"/></geometry></collision></link>
+  <link name="a"><collision><origin xyz="0 0 0.1"/><geometry><box size="0.05 0.05 0.2"/></geometry></collision></link>
+  <link name="b"><collision><geometry><cylinder radius="0.03" length="0.2"/></geometry></collision></link>
+  <link name="c"><collision><geometry><sphere radius="0.04"/></geometry></collision></link>
+  <link name="d"><collision><geometry><box size="0.02 0.02 0.02"/></geometry></collision></link>
+  <link name="tool"><collision><geometry><box size="0.01 0.01 0.05"/></geometry></collision></link>
+  <joint name="j_rev" type="revolute"><parent link="base"/><child link="a"/>
+    <origin xyz="0.1 0 0.2" rpy="0.3 -0.2 0.1"/><axis xyz="0.267 0.535 0.802"/>
+    <limit lower="-2" upper="2" velocity="2" effort="10"/></joint>
+  <joint name="j_cont" type="continuous"><parent link="a"/><child link="b"/>
+    <origin xyz="0 0.05 0.3" rpy="0 0.5 0"/><axis xyz="0 0 1"/><limit velocity="3" effort="10"/></joint>
+  <joint name="j_pri" type="prismatic"><parent link="b"/><child link="c"/>
+    <origin xyz="0 0 0.1" rpy="0.1 0.2 0.3"/><axis xyz="0.6 0 0.8"/>
+    <limit lower="-0.1" upper="0.2" velocity="0.5" effort="10"/></joint>
+  <joint name="j_cont_unaligned" type="continuous"><parent link="c"/><child link="d"/>
+    <origin xyz="0.05 0 0"/><axis xyz="0 0.6 -0.8"/><limit velocity="3" effort="10"/></joint>
+  <joint name="j_fixed" type="fixed"><parent link="d"/><child link="tool"/>
+    <origin xyz="0 0 0.07" rpy="1.0 0 0"/></joint>
+</robot>
+"""
+
+
+@pytest.fixture
+def mixed_robot(tmp_path):
+    path = tmp_path / "mixed.urdf"
+    path.write_text(URDF_ALL_JOINT_TYPES)
+    return load_robot(path)
+
+
+def test_every_joint_type_and_axis(mixed_robot):
+    robot = mixed_robot
+    assert robot.n_dof == 4
+    assert robot.eef_frame == "tool"  # deepest body frame by default
+    assert np.isinf(robot.lower[1]) and np.isinf(robot.upper[3])  # continuous joints are unbounded
+    assert robot.model.nq == 6  # two continuous joints carry (cos, sin) in pinocchio
+    assert _compare_all_links(robot, 200, seed=2) < 1e-9
+
+
+def test_continuous_joint_configuration_mapping(mixed_robot):
+    q = np.array([0.3, 2.5, 0.05, -1.0])
+    pin_q = pinocchio_configuration(mixed_robot, q)
+    assert pin_q.shape == (6,)
+    np.testing.assert_allclose(pin_q[1:3], [np.cos(2.5), np.sin(2.5)])
+
+
+def test_jacobian_matches_pinocchio(franka, rng):
+    """d(position)/dq of the symbolic FK equals pinocchio's world-aligned frame Jacobian."""
+    fid = franka.frame_id(franka.eef_frame)
+    q_sym = ca.SX.sym("q", franka.n_dof)
+    (_, p), = symbolic_frame_poses(franka, q_sym, [fid])
+    jac = ca.Function("J", [q_sym], [ca.jacobian(p, q_sym)])
+    data = franka.model.createData()
+    for _ in range(20):
+        q = franka.random_configuration(rng)
+        J_pin = pin.computeFrameJacobian(franka.model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
+        np.testing.assert_allclose(np.array(jac(q)), J_pin, atol=1e-10)
+
+
+def test_jacobian_matches_finite_differences(sawyer, rng):
+    fk = casadi_fk(sawyer, [sawyer.eef_frame])
+    q_sym = ca.SX.sym("q", sawyer.n_dof)
+    p = fk(q_sym)[:3, 3]
+    jac = ca.Function("J", [q_sym], [ca.jacobian(p, q_sym)])
+    eps = 1e-6
+    for _ in range(10):
+        q = sawyer.random_configuration(rng, margin=0.01)
+        fd = np.stack(
+            [(frame_poses(sawyer, q + eps * e, [sawyer.eef_frame])[0, :3, 3]
+              - frame_poses(sawyer, q - eps * e, [sawyer.eef_frame])[0, :3, 3]) / (2 * eps)
+             for e in np.eye(sawyer.n_dof)], axis=1)
+        np.testing.assert_allclose(np.array(jac(q)), fd, atol=1e-7)
+
+
+def test_frame_poses_default_is_every_link(franka, rng):
+    q = franka.random_configuration(rng)
+    poses = frame_poses(franka, q)
+    assert poses.shape == (len(franka.links), 4, 4)
+    np.testing.assert_allclose(poses[:, 3], np.tile([0.0, 0.0, 0.0, 1.0], (len(franka.links), 1)))
