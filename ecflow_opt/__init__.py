@@ -18,7 +18,7 @@ from .errors import (
     UnknownRobotError,
 )
 from .kinematics import casadi_fk, frame_poses
-from .robot import BUILTIN_ROBOTS, Gripper, LinkBox, Robot, load_robot
+from .robot import BUILTIN_ROBOTS, Gripper, Link, Robot, load_robot
 
 __version__ = "0.1.0"
 
@@ -28,7 +28,7 @@ __all__ = [
     "ECFlowError",
     "Gripper",
     "InvalidInputError",
-    "LinkBox",
+    "Link",
     "MissingDependencyError",
     "Robot",
     "RobotModelError",

@@ -29,20 +29,23 @@ BUILTIN_ROBOTS: tuple[str, ...] = ("franka", "sawyer")
 
 
 @dataclass(frozen=True, eq=False)
-class LinkBox:
-    """A robot link and the axis-aligned bounding box of its geometry in the link's own frame.
+class Link:
+    """A robot link: its frame, the axis-aligned bounding box of its geometry, and surface samples,
+    all in the link's own frame.
 
     Attributes:
         name: the link's frame name in :attr:`Robot.model`.
         frame_id: pinocchio frame index in :attr:`Robot.model`.
         lower: box corner with the smallest coordinates, (3,), metres, link frame.
         upper: box corner with the largest coordinates, (3,), metres, link frame.
+        surface_points: points sampled uniformly (by area) on the link's geometry, (k, 3), metres.
     """
 
     name: str
     frame_id: int
     lower: np.ndarray
     upper: np.ndarray
+    surface_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
     def corners(self) -> np.ndarray:
         """The 8 box corners in the link frame, (8, 3)."""
@@ -93,7 +96,7 @@ class Robot:
     jerk_limit: np.ndarray
     limits_source: str
     eef_frame: str
-    links: tuple[LinkBox, ...]
+    links: tuple[Link, ...]
     gripper: Gripper | None = None
     full_model: pin.Model | None = None
     _frame_ids: dict[str, int] = field(default_factory=dict, repr=False)
@@ -222,7 +225,7 @@ def load_robot(spec: str | Path | Robot, config: str | Path | dict | None = None
     return robot_from_urdf(path, cfg, package_dirs=[str(path.parent), *_package_share_dirs()])
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _load_builtin(name: str) -> Robot:
     cfg = _read_config(resources.files("ecflow_opt.robots").joinpath(f"{name}.yaml"), required=True)
     src = cfg.get("source", {})
@@ -275,32 +278,63 @@ def robot_from_urdf(path: str | Path, config: dict, package_dirs: list[str] | No
         raise RobotModelError(f"{path}: cannot build the model: {exc}") from exc
     if full.nq == 0:
         raise RobotModelError(f"{path}: the URDF has no movable joints")
-    boxes = {}
+    shapes: dict[str, list[Shape]] = {}
     for go in geom.geometryObjects:
-        go.geometry.computeLocalAABB()
-        aabb = go.geometry.aabb_local
-        lo, hi = np.asarray(aabb.min_), np.asarray(aabb.max_)
-        if not np.all(np.isfinite(lo)) or np.any(lo > hi):
-            continue
-        corners = LinkBox("", 0, lo, hi).corners()
-        boxes.setdefault(full.frames[go.parentFrame].name, []).append((go.placement, corners))
-    return build_robot(path.stem if "name" not in config else config["name"], full, boxes, config, str(path))
+        g = go.geometry
+        if hasattr(g, "tri_indices"):  # triangle mesh
+            verts = np.asarray(g.vertices(), dtype=float)
+            faces = np.array([[g.tri_indices(i)[k] for k in range(3)] for i in range(g.num_tris)], dtype=int)
+        else:  # primitive: its local bounding box (exact for boxes)
+            g.computeLocalAABB()
+            lo, hi = np.asarray(g.aabb_local.min_), np.asarray(g.aabb_local.max_)
+            if not np.all(np.isfinite(lo)) or np.any(lo > hi):
+                continue
+            verts, faces = box_mesh(lo, hi)
+        shapes.setdefault(full.frames[go.parentFrame].name, []).append((go.placement, verts, faces))
+    return build_robot(config.get("name", path.stem), full, shapes, config, str(path))
+
+
+Shape = tuple[pin.SE3, np.ndarray, np.ndarray]
+"""A triangle mesh: (placement relative to the parent joint, vertices (k, 3), faces (m, 3) int)."""
+
+SURFACE_SAMPLES_PER_LINK = 400
+
+
+def box_mesh(lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (8, 3) and outward triangles (12, 3) of an axis-aligned box."""
+    verts = Link("", 0, np.asarray(lower, float), np.asarray(upper, float)).corners()
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    faces = np.array([f for a, b, c, d in quads for f in ((a, b, c), (a, c, d))], dtype=int)
+    return verts, faces
+
+
+def sample_surface(verts: np.ndarray, faces: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` points uniform by area on a triangle mesh, (n, 3)."""
+    tri = verts[faces]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    if area.sum() <= 0:
+        return verts[rng.integers(0, len(verts), n)]
+    idx = rng.choice(len(tri), size=n, p=area / area.sum())
+    r1, r2 = rng.random(n), rng.random(n)
+    s1 = np.sqrt(r1)
+    a, b, c = tri[idx, 0], tri[idx, 1], tri[idx, 2]
+    return (1 - s1)[:, None] * a + (s1 * (1 - r2))[:, None] * b + (s1 * r2)[:, None] * c
 
 
 def build_robot(
     name: str,
     full: pin.Model,
-    geometry: dict[str, list[tuple[pin.SE3, np.ndarray]]],
+    geometry: dict[str, list[Shape]],
     config: dict,
     where: str,
 ) -> Robot:
-    """Assemble a :class:`Robot` from a full pinocchio model and per-frame geometry points.
+    """Assemble a :class:`Robot` from a full pinocchio model and per-frame geometry meshes.
 
     Args:
         name: robot name.
         full: pinocchio model including gripper joints.
-        geometry: per frame name, a list of (placement relative to the frame's parent joint, points (k, 3)
-            in the geometry's own frame) whose bounding box defines the link box.
+        geometry: per frame name, the meshes (:data:`Shape`) whose bounding box defines the link box and
+            on which surface points are sampled (seeded, so a robot loads identically every time).
         config: ``eef_frame``, ``gripper: {joints, reference}``, ``limits: {velocity, acceleration, jerk,
             source}``; missing limits fall back to the model's velocity limits (see ``limits_source``).
         where: description of the source, for error messages.
@@ -329,13 +363,17 @@ def build_robot(
     lower, upper = _position_limits(arm)
 
     links = []
+    rng = np.random.default_rng(0)
     for fname, items in geometry.items():
         if not full.existFrame(fname) or not arm.existFrame(fname):
             continue
-        f_full = full.frames[full.getFrameId(fname)]
-        to_link = f_full.placement.inverse()
-        pts = np.vstack([_transform_points(to_link * M, c) for M, c in items])
-        links.append(LinkBox(fname, arm.getFrameId(fname), pts.min(axis=0), pts.max(axis=0)))
+        to_link = full.frames[full.getFrameId(fname)].placement.inverse()
+        meshes = [(_transform_points(to_link * M, v), f) for M, v, f in items]
+        pts = np.vstack([v for v, _ in meshes])
+        offsets = np.cumsum([0] + [len(v) for v, _ in meshes[:-1]])
+        faces = np.vstack([f + o for (_, f), o in zip(meshes, offsets, strict=True)])
+        surface = sample_surface(pts, faces, SURFACE_SAMPLES_PER_LINK, rng)
+        links.append(Link(fname, arm.getFrameId(fname), pts.min(axis=0), pts.max(axis=0), surface))
     if not links:
         raise RobotModelError(f"{where}: no link carries geometry; bounding boxes cannot be computed")
     links.sort(key=lambda link: link.frame_id)

@@ -15,7 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import MissingDependencyError, RobotModelError
-from ..robot import Robot, build_robot
+from ..robot import Robot, Shape, box_mesh, build_robot
 from . import require_mujoco
 
 _AXES = {(1.0, 0.0, 0.0): "X", (0.0, 1.0, 0.0): "Y", (0.0, 0.0, 1.0): "Z"}
@@ -39,7 +39,7 @@ def pinocchio_from_mujoco(mj_model, root_body: str):
 
     Returns:
         (model, geometry): the pinocchio model (one body frame per MuJoCo body, named alike) and, per body
-        name, the (placement relative to the parent joint, corners of each rendered geom's AABB).
+        name, each rendered geom as a mesh (:data:`ecflow_opt.robot.Shape`).
     """
     mujoco = require_mujoco()
     try:
@@ -61,8 +61,7 @@ def pinocchio_from_mujoco(mj_model, root_body: str):
     model.name = root_body
     # body -> (parent joint, body placement relative to that joint, body frame id)
     where: dict[int, tuple[int, pin.SE3, int]] = {}
-    geometry: dict[str, list[tuple[pin.SE3, np.ndarray]]] = {}
-    unit = np.array([[i >> 2 & 1, i >> 1 & 1, i & 1] for i in range(8)]) * 2.0 - 1.0
+    geometry: dict[str, list[Shape]] = {}
     for b in range(root, mj_model.nbody):
         parent = mj_model.body_parentid[b]
         if b != root and parent not in where:
@@ -98,10 +97,17 @@ def pinocchio_from_mujoco(mj_model, root_body: str):
         for g in range(mj_model.body_geomadr[b], mj_model.body_geomadr[b] + mj_model.body_geomnum[b]):
             if mj_model.geom_rgba[g, 3] <= 0.0 or mj_model.geom_group[g] > 2:
                 continue  # not rendered with MuJoCo's default geom groups
-            center, half = mj_model.geom_aabb[g, :3], mj_model.geom_aabb[g, 3:]
-            corners = center + unit * half
+            if mj_model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH:
+                mesh = mj_model.geom_dataid[g]
+                v0, nv = mj_model.mesh_vertadr[mesh], mj_model.mesh_vertnum[mesh]
+                f0, nf = mj_model.mesh_faceadr[mesh], mj_model.mesh_facenum[mesh]
+                verts = mj_model.mesh_vert[v0 : v0 + nv].astype(float)
+                faces = mj_model.mesh_face[f0 : f0 + nf].astype(int)
+            else:  # primitive: its bounding box in the geom frame (exact for boxes)
+                center, half = mj_model.geom_aabb[g, :3], mj_model.geom_aabb[g, 3:]
+                verts, faces = box_mesh(center - half, center + half)
             geometry.setdefault(mj_model.body(b).name, []).append(
-                (M * _se3(mj_model.geom_quat[g], mj_model.geom_pos[g]), corners)
+                (M * _se3(mj_model.geom_quat[g], mj_model.geom_pos[g]), verts, faces)
             )
     return model, geometry
 
