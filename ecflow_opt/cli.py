@@ -9,12 +9,14 @@ import sys
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="ecflow", description="EC-Flow to robot motion")
     sub = parser.add_subparsers(dest="command", required=True)
-    sub.add_parser("demo", help="solve a synthetic scene and print the result")
+    demo = sub.add_parser("demo", help="solve a synthetic EC-Flow scene in every mode and print the result")
+    demo.add_argument("--robot", default="franka", help="franka, sawyer or a URDF path (default franka)")
+    demo.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
     if args.command == "demo":
         from .demo import run_demo
 
-        return run_demo()
+        return run_demo(args.robot, args.seed)
     return 1
 
 

@@ -86,15 +86,13 @@ def _rotation(axis: np.ndarray, angle):
     return ca.DM.eye(3) + ca.sin(angle) * K + (1.0 - ca.cos(angle)) * K2
 
 
-def symbolic_frame_poses(robot: Robot, q, frame_ids: Sequence[int]) -> list[tuple[object, object]]:
-    """Symbolic world poses (R 3x3, p 3x1) of pinocchio frames for a CasADi configuration ``q`` (n x 1).
-
-    Works with ``casadi.SX`` and ``casadi.MX``. Joints are evaluated once each and shared by frames.
-    """
+def symbolic_joint_poses(robot: Robot, q, joints: Sequence[int] | None = None) -> list[tuple[object, object]]:
+    """Symbolic world poses (R 3x3, p 3x1) of pinocchio joints (default all, 0 = universe) for a CasADi
+    configuration ``q`` (n x 1); works with ``casadi.SX`` and ``casadi.MX``."""
     model = robot.model
+    wanted = list(range(model.njoints)) if joints is None else list(joints)
     needed: set[int] = set()
-    for fid in frame_ids:
-        j = model.frames[fid].parentJoint
+    for j in wanted:
         while j > 0 and j not in needed:
             needed.add(j)
             j = model.parents[j]
@@ -111,10 +109,21 @@ def symbolic_frame_poses(robot: Robot, q, frame_ids: Sequence[int]) -> list[tupl
         else:
             R = R @ _rotation(axis, qj)
         poses[j] = (R, p)
+    return [poses[j] for j in wanted]
+
+
+def symbolic_frame_poses(robot: Robot, q, frame_ids: Sequence[int]) -> list[tuple[object, object]]:
+    """Symbolic world poses (R 3x3, p 3x1) of pinocchio frames for a CasADi configuration ``q`` (n x 1).
+
+    Works with ``casadi.SX`` and ``casadi.MX``. Joints are evaluated once each and shared by frames.
+    """
+    model = robot.model
+    parents = sorted({model.frames[fid].parentJoint for fid in frame_ids})
+    joint_pose = dict(zip(parents, symbolic_joint_poses(robot, q, parents), strict=True))
     out = []
     for fid in frame_ids:
         f = model.frames[fid]
-        R_j, p_j = poses[f.parentJoint]
+        R_j, p_j = joint_pose[f.parentJoint]
         out.append((R_j @ ca.DM(f.placement.rotation), p_j + R_j @ ca.DM(f.placement.translation)))
     return out
 

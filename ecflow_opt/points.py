@@ -1,0 +1,173 @@
+"""From a flow's points to link-attached 3D points: filtering, lifting, and assignment to links.
+
+Filtering (paper 3.3.1) keeps a point when
+  1. it is visible at frame 0 and in at least ``min_consistent_pairs`` pairs of consecutive frames,
+  2. it moves: max_t ‖uv_t − uv_0‖ ≥ ``min_motion_px`` (static points carry no information on motion),
+  3. its frame-0 depth (or given 3D point) is valid: finite and inside ``depth_range``.
+
+Assignment. ``"image_box"`` is the paper's rule: each link's bounding box is projected at q0 to a 2D box,
+and a point belongs to a link if it lies in exactly one 2D box. ``"box_3d"`` (default) uses the lifted
+3D point instead: a point belongs to a link if it lies inside exactly one of the links' 3D boxes
+(inflated by ``margin_m`` for depth noise). In both rules boxes of links rigidly attached to the same
+joint (a hand and its fixed fingers) are not in conflict: such a point is given to the smallest of them,
+since all of them move alike. A point inside boxes of links on different joints is ambiguous: the paper's
+rule drops it; ``box_3d`` gives it to the link whose surface samples lie nearest, when that distance is
+less than half the runner-up's, and drops it otherwise. A point inside no box (background picked up by
+a segmentation error) is dropped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .camera import Camera
+from .errors import InvalidInputError
+from .flow import Flow
+from .kinematics import frame_poses
+from .robot import Robot
+
+NO_LINK = -1
+
+
+@dataclass(frozen=True)
+class PointFilter:
+    """Thresholds of the point filter; ``PointFilter.off()`` keeps every point with a valid 3D position."""
+
+    visibility_threshold: float = 0.5
+    min_consistent_pairs: int = 1
+    min_motion_px: float = 1.0
+    depth_range: tuple[float, float] = (0.05, 20.0)
+    enabled: bool = True
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.visibility_threshold <= 1.0:
+            raise InvalidInputError("visibility_threshold must be in [0, 1]")
+        if self.min_consistent_pairs < 0 or self.min_motion_px < 0:
+            raise InvalidInputError("min_consistent_pairs and min_motion_px must be >= 0")
+        if not 0 < self.depth_range[0] < self.depth_range[1]:
+            raise InvalidInputError("depth_range must be (near, far) with 0 < near < far")
+
+    @classmethod
+    def off(cls) -> PointFilter:
+        return cls(enabled=False)
+
+
+def lift_points(flow: Flow, camera: Camera, depth: np.ndarray | None, points_3d: np.ndarray | None) -> np.ndarray:
+    """World coordinates (N, 3) of the frame-0 points: given 3D points, else depth lookup and unprojection.
+
+    Points without a valid depth (outside the image, NaN, <= 0) get NaN.
+    """
+    if points_3d is not None:
+        return np.asarray(points_3d, dtype=float)
+    if depth is None:
+        raise InvalidInputError("lifting needs depth (frame-0 depth image) or points_3d (world coordinates)")
+    z = camera.sample_depth(depth, flow.uv[:, 0])
+    X = np.full((flow.n_points, 3), np.nan)
+    good = np.isfinite(z) & (z > 0)
+    if np.any(good):
+        X[good] = camera.unproject(flow.uv[good, 0], z[good])
+    return X
+
+
+def filter_points(flow: Flow, camera: Camera, X_world: np.ndarray, params: PointFilter) -> tuple[np.ndarray, dict]:
+    """Boolean mask of kept points and the number removed by each criterion."""
+    finite = np.all(np.isfinite(X_world), axis=1)
+    if not params.enabled:
+        return finite, {"invalid_depth": int((~finite).sum())}
+    vis = flow.visible >= params.visibility_threshold
+    pairs = np.sum(vis[:, 1:] & vis[:, :-1], axis=1)
+    visible_ok = vis[:, 0] & (pairs >= params.min_consistent_pairs)
+    motion = np.max(np.linalg.norm(flow.uv - flow.uv[:, :1], axis=-1), axis=1)
+    moving = motion >= params.min_motion_px
+    z = np.full(flow.n_points, np.nan)
+    if np.any(finite):
+        z[finite] = camera.world_to_camera(X_world[finite])[:, 2]
+    with np.errstate(invalid="ignore"):
+        depth_ok = finite & (z >= params.depth_range[0]) & (z <= params.depth_range[1])
+    kept = visible_ok & moving & depth_ok
+    removed = {
+        "not_visible": int((~visible_ok).sum()),
+        "static": int((visible_ok & ~moving).sum()),
+        "invalid_depth": int((visible_ok & moving & ~depth_ok).sum()),
+    }
+    return kept, removed
+
+
+def image_boxes(robot: Robot, camera: Camera, q0: np.ndarray) -> np.ndarray:
+    """2D boxes [u_min, v_min, u_max, v_max] (L, 4) of every link's 3D box projected at ``q0``."""
+    poses = frame_poses(robot, q0)
+    out = np.full((len(robot.links), 4), np.nan)
+    for j, (link, T) in enumerate(zip(robot.links, poses, strict=True)):
+        uv, z = camera.project(link.corners() @ T[:3, :3].T + T[:3, 3])
+        if np.all(z > 0):
+            out[j] = [*uv.min(axis=0), *uv.max(axis=0)]
+    return out
+
+
+def assign_points(
+    robot: Robot,
+    camera: Camera,
+    q0: np.ndarray,
+    uv0: np.ndarray,
+    X_world: np.ndarray,
+    rule: str = "box_3d",
+    margin_m: float = 0.01,
+) -> np.ndarray:
+    """Link index (into ``robot.links``) of each point, or ``NO_LINK`` (see the module docstring)."""
+    n = len(uv0)
+    if rule == "image_box":
+        boxes = image_boxes(robot, camera, q0)
+        with np.errstate(invalid="ignore"):
+            inside = (
+                (uv0[:, None, 0] >= boxes[None, :, 0]) & (uv0[:, None, 0] <= boxes[None, :, 2])
+                & (uv0[:, None, 1] >= boxes[None, :, 1]) & (uv0[:, None, 1] <= boxes[None, :, 3])
+            )
+    elif rule == "box_3d":
+        poses = frame_poses(robot, q0)
+        inside = np.zeros((n, len(robot.links)), dtype=bool)
+        for j, (link, T) in enumerate(zip(robot.links, poses, strict=True)):
+            p = (X_world - T[:3, 3]) @ T[:3, :3]
+            with np.errstate(invalid="ignore"):
+                inside[:, j] = np.all((p >= link.lower - margin_m) & (p <= link.upper + margin_m), axis=1)
+    else:
+        raise InvalidInputError(f"assignment rule must be 'box_3d' or 'image_box', got {rule!r}")
+    joint_of = np.array([robot.model.frames[link.frame_id].parentJoint for link in robot.links])
+    volume = np.array([np.prod(link.upper - link.lower) for link in robot.links])
+    link_of = np.full(n, NO_LINK)
+    for i in np.flatnonzero(inside.any(axis=1)):
+        cands = np.flatnonzero(inside[i])
+        if len(set(joint_of[cands])) == 1:  # unique up to links rigidly attached to one joint
+            link_of[i] = cands[np.argmin(volume[cands])]
+        elif rule == "box_3d":
+            dist = np.array([_surface_distance(robot.links[j], poses[j], X_world[i]) for j in cands])
+            order = np.argsort(dist)
+            if dist[order[0]] < 0.5 * dist[order[1]]:
+                link_of[i] = cands[order[0]]
+    return link_of
+
+
+def _surface_distance(link, T_world_link: np.ndarray, X: np.ndarray) -> float:
+    """Distance (m) from a world point to the nearest of a link's surface samples."""
+    p = (X - T_world_link[:3, 3]) @ T_world_link[:3, :3]
+    return float(np.min(np.linalg.norm(link.surface_points - p, axis=1)))
+
+
+def link_coordinates(robot: Robot, q0: np.ndarray, X_world: np.ndarray, link_of: np.ndarray) -> np.ndarray:
+    """Coordinates (N, 3) of world points in the frame of their link at ``q0`` (NaN for ``NO_LINK``)."""
+    poses = frame_poses(robot, q0)
+    out = np.full_like(X_world, np.nan)
+    for j in np.unique(link_of[link_of != NO_LINK]):
+        sel = link_of == j
+        out[sel] = (X_world[sel] - poses[j, :3, 3]) @ poses[j, :3, :3]
+    return out
+
+
+def project_link_points(
+    robot: Robot, camera: Camera, q: np.ndarray, link_of: np.ndarray, p_link: np.ndarray
+) -> np.ndarray:
+    """Pixels (N, 2) of link-attached points at configuration ``q``."""
+    poses = frame_poses(robot, q)
+    X = np.einsum("nij,nj->ni", poses[link_of, :3, :3], p_link) + poses[link_of, :3, 3]
+    return camera.project(X)[0]

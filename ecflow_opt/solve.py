@@ -1,0 +1,520 @@
+"""solve_horizon: from EC-Flow to joint waypoints q_1..q_T.
+
+Modes (all share filtering, lifting and link assignment, see :mod:`ecflow_opt.points`):
+
+``full`` (default): one NLP over the whole horizon,
+
+    min_{q_1..q_T}  Σ_t Σ_i w_{i,t} ρ(‖π(P · T_{j(i)}(q_t) · p_i) − uv_{i,t}‖²) / Σ w
+                    + λ Σ_t ‖q_t − q_{t−1}‖²        s.t.  q_min ≤ q_t ≤ q_max  (and |q_t − q_{t−1}| ≤ Δ),
+
+  with p_i the point's link-frame coordinates at q_0, P = K [R_cw | t_cw] the camera, ρ a robust loss of
+  scale c (Cauchy: ρ(s) = c² log(1 + s/c²)), and w_{i,t} = v_{i,t} · w_{j,t} the point's visibility times
+  its link's visibility weight w_{j,t} (the mean visibility of the link's points at frame t). Solved by
+  IPOPT through CasADi with exact derivatives. The symbolic problem is built once per (robot, T, point
+  budget, options) and cached: camera, points, targets, weights and link assignment are parameters.
+  The link assignment enters as a one-hot matrix A (budget x L): the homogeneous projection of point i is
+  (A · G_t)_i [p_i; 1], with G_t the L x 12 stack of the links' 3x4 projection matrices P · T_j(q_t).
+
+``eef``: end-effector points only (the links rigid with the end-effector frame): per frame a robust PnP
+  (RANSAC, then Levenberg-Marquardt on the inliers) gives the end-effector pose, then IK gives q_t.
+
+``per_step``: the paper's Algorithm 1, sequential: for each frame, L-BFGS-B searches the end-effector pose
+  (6 parameters about the previous pose); each candidate pose is turned into joints by damped-least-squares
+  IK warm-started at q_{t−1}, and scored by the same robust reprojection error over all kept points.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import cv2
+import numpy as np
+import pinocchio as pin
+from scipy.optimize import minimize
+
+from .camera import Camera
+from .errors import InvalidInputError, SolverError
+from .flow import Flow
+from .ik import solve_ik
+from .kinematics import frame_poses, symbolic_joint_poses
+from .points import (
+    NO_LINK,
+    PointFilter,
+    assign_points,
+    filter_points,
+    lift_points,
+    link_coordinates,
+    project_link_points,
+)
+from .robot import Robot, load_robot
+
+MODES = ("full", "eef", "per_step")
+LOSSES = ("cauchy", "huber", "l2")
+
+
+@dataclass(frozen=True)
+class SolveOptions:
+    """Options of :func:`solve_horizon`.
+
+    Attributes:
+        loss: robust loss ρ on squared pixel residuals: ``"cauchy"``, ``"huber"`` (pseudo-Huber) or ``"l2"``.
+        loss_scale_px: the loss scale c, pixels.
+        smoothness: λ, weight of Σ‖q_t − q_{t−1}‖² (px² per rad²).
+        max_step: optional bound on |q_t − q_{t−1}| per joint and frame, rad.
+        point_filter: thresholds of the point filter (``PointFilter.off()`` disables it).
+        assignment: ``"box_3d"`` or ``"image_box"`` (the paper's rule), see :mod:`ecflow_opt.points`.
+        min_points: fewest kept points (and visible points per frame) for a trustworthy solve.
+        max_residual_px: a solve whose per-frame robust residual exceeds this is reported not ok.
+        max_outside_fraction: a frame where more of the kept points leave the image is reported not ok.
+        max_iter: IPOPT iteration limit.
+        jit: compile the NLP's functions to C with the system compiler (pays off for repeated solves).
+    """
+
+    loss: str = "cauchy"
+    loss_scale_px: float = 2.0
+    smoothness: float = 1e-3
+    max_step: float | None = None
+    point_filter: PointFilter = field(default_factory=PointFilter)
+    assignment: str = "box_3d"
+    min_points: int = 6
+    max_residual_px: float = 6.0
+    max_outside_fraction: float = 0.5
+    max_iter: int = 200
+    jit: bool = False
+
+    def __post_init__(self) -> None:
+        if self.loss not in LOSSES:
+            raise InvalidInputError(f"loss must be one of {LOSSES}, got {self.loss!r}")
+        if self.loss_scale_px <= 0 or self.smoothness < 0:
+            raise InvalidInputError("loss_scale_px must be > 0 and smoothness >= 0")
+        if self.max_step is not None and self.max_step <= 0:
+            raise InvalidInputError("max_step must be positive (rad per frame) or None")
+        if self.assignment not in ("box_3d", "image_box"):
+            raise InvalidInputError(f"assignment must be 'box_3d' or 'image_box', got {self.assignment!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class Solution:
+    """Result of :func:`solve_horizon`.
+
+    Attributes:
+        ok: whether the motion can be trusted; when False, ``status`` says why and ``q`` must not be executed.
+        status: a readable reason.
+        q: joint configurations for frames 1..T, (T, n), always within joint limits.
+        eef_poses: end-effector poses (world) at frames 1..T, (T, 4, 4).
+        residual_px: per frame, the robust mean reprojection error (mean over the best 90% of the visible
+            kept points), pixels, (T,).
+        kept: which points survived filtering and assignment, (N,) bool.
+        link_of: index into ``robot.links`` of each point's link, ``-1`` if none, (N,).
+        mode: the mode used.
+        stats: ``iterations``, ``solve_time_s``, ``build_time_s`` (0 when a cached problem was reused), and
+            the numbers of points removed by each filter criterion.
+    """
+
+    ok: bool
+    status: str
+    q: np.ndarray
+    eef_poses: np.ndarray
+    residual_px: np.ndarray
+    kept: np.ndarray
+    link_of: np.ndarray
+    mode: str
+    stats: dict
+
+    def raise_if_failed(self) -> Solution:
+        """Return self when ok, else raise :class:`SolverError` carrying this solution."""
+        if not self.ok:
+            raise SolverError(self.status, problem=self)
+        return self
+
+
+# ------------------------------------------------------------------------------------------ entry point
+
+
+def solve_horizon(
+    flow: Flow,
+    robot: str | Robot = "franka",
+    camera: Camera | None = None,
+    q0: np.ndarray | None = None,
+    depth: np.ndarray | None = None,
+    points_3d: np.ndarray | None = None,
+    mode: str = "full",
+    q_init: np.ndarray | None = None,
+    options: SolveOptions | None = None,
+    **option_overrides,
+) -> Solution:
+    """Joint waypoints that reproduce a predicted EC-Flow (see the module docstring for the maths).
+
+    Args:
+        flow: the flow [N, T+1]; it may carry ``camera``, ``q0``, ``depth`` or ``points_3d``.
+        robot: a built-in robot name, a URDF path or a :class:`Robot`.
+        camera, q0, depth, points_3d: the observation; each overrides what the flow carries.
+            ``points_3d`` (N, 3) world coordinates take precedence over ``depth`` (H, W) metres.
+        mode: ``"full"``, ``"eef"`` or ``"per_step"``.
+        q_init: warm start (T, n) for ``full`` mode, e.g. a previous solution; default q0 repeated.
+        options: :class:`SolveOptions`; keyword arguments override single fields.
+
+    Returns:
+        A :class:`Solution`; check ``ok`` before executing ``q``.
+    """
+    if not isinstance(flow, Flow):
+        raise InvalidInputError(f"flow must be a Flow, got {type(flow).__name__}")
+    if mode not in MODES:
+        raise InvalidInputError(f"mode must be one of {MODES}, got {mode!r}")
+    options = options or SolveOptions()
+    if option_overrides:
+        try:
+            options = SolveOptions(**{**options.__dict__, **option_overrides})
+        except TypeError as exc:
+            raise InvalidInputError(f"unknown solve option: {exc}") from None
+    robot = load_robot(robot)
+    camera = camera if camera is not None else flow.camera
+    if camera is None:
+        raise InvalidInputError("a camera is needed: pass camera= or use a flow that carries one")
+    if not isinstance(camera, Camera):
+        raise InvalidInputError(f"camera must be a Camera, got {type(camera).__name__}")
+    q0 = q0 if q0 is not None else flow.q0
+    if q0 is None:
+        raise InvalidInputError("the frame-0 joint state is needed: pass q0= or use a flow that carries it")
+    q0 = robot.check_configuration(q0, "q0", tol=1e-6)
+    q0 = np.clip(q0, robot.lower, robot.upper)
+    if points_3d is None and depth is None:
+        points_3d, depth = flow.points_3d, flow.depth
+    if points_3d is not None:
+        points_3d = np.asarray(points_3d, dtype=float)
+        if points_3d.shape != (flow.n_points, 3):
+            raise InvalidInputError(f"points_3d must have shape [{flow.n_points}, 3], got {list(points_3d.shape)}")
+    elif depth is not None:
+        depth = np.asarray(depth, dtype=float)
+        if depth.shape != (camera.height, camera.width):
+            raise InvalidInputError(
+                f"depth must have shape [{camera.height}, {camera.width}] (the camera's), got {list(depth.shape)}"
+            )
+    else:
+        raise InvalidInputError("lifting needs depth= (frame-0 depth image) or points_3d= (world coordinates)")
+
+    # visibility: a point outside the image cannot be observed
+    inside = camera.in_image(flow.uv)
+    vis = np.where(inside, flow.visible, 0.0)
+    X = lift_points(flow, camera, depth, points_3d)
+    kept, removed = filter_points(flow.replace(visible=vis), camera, X, options.point_filter)
+    link_of = np.full(flow.n_points, NO_LINK)
+    link_of[kept] = assign_points(robot, camera, q0, flow.uv[kept, 0], X[kept], options.assignment)
+    removed["no_link"] = int(np.sum(kept & (link_of == NO_LINK)))
+    kept &= link_of != NO_LINK
+    if mode == "eef":
+        eef = np.isin(link_of, robot.eef_links)
+        removed["not_end_effector"] = int(np.sum(kept & ~eef))
+        kept &= eef
+    link_of[~kept] = NO_LINK
+    p_link = link_coordinates(robot, q0, X, link_of)
+
+    problem = _Prepared(robot, camera, flow, vis, q0, kept, link_of, p_link, options, removed)
+    failure = problem.precheck(min_points=4 if mode == "eef" else options.min_points)
+    if failure:
+        return problem.failed(failure, mode)
+    if mode == "full":
+        return _solve_full(problem, q_init)
+    if mode == "eef":
+        return _solve_eef(problem)
+    return _solve_per_step(problem)
+
+
+# ------------------------------------------------------------------------------------------ shared state
+
+
+def robust_loss(s, loss: str, c: float):
+    """ρ(s) of a squared residual s (px²): Cauchy c² log(1 + s/c²), pseudo-Huber 2c²(√(1 + s/c²) − 1), or s.
+
+    Works on numpy arrays and CasADi expressions alike.
+    """
+    symbolic = isinstance(s, (ca.MX, ca.SX, ca.DM))
+    log, sqrt = (ca.log, ca.sqrt) if symbolic else (np.log, np.sqrt)
+    c2 = c * c
+    if loss == "cauchy":
+        return c2 * log(1 + s / c2)
+    if loss == "huber":
+        return 2 * c2 * (sqrt(1 + s / c2) - 1)
+    return s
+
+
+@dataclass
+class _Prepared:
+    """Filtered, lifted and assigned points plus per-point per-frame weights, ready for any mode."""
+
+    robot: Robot
+    camera: Camera
+    flow: Flow
+    vis: np.ndarray
+    q0: np.ndarray
+    kept: np.ndarray
+    link_of: np.ndarray
+    p_link: np.ndarray
+    options: SolveOptions
+    removed: dict
+    weights: np.ndarray = field(init=False)  # (N, T) for frames 1..T
+
+    def __post_init__(self) -> None:
+        T = self.flow.horizon
+        v = self.vis[:, 1:] * self.kept[:, None]
+        link_w = np.zeros((len(self.robot.links), T))
+        for j in np.unique(self.link_of[self.kept]):
+            link_w[j] = self.vis[self.link_of == j, 1:].mean(axis=0)
+        self.weights = v * np.where(self.kept[:, None], link_w[np.maximum(self.link_of, 0)], 0.0)
+
+    @property
+    def T(self) -> int:
+        return self.flow.horizon
+
+    def precheck(self, min_points: int) -> str | None:
+        n_kept = int(self.kept.sum())
+        if n_kept < min_points:
+            return f"too few points on visible links: {n_kept} kept, at least {min_points} needed ({self.removed})"
+        seen = self.vis[self.kept, 1:] >= 0.5
+        for t in range(self.T):
+            if seen[:, t].sum() < min_points:
+                return f"too few visible points at frame {t + 1}: {int(seen[:, t].sum())} < {min_points}"
+        inside = self.camera.in_image(self.flow.uv[self.kept, 1:])
+        outside = 1.0 - inside.mean(axis=0)
+        if np.any(outside > self.options.max_outside_fraction):
+            t = int(np.argmax(outside)) + 1
+            return f"flow leaves the image: {outside.max():.0%} of the kept points are outside at frame {t}"
+        return None
+
+    def residuals(self, q: np.ndarray) -> np.ndarray:
+        """Per frame robust mean reprojection error (mean of the best 90% visible kept points), (T,)."""
+        out = np.full(self.T, np.nan)
+        idx = np.flatnonzero(self.kept)
+        for t in range(self.T):
+            uv = project_link_points(self.robot, self.camera, q[t], self.link_of[idx], self.p_link[idx])
+            err = np.linalg.norm(uv - self.flow.uv[idx, t + 1], axis=1)
+            err = np.sort(err[self.vis[idx, t + 1] >= 0.5])
+            if len(err):
+                out[t] = err[: max(1, int(np.ceil(0.9 * len(err))))].mean()
+        return out
+
+    def finish(self, q: np.ndarray, solver_ok: bool, status: str, mode: str, stats: dict) -> Solution:
+        q = np.clip(q, self.robot.lower, self.robot.upper)  # never outside joint limits
+        res = self.residuals(q)
+        ok = solver_ok and bool(np.all(np.isfinite(res)))
+        if ok and np.nanmax(res) > self.options.max_residual_px:
+            t = int(np.nanargmax(res)) + 1
+            ok, status = False, f"untrustworthy: residual {np.nanmax(res):.1f} px at frame {t} " \
+                                f"exceeds max_residual_px={self.options.max_residual_px}"
+        eef = np.stack([frame_poses(self.robot, qt, [self.robot.eef_frame])[0] for qt in q])
+        return Solution(ok, status, q, eef, res, self.kept.copy(), self.link_of.copy(), mode,
+                        {**stats, "removed": self.removed, "n_kept": int(self.kept.sum())})
+
+    def failed(self, status: str, mode: str) -> Solution:
+        q = np.tile(self.q0, (self.T, 1))
+        eef = np.tile(frame_poses(self.robot, self.q0, [self.robot.eef_frame])[0], (self.T, 1, 1))
+        return Solution(False, status, q, eef, np.full(self.T, np.nan), self.kept.copy(), self.link_of.copy(),
+                        mode, {"iterations": 0, "solve_time_s": 0.0, "build_time_s": 0.0,
+                               "removed": self.removed, "n_kept": int(self.kept.sum())})
+
+
+# ------------------------------------------------------------------------------------------ full mode
+
+
+class HorizonProblem:
+    """The parametric multi-horizon NLP for one (robot, T, point budget, options); built once, solved often."""
+
+    def __init__(self, robot: Robot, T: int, budget: int, options: SolveOptions):
+        t0 = time.perf_counter()
+        self.robot, self.T, self.budget = robot, T, budget
+        n, K = robot.n_dof, robot.model.njoints  # joints 0 (the fixed base) .. n
+        # joint projection rows: q, P (3x4) -> G (K x 12), G_k = row-major P · oM_k(q); a point is expressed
+        # in the frame of its link's joint, so K (joints) rather than the number of links sizes the gather
+        q_s, P_s = ca.SX.sym("q", n), ca.SX.sym("P", 3, 4)
+        rows = []
+        for R, p in symbolic_joint_poses(robot, q_s):
+            G = P_s[:, :3] @ ca.horzcat(R, p) + ca.horzcat(ca.SX.zeros(3, 3), P_s[:, 3])
+            rows.append(ca.reshape(G.T, 1, 12))
+        link_rows = ca.Function("joint_rows", [q_s, P_s], [ca.vertcat(*rows)])
+
+        Q = ca.MX.sym("Q", n, T)
+        P = ca.MX.sym("P", 3, 4)
+        A = ca.MX.sym("A", budget, K)
+        Xh = ca.MX.sym("X", budget, 4)
+        U, V, W = (ca.MX.sym(s, budget, T) for s in "UVW")
+        q0, lam = ca.MX.sym("q0", n), ca.MX.sym("lam")
+        c = options.loss_scale_px
+        G_all = link_rows.map(T)(Q, ca.repmat(P, 1, T))  # L x 12T (maps stack horizontally)
+        data = 0
+        for t in range(T):
+            H = A @ G_all[:, 12 * t : 12 * (t + 1)]  # budget x 12
+            hx = ca.sum2(H[:, 0:4] * Xh)
+            hy = ca.sum2(H[:, 4:8] * Xh)
+            hz = ca.fmax(ca.sum2(H[:, 8:12] * Xh), 1e-6)
+            s = (hx / hz - U[:, t]) ** 2 + (hy / hz - V[:, t]) ** 2
+            data += ca.dot(W[:, t], robust_loss(s, options.loss, c))
+        dQ = Q - ca.horzcat(q0, Q[:, :-1])
+        cost = data + lam * ca.sumsqr(dQ)
+        params = [P, A, Xh, U, V, W, q0, lam]
+        self._param_shapes = [p.shape for p in params]
+        nlp = {"x": ca.vec(Q), "p": ca.vertcat(*[ca.vec(p) for p in params]), "f": cost}
+        if options.max_step is not None:
+            nlp["g"] = ca.vec(dQ)
+        opts = {
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            "print_time": False,
+            "ipopt.max_iter": options.max_iter,
+            "ipopt.tol": 1e-6,
+            "ipopt.acceptable_tol": 1e-5,
+            "ipopt.bound_relax_factor": 0.0,  # joint limits are hard
+            "ipopt.mu_strategy": "adaptive",
+        }
+        if options.jit:
+            opts.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"], "verbose": False}})
+        self.solver = ca.nlpsol("horizon", "ipopt", nlp, opts)
+        self.max_step = options.max_step
+        self.build_time_s = time.perf_counter() - t0
+
+    def solve(self, prep: _Prepared, q_init: np.ndarray) -> tuple[np.ndarray, bool, str, int]:
+        robot, T, B = self.robot, self.T, self.budget
+        idx = np.flatnonzero(prep.kept)
+        k = len(idx)
+        fill = np.concatenate([idx, np.full(B - k, idx[0])])  # unused slots copy a real point, weight 0
+        joint = np.array([robot.model.frames[link.frame_id].parentJoint for link in robot.links])
+        A = np.zeros((B, robot.model.njoints))
+        A[np.arange(B), joint[prep.link_of[fill]]] = 1.0
+        # link-frame coordinates to joint-frame coordinates: x_joint = M_link · x_link
+        M = np.stack([robot.model.frames[link.frame_id].placement.homogeneous for link in robot.links])
+        Xh = np.einsum("nij,nj->ni", M[prep.link_of[fill]], np.column_stack([prep.p_link[fill], np.ones(B)]))
+        U, V = prep.flow.uv[fill, 1:, 0], prep.flow.uv[fill, 1:, 1]
+        W = prep.weights[fill].copy()
+        W[k:] = 0.0
+        W /= max(W.sum(), 1e-12)
+        P = prep.camera.K @ np.linalg.inv(prep.camera.T_world_camera)[:3]
+        values = [P, A, Xh, U, V, W, prep.q0, prep.options.smoothness]
+        p = np.concatenate([np.asarray(v, dtype=float).reshape(s).ravel(order="F")
+                            for v, s in zip(values, self._param_shapes, strict=True)])
+        lbx, ubx = np.tile(robot.lower, T), np.tile(robot.upper, T)
+        args = {"x0": np.clip(q_init, robot.lower, robot.upper).ravel(), "p": p, "lbx": lbx, "ubx": ubx}
+        if self.max_step is not None:
+            args["lbg"], args["ubg"] = -self.max_step, self.max_step
+        res = self.solver(**args)
+        st = self.solver.stats()
+        q = np.asarray(res["x"]).reshape(T, robot.n_dof)
+        return q, bool(st["success"]), str(st["return_status"]), int(st.get("iter_count", 0))
+
+
+_PROBLEMS: dict[tuple, HorizonProblem] = {}
+
+
+def point_budget(n: int) -> int:
+    """Problem size for n kept points: the next multiple of 64, so similar point counts share a problem."""
+    return int(64 * np.ceil(max(n, 1) / 64))
+
+
+def horizon_problem(robot: Robot, T: int, n_points: int, options: SolveOptions) -> tuple[HorizonProblem, bool]:
+    """The cached problem for this set-up, and whether it was built by this call."""
+    key = (id(robot), robot.name, T, point_budget(n_points), options.loss, options.loss_scale_px,
+           options.max_step, options.max_iter, options.jit)
+    if key in _PROBLEMS:
+        return _PROBLEMS[key], False
+    _PROBLEMS[key] = HorizonProblem(robot, T, point_budget(n_points), options)
+    return _PROBLEMS[key], True
+
+
+def _solve_full(prep: _Prepared, q_init: np.ndarray | None) -> Solution:
+    T, n = prep.T, prep.robot.n_dof
+    if q_init is None:
+        q_init = np.tile(prep.q0, (T, 1))
+    else:
+        q_init = np.asarray(q_init, dtype=float)
+        if q_init.shape != (T, n) or not np.all(np.isfinite(q_init)):
+            raise InvalidInputError(f"q_init must be a finite [{T}, {n}] array, got {list(q_init.shape)}")
+    problem, built = horizon_problem(prep.robot, T, int(prep.kept.sum()), prep.options)
+    t0 = time.perf_counter()
+    q, success, status, iters = problem.solve(prep, q_init)
+    stats = {"iterations": iters, "solve_time_s": time.perf_counter() - t0,
+             "build_time_s": problem.build_time_s if built else 0.0}
+    if not success:
+        status = f"solver failed: {status}"
+    return prep.finish(q, success, status if not success else "solved", "full", stats)
+
+
+# ------------------------------------------------------------------------------------------ eef mode
+
+
+def _solve_eef(prep: _Prepared) -> Solution:
+    robot, cam = prep.robot, prep.camera
+    t0 = time.perf_counter()
+    T_we0 = frame_poses(robot, prep.q0, [robot.eef_frame])[0]
+    idx = np.flatnonzero(prep.kept)
+    # end-effector-frame coordinates of the kept (end-effector) points
+    link_T = frame_poses(robot, prep.q0)[prep.link_of[idx]]
+    X = np.einsum("nij,nj->ni", link_T[:, :3, :3], prep.p_link[idx]) + link_T[:, :3, 3]
+    obj = ((X - T_we0[:3, 3]) @ T_we0[:3, :3]).astype(np.float64)
+    T_cw = np.linalg.inv(cam.T_world_camera)
+    T_ce = T_cw @ T_we0
+    rvec, tvec = cv2.Rodrigues(T_ce[:3, :3])[0], T_ce[:3, 3].reshape(3, 1).copy()
+    q_prev, qs, iters = prep.q0, [], 0
+    thr = 3.0 * prep.options.loss_scale_px
+    for t in range(1, prep.T + 1):
+        seen = prep.vis[idx, t] >= 0.5
+        if seen.sum() < 4:
+            return prep.failed(f"end-effector points occluded at frame {t}: {int(seen.sum())} visible, "
+                               "at least 4 needed", "eef")
+        img = prep.flow.uv[idx[seen], t].astype(np.float64)
+        ok, rvec_t, tvec_t, inliers = cv2.solvePnPRansac(
+            obj[seen], img, cam.K, None, rvec.copy(), tvec.copy(), useExtrinsicGuess=True,
+            iterationsCount=100, reprojectionError=thr, flags=cv2.SOLVEPNP_ITERATIVE)
+        if not ok or inliers is None or len(inliers) < 4:
+            return prep.failed(f"end-effector pose estimation (PnP) failed at frame {t}", "eef")
+        inl = inliers.ravel()
+        rvec_t, tvec_t = cv2.solvePnPRefineLM(obj[seen][inl], img[inl], cam.K, None, rvec_t, tvec_t)
+        rvec, tvec = rvec_t, tvec_t
+        T_ce_t = np.eye(4)
+        T_ce_t[:3, :3], T_ce_t[:3, 3] = cv2.Rodrigues(rvec)[0], tvec.ravel()
+        q_prev, _ = solve_ik(robot, cam.T_world_camera @ T_ce_t, q_prev)
+        qs.append(q_prev)
+        iters += len(inl)
+    stats = {"iterations": prep.T, "solve_time_s": time.perf_counter() - t0, "build_time_s": 0.0}
+    return prep.finish(np.array(qs), True, "solved", "eef", stats)
+
+
+# ------------------------------------------------------------------------------------------ per_step mode
+
+
+def _solve_per_step(prep: _Prepared) -> Solution:
+    robot, opt = prep.robot, prep.options
+    t0 = time.perf_counter()
+    idx_all = np.flatnonzero(prep.kept)
+    q_prev = prep.q0
+    qs, n_eval = [], 0
+    for t in range(1, prep.T + 1):
+        w = prep.weights[idx_all, t - 1]
+        idx = idx_all[w > 0]
+        w = w[w > 0] / w[w > 0].sum()
+        target = prep.flow.uv[idx, t]
+        T_prev = frame_poses(robot, q_prev, [robot.eef_frame])[0]
+        cache: dict[bytes, np.ndarray] = {}
+
+        def joints(x: np.ndarray, T_prev=T_prev, q_prev=q_prev, cache=cache) -> np.ndarray:
+            key = x.tobytes()
+            if key not in cache:
+                T_ee = T_prev.copy()
+                T_ee[:3, 3] += x[:3]
+                T_ee[:3, :3] = pin.exp3(x[3:]) @ T_prev[:3, :3]
+                cache[key] = solve_ik(robot, T_ee, q_prev, max_iter=30, tol=1e-6)[0]
+            return cache[key]
+
+        def cost(x: np.ndarray, idx=idx, w=w, target=target) -> float:
+            nonlocal n_eval
+            n_eval += 1
+            uv = project_link_points(robot, prep.camera, joints(x), prep.link_of[idx], prep.p_link[idx])
+            s = np.sum((uv - target) ** 2, axis=1)
+            return float(np.dot(w, robust_loss(s, opt.loss, opt.loss_scale_px)))
+
+        bounds = [(-0.3, 0.3)] * 3 + [(-1.0, 1.0)] * 3
+        res = minimize(cost, np.zeros(6), method="L-BFGS-B", bounds=bounds,
+                       options={"maxiter": 100, "eps": 1e-6, "ftol": 1e-12, "gtol": 1e-8})
+        q_prev = joints(res.x)
+        qs.append(q_prev)
+    stats = {"iterations": n_eval, "solve_time_s": time.perf_counter() - t0, "build_time_s": 0.0}
+    return prep.finish(np.array(qs), True, "solved", "per_step", stats)

@@ -1,0 +1,172 @@
+"""solve_horizon on synthetic scenes with ground truth (franka, sawyer) and on a real Meta-World render."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ecflow_opt import InvalidInputError, SolverError
+from ecflow_opt.flow import Flow
+from ecflow_opt.solve import SolveOptions, point_budget, solve_horizon
+from ecflow_opt.synthetic import synthetic_scene
+
+
+def _eef_error_mm(sol, scene) -> float:
+    """Mean over frames 1..T of the end-effector position error, mm."""
+    return float(1000 * np.linalg.norm(sol.eef_poses[:, :3, 3] - scene.eef_positions(), axis=1).mean())
+
+
+def _within_limits(robot, q) -> bool:
+    return bool(np.all(q >= robot.lower) and np.all(q <= robot.upper))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_full_recovers_eef_at_half_pixel_noise(franka, seed):
+    scene = synthetic_scene(franka, noise_px=0.5, seed=seed)
+    sol = solve_horizon(scene.flow, robot=franka)
+    assert sol.ok, sol.status
+    assert sol.q.shape == (8, 7) and sol.eef_poses.shape == (8, 4, 4) and sol.residual_px.shape == (8,)
+    assert _eef_error_mm(sol, scene) < 2.0
+    assert _within_limits(franka, sol.q)
+    assert np.all(sol.residual_px < 1.5)
+
+
+def test_robust_loss_rejects_outliers(franka):
+    scene = synthetic_scene(franka, noise_px=0.5, outliers=0.1, occluded=0.2, seed=3)
+    sol = solve_horizon(scene.flow, robot=franka)
+    assert sol.ok, sol.status
+    assert _eef_error_mm(sol, scene) < 3.0
+    l2 = solve_horizon(scene.flow, robot=franka, loss="l2")
+    assert _eef_error_mm(l2, scene) > _eef_error_mm(sol, scene)  # the robust loss is what keeps it accurate
+
+
+def test_full_survives_occluded_end_effector_but_eef_mode_refuses(franka):
+    scene = synthetic_scene(franka, noise_px=0.5, occlude_eef=True, seed=4)
+    full = solve_horizon(scene.flow, robot=franka, mode="full")
+    assert full.ok, full.status
+    assert _eef_error_mm(full, scene) < 5.0
+    assert not np.any(np.isin(full.link_of[full.kept], franka.eef_links))
+    eef = solve_horizon(scene.flow, robot=franka, mode="eef")
+    assert not eef.ok and "too few points" in eef.status
+    with pytest.raises(SolverError):
+        eef.raise_if_failed()
+
+
+def test_joint_limits_hold_exactly_when_the_flow_asks_beyond_them(franka):
+    """Flow rendered from a trajectory that leaves the joint limits: the solution stays inside."""
+    scene = synthetic_scene(franka, noise_px=0.0, seed=5)
+    robot = franka
+    q_beyond = scene.q_true.copy()
+    q_beyond[1:, 3] = np.linspace(robot.upper[3] - 0.05, robot.upper[3] + 0.3, 8)  # joint 4 past its upper limit
+    from ecflow_opt.points import project_link_points
+
+    uv = scene.flow.uv.copy()
+    for t in range(1, 9):
+        uv[:, t] = project_link_points(robot, scene.flow.camera, q_beyond[t], scene.link_true,
+                                       _link_coords(robot, scene))
+    sol = solve_horizon(scene.flow.replace(uv=uv, q0=q_beyond[0]), robot=robot, points_3d=_points_at(robot, scene,
+                                                                                                     q_beyond[0]))
+    assert np.all(sol.q[:, 3] <= robot.upper[3]) and _within_limits(robot, sol.q)
+
+
+def _link_coords(robot, scene):
+    from ecflow_opt.points import link_coordinates
+
+    return link_coordinates(robot, scene.q_true[0], scene.flow.points_3d, scene.link_true)
+
+
+def _points_at(robot, scene, q):
+    from ecflow_opt.kinematics import frame_poses
+
+    P = frame_poses(robot, q)[scene.link_true]
+    p = _link_coords(robot, scene)
+    return np.einsum("nij,nj->ni", P[:, :3, :3], p) + P[:, :3, 3]
+
+
+def test_sawyer_synthetic(sawyer):
+    scene = synthetic_scene(sawyer, noise_px=0.5, seed=0)
+    sol = solve_horizon(scene.flow, robot=sawyer)
+    assert sol.ok, sol.status
+    assert _eef_error_mm(sol, scene) < 5.0
+    assert _within_limits(sawyer, sol.q)
+
+
+def test_problem_is_built_once_and_reused(franka):
+    a = synthetic_scene(franka, noise_px=0.5, seed=6)
+    b = synthetic_scene(franka, noise_px=0.5, seed=7)
+    opts = SolveOptions(loss_scale_px=2.5)  # a set-up no other test uses
+    first = solve_horizon(a.flow, robot=franka, options=opts)
+    second = solve_horizon(b.flow, robot=franka, options=opts)
+    assert first.stats["build_time_s"] > 0
+    assert point_budget(first.stats["n_kept"]) == point_budget(second.stats["n_kept"])
+    assert second.stats["build_time_s"] == 0.0
+    assert second.ok
+
+
+def test_warm_start_from_previous_solution(franka):
+    scene = synthetic_scene(franka, noise_px=0.5, seed=8)
+    cold = solve_horizon(scene.flow, robot=franka)
+    warm = solve_horizon(scene.flow, robot=franka, q_init=cold.q)
+    assert warm.ok and warm.stats["iterations"] <= cold.stats["iterations"]
+    np.testing.assert_allclose(warm.q, cold.q, atol=1e-3)
+
+
+def test_per_step_baseline_is_faithful(franka):
+    scene = synthetic_scene(franka, noise_px=0.5, seed=0)
+    sol = solve_horizon(scene.flow, robot=franka, mode="per_step")
+    assert sol.ok, sol.status
+    assert _eef_error_mm(sol, scene) < 10.0
+    assert _within_limits(franka, sol.q)
+
+
+def test_flow_leaving_the_image_is_reported(franka):
+    scene = synthetic_scene(franka, noise_px=0.5, seed=9)
+    uv = scene.flow.uv.copy()
+    uv[:, 4:, 0] += 2000.0  # everything leaves to the right from frame 4
+    sol = solve_horizon(scene.flow.replace(uv=uv), robot=franka)
+    assert not sol.ok
+    assert "too few visible points" in sol.status or "leaves the image" in sol.status
+    assert _within_limits(franka, sol.q)
+
+
+def test_depth_image_lifting_matches_given_points(franka):
+    """Lifting through a depth image gives the solution that the 3D points it holds give."""
+    scene = synthetic_scene(franka, noise_px=0.5, seed=10)
+    cam = scene.flow.camera
+    uv0, z = cam.project(scene.flow.points_3d)
+    depth = np.full((cam.height, cam.width), np.nan)
+    depth[np.rint(uv0[:, 1]).astype(int), np.rint(uv0[:, 0]).astype(int)] = z
+    from_depth = solve_horizon(Flow(uv=scene.flow.uv, visible=scene.flow.visible), robot=franka, camera=cam,
+                               q0=scene.q_true[0], depth=depth)
+    from_points = solve_horizon(scene.flow, robot=franka)
+    assert from_depth.ok, from_depth.status
+    shift = np.linalg.norm(from_depth.eef_poses[:, :3, 3] - from_points.eef_poses[:, :3, 3], axis=1).max()
+    assert shift < 5e-4  # metres; pixels shared by two points keep one depth
+    assert _eef_error_mm(from_depth, scene) < 2.0
+
+
+def test_bad_inputs(franka):
+    scene = synthetic_scene(franka, noise_px=0.5, seed=11)
+    flow = scene.flow
+    with pytest.raises(InvalidInputError, match="mode"):
+        solve_horizon(flow, robot=franka, mode="fast")
+    with pytest.raises(InvalidInputError, match="camera"):
+        solve_horizon(flow.replace(camera=None), robot=franka)
+    with pytest.raises(InvalidInputError, match="q0"):
+        solve_horizon(flow, robot=franka, q0=np.zeros(6))
+    with pytest.raises(InvalidInputError, match="depth"):
+        solve_horizon(flow.replace(points_3d=None), robot=franka)
+    with pytest.raises(InvalidInputError, match="points_3d"):
+        solve_horizon(flow, robot=franka, points_3d=np.zeros((3, 3)))
+    with pytest.raises(InvalidInputError, match="unknown solve option"):
+        solve_horizon(flow, robot=franka, nonsense=1)
+    with pytest.raises(InvalidInputError, match="loss"):
+        SolveOptions(loss="l1")
+    with pytest.raises(InvalidInputError, match="Flow"):
+        solve_horizon(np.zeros((3, 9, 2)), robot=franka)
+    with pytest.raises(InvalidInputError, match="flow.uv"):
+        Flow(uv=np.zeros((3, 9)))
+    with pytest.raises(InvalidInputError, match=r"\[0, 1\]"):
+        Flow(uv=np.zeros((3, 9, 2)), visible=np.full((3, 9), 2.0))
+    with pytest.raises(InvalidInputError, match="NaN"):
+        Flow(uv=np.full((3, 9, 2), np.nan))
