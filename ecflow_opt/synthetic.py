@@ -40,11 +40,11 @@ class SyntheticScene:
         return np.stack([frame_poses(self.robot, q, [self.robot.eef_frame])[0, :3, 3] for q in self.q_true[1:]])
 
 
-def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = np.array([0.0, 0.0, 1.0])) -> np.ndarray:
+def look_at(eye: np.ndarray, target: np.ndarray, up: tuple[float, float, float] = (0.0, 0.0, 1.0)) -> np.ndarray:
     """Camera pose (OpenCV axes) at ``eye`` looking at ``target`` with world ``up`` pointing up in the image."""
     z = target - eye
     z = z / np.linalg.norm(z)
-    x = np.cross(z, up)
+    x = np.cross(z, np.asarray(up, dtype=float))
     if np.linalg.norm(x) < 1e-9:
         raise InvalidInputError("look_at: viewing direction is parallel to up")
     x /= np.linalg.norm(x)
@@ -79,7 +79,9 @@ def synthetic_scene(
     width: int = 640,
     height: int = 480,
 ) -> SyntheticScene:
-    """Make a scene (points on the links that move; a static base carries no information). ``occluded``: fraction of points hidden over a random span of future frames;
+    """Make a scene, with points on the links that move (a static base carries no information).
+
+    ``occluded``: fraction of points hidden over a random span of future frames;
     ``outliers``: fraction of tracks replaced by wrong motion (5-40 px off); ``occlude_eef``: hide every
     point on the end-effector links in every frame."""
     robot = load_robot(robot)
