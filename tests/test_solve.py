@@ -170,3 +170,63 @@ def test_bad_inputs(franka):
         Flow(uv=np.zeros((3, 9, 2)), visible=np.full((3, 9), 2.0))
     with pytest.raises(InvalidInputError, match="NaN"):
         Flow(uv=np.full((3, 9, 2), np.nan))
+
+
+def test_sawyer_in_a_real_meta_world_render(sawyer, door_env):
+    """Points from the simulator's segmentation and depth at frame 0, future tracks of the body-attached
+    points (visibility by a depth test against each frame's render), solved and compared with the truth."""
+    import mujoco
+
+    from ecflow_opt import Camera, frame_poses
+
+    m = door_env.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = door_env.data.qpos
+    W = H = 320
+    arm = [m.jnt_qposadr[m.joint(n).id] for n in sawyer.joint_names]
+    rng = np.random.default_rng(0)
+    q0 = d.qpos[arm].copy()
+    s = np.linspace(0, 1, 9)[:, None]
+    q_true = np.clip(q0 + (s * s * (3 - 2 * s)) * rng.uniform(-0.25, 0.25, 7), sawyer.lower, sawyer.upper)
+
+    def render(q):
+        d.qpos[arm] = q
+        mujoco.mj_forward(m, d)
+        with mujoco.Renderer(m, H, W) as r:
+            r.update_scene(d, camera="corner")
+            r.enable_segmentation_rendering()
+            seg = r.render().copy()
+            r.disable_segmentation_rendering()
+            r.enable_depth_rendering()
+            depth = r.render().copy()
+        return seg, depth
+
+    seg0, depth0 = render(q_true[0])
+    cam = Camera.from_mujoco(m, d, "corner", W, H)
+    link_body = {m.body(link.name).id: j for j, link in enumerate(sawyer.links)}
+    geom_body = m.geom_bodyid[np.maximum(seg0[..., 0], 0)]
+    on_robot = (seg0[..., 1] == mujoco.mjtObj.mjOBJ_GEOM) & np.isin(geom_body, list(link_body))
+    rows, cols = np.nonzero(on_robot)
+    pick = rng.choice(len(rows), 400, replace=False)
+    uv0 = np.column_stack([cols[pick], rows[pick]]).astype(float)
+    X0 = cam.unproject(uv0, depth0[rows[pick], cols[pick]])
+    body_link = np.array([link_body[b] for b in geom_body[rows[pick], cols[pick]]])
+    P0 = frame_poses(sawyer, q_true[0])[body_link]
+    p_link = np.einsum("nji,nj->ni", P0[:, :3, :3], X0 - P0[:, :3, 3])
+    uv = np.zeros((400, 9, 2))
+    vis = np.ones((400, 9))
+    uv[:, 0] = uv0
+    for t in range(1, 9):
+        _, depth_t = render(q_true[t])
+        P = frame_poses(sawyer, q_true[t])[body_link]
+        Xt = np.einsum("nij,nj->ni", P[:, :3, :3], p_link) + P[:, :3, 3]
+        uv[:, t], z = cam.project(Xt)
+        vis[:, t] = (np.abs(cam.sample_depth(depth_t, uv[:, t]) - z) < 0.01).astype(float)
+    flow = Flow(uv=uv, visible=vis, camera=cam, q0=q_true[0], depth=depth0)
+    sol = solve_horizon(flow, robot=sawyer)
+    assert sol.ok, sol.status
+    eef_true = np.stack([frame_poses(sawyer, q, ["hand"])[0, :3, 3] for q in q_true[1:]])
+    err_mm = 1000 * np.linalg.norm(sol.eef_poses[:, :3, 3] - eef_true, axis=1)
+    assert err_mm.max() < 1.0, err_mm  # exact simulator tracks: only depth quantisation remains
+    assert np.all(sol.residual_px < 1.5)
+    assert _within_limits(sawyer, sol.q)
