@@ -147,9 +147,8 @@ class Robot:
 
     @property
     def eef_link(self) -> int:
-        """Index in :attr:`links` of the link rigidly attached to the end-effector frame's joint
-        and nearest to it (the hand); the links of the end-effector body (hand, fingers) are
-        :attr:`eef_links`."""
+        """Index in :attr:`links` of the end-effector link: of :attr:`eef_links`, the one nearest the
+        end-effector frame (the hand)."""
         return self.eef_links[0]
 
     @property
@@ -243,7 +242,7 @@ def _read_config(path: Any, required: bool) -> dict:
     if isinstance(path, dict):
         return path
     try:
-        text = Path(path).read_text() if not hasattr(path, "read_text") else path.read_text()
+        text = (path if hasattr(path, "read_text") else Path(path)).read_text()
     except (FileNotFoundError, IsADirectoryError) as exc:
         if required:
             raise RobotModelError(f"robot config {path} not found") from exc

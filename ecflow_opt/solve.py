@@ -109,8 +109,9 @@ class Solution:
         kept: which points survived filtering and assignment, (N,) bool.
         link_of: index into ``robot.links`` of each point's link, ``-1`` if none, (N,).
         mode: the mode used.
-        stats: ``iterations``, ``solve_time_s``, ``build_time_s`` (0 when a cached problem was reused), and
-            the numbers of points removed by each filter criterion.
+        stats: ``iterations`` (IPOPT iterations for ``full``, cost evaluations for ``per_step``, frames for
+            ``eef``), ``solve_time_s``, ``build_time_s`` (0 when a cached problem was reused), ``n_kept``, and
+            ``removed``: the numbers of points removed by each filter criterion.
     """
 
     ok: bool
@@ -332,7 +333,11 @@ class HorizonProblem:
         for R, p in symbolic_joint_poses(robot, q_s):
             G = P_s[:, :3] @ ca.horzcat(R, p) + ca.horzcat(ca.SX.zeros(3, 3), P_s[:, 3])
             rows.append(ca.reshape(G.T, 1, 12))
-        link_rows = ca.Function("joint_rows", [q_s, P_s], [ca.vertcat(*rows)])
+        joint_rows = ca.Function("joint_rows", [q_s, P_s], [ca.vertcat(*rows)])
+        # per link: its joint, and its placement in that joint's frame (points are moved there once per solve)
+        self._joint_of_link = np.array([robot.model.frames[link.frame_id].parentJoint for link in robot.links])
+        self._link_in_joint = np.stack([robot.model.frames[link.frame_id].placement.homogeneous
+                                        for link in robot.links])
 
         Q = ca.MX.sym("Q", n, T)
         P = ca.MX.sym("P", 3, 4)
@@ -341,7 +346,7 @@ class HorizonProblem:
         U, V, W = (ca.MX.sym(s, budget, T) for s in "UVW")
         q0, lam = ca.MX.sym("q0", n), ca.MX.sym("lam")
         c = options.loss_scale_px
-        G_all = link_rows.map(T)(Q, ca.repmat(P, 1, T))  # L x 12T (maps stack horizontally)
+        G_all = joint_rows.map(T)(Q, ca.repmat(P, 1, T))  # L x 12T (maps stack horizontally)
         data = 0
         for t in range(T):
             H = A @ G_all[:, 12 * t : 12 * (t + 1)]  # budget x 12
@@ -378,12 +383,11 @@ class HorizonProblem:
         idx = np.flatnonzero(prep.kept)
         k = len(idx)
         fill = np.concatenate([idx, np.full(B - k, idx[0])])  # unused slots copy a real point, weight 0
-        joint = np.array([robot.model.frames[link.frame_id].parentJoint for link in robot.links])
+        links = prep.link_of[fill]
         A = np.zeros((B, robot.model.njoints))
-        A[np.arange(B), joint[prep.link_of[fill]]] = 1.0
-        # link-frame coordinates to joint-frame coordinates: x_joint = M_link · x_link
-        M = np.stack([robot.model.frames[link.frame_id].placement.homogeneous for link in robot.links])
-        Xh = np.einsum("nij,nj->ni", M[prep.link_of[fill]], np.column_stack([prep.p_link[fill], np.ones(B)]))
+        A[np.arange(B), self._joint_of_link[links]] = 1.0
+        # link-frame to joint-frame coordinates: x_joint = M_link · x_link
+        Xh = np.einsum("nij,nj->ni", self._link_in_joint[links], np.column_stack([prep.p_link[fill], np.ones(B)]))
         U, V = prep.flow.uv[fill, 1:, 0], prep.flow.uv[fill, 1:, 1]
         W = prep.weights[fill].copy()
         W[k:] = 0.0
@@ -453,7 +457,7 @@ def _solve_eef(prep: _Prepared) -> Solution:
     T_cw = np.linalg.inv(cam.T_world_camera)
     T_ce = T_cw @ T_we0
     rvec, tvec = cv2.Rodrigues(T_ce[:3, :3])[0], T_ce[:3, 3].reshape(3, 1).copy()
-    q_prev, qs, iters = prep.q0, [], 0
+    q_prev, qs = prep.q0, []
     thr = 3.0 * prep.options.loss_scale_px
     for t in range(1, prep.T + 1):
         seen = prep.vis[idx, t] >= 0.5
@@ -473,7 +477,6 @@ def _solve_eef(prep: _Prepared) -> Solution:
         T_ce_t[:3, :3], T_ce_t[:3, 3] = cv2.Rodrigues(rvec)[0], tvec.ravel()
         q_prev, _ = solve_ik(robot, cam.T_world_camera @ T_ce_t, q_prev)
         qs.append(q_prev)
-        iters += len(inl)
     stats = {"iterations": prep.T, "solve_time_s": time.perf_counter() - t0, "build_time_s": 0.0}
     return prep.finish(np.array(qs), True, "solved", "eef", stats)
 
