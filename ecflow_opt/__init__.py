@@ -2,10 +2,11 @@
 
 Public API::
 
-    from ecflow_opt import load_robot, Camera
+    from ecflow_opt import load_robot, Camera, Flow, solve_horizon
     robot = load_robot("franka")          # or "sawyer", or a path to a URDF
     poses = frame_poses(robot, q)         # numeric FK of every link (pinocchio)
     fk = casadi_fk(robot)                 # symbolic FK (CasADi), q -> 4x4 per link
+    sol = solve_horizon(Flow(uv=uv, visible=vis), robot="franka", camera=cam, q0=q0, depth=depth0)
 """
 
 from .camera import Camera
@@ -17,8 +18,11 @@ from .errors import (
     SolverError,
     UnknownRobotError,
 )
+from .flow import Flow
 from .kinematics import casadi_fk, frame_poses
+from .points import PointFilter
 from .robot import BUILTIN_ROBOTS, Gripper, Link, Robot, load_robot
+from .solve import Solution, SolveOptions, solve_horizon
 
 __version__ = "0.1.0"
 
@@ -26,15 +30,20 @@ __all__ = [
     "BUILTIN_ROBOTS",
     "Camera",
     "ECFlowError",
+    "Flow",
     "Gripper",
     "InvalidInputError",
     "Link",
     "MissingDependencyError",
+    "PointFilter",
     "Robot",
     "RobotModelError",
+    "Solution",
+    "SolveOptions",
     "SolverError",
     "UnknownRobotError",
     "casadi_fk",
     "frame_poses",
     "load_robot",
+    "solve_horizon",
 ]
