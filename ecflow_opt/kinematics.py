@@ -79,6 +79,11 @@ def frame_poses(robot: Robot, q: object, frames: Sequence[str] | None = None) ->
     return np.stack([data.oMf[i].homogeneous for i in ids])
 
 
+def eef_pose(robot: Robot, q: object) -> np.ndarray:
+    """World pose (4, 4) of the end-effector frame at configuration ``q``."""
+    return frame_poses(robot, q, [robot.eef_frame])[0]
+
+
 def _rotation(axis: np.ndarray, angle):
     """Rodrigues' rotation about a constant unit axis by a symbolic angle (3x3 CasADi expression)."""
     K = ca.DM([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])

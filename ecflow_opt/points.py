@@ -164,10 +164,14 @@ def link_coordinates(robot: Robot, q0: np.ndarray, X_world: np.ndarray, link_of:
     return out
 
 
+def link_points_to_world(link_poses: np.ndarray, link_of: np.ndarray, p_link: np.ndarray) -> np.ndarray:
+    """World coordinates (N, 3) of link-frame points: X_i = R_j(i) p_i + t_j(i), with ``link_poses`` (L, 4, 4)."""
+    T = link_poses[link_of]
+    return np.einsum("nij,nj->ni", T[:, :3, :3], p_link) + T[:, :3, 3]
+
+
 def project_link_points(
     robot: Robot, camera: Camera, q: np.ndarray, link_of: np.ndarray, p_link: np.ndarray
 ) -> np.ndarray:
     """Pixels (N, 2) of link-attached points at configuration ``q``."""
-    poses = frame_poses(robot, q)
-    X = np.einsum("nij,nj->ni", poses[link_of, :3, :3], p_link) + poses[link_of, :3, 3]
-    return camera.project(X)[0]
+    return camera.project(link_points_to_world(frame_poses(robot, q), link_of, p_link))[0]

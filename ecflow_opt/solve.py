@@ -38,7 +38,7 @@ from .camera import Camera
 from .errors import InvalidInputError, SolverError
 from .flow import Flow
 from .ik import solve_ik
-from .kinematics import frame_poses, symbolic_joint_poses
+from .kinematics import eef_pose, frame_poses, symbolic_joint_poses
 from .points import (
     NO_LINK,
     PointFilter,
@@ -46,6 +46,7 @@ from .points import (
     filter_points,
     lift_points,
     link_coordinates,
+    link_points_to_world,
     project_link_points,
 )
 from .robot import Robot, load_robot
@@ -304,13 +305,13 @@ class _Prepared:
             t = int(np.nanargmax(res)) + 1
             ok, status = False, f"untrustworthy: residual {np.nanmax(res):.1f} px at frame {t} " \
                                 f"exceeds max_residual_px={self.options.max_residual_px}"
-        eef = np.stack([frame_poses(self.robot, qt, [self.robot.eef_frame])[0] for qt in q])
+        eef = np.stack([eef_pose(self.robot, qt) for qt in q])
         return Solution(ok, status, q, eef, res, self.kept.copy(), self.link_of.copy(), mode,
                         {**stats, "removed": self.removed, "n_kept": int(self.kept.sum())})
 
     def failed(self, status: str, mode: str) -> Solution:
         q = np.tile(self.q0, (self.T, 1))
-        eef = np.tile(frame_poses(self.robot, self.q0, [self.robot.eef_frame])[0], (self.T, 1, 1))
+        eef = np.tile(eef_pose(self.robot, self.q0), (self.T, 1, 1))
         return Solution(False, status, q, eef, np.full(self.T, np.nan), self.kept.copy(), self.link_of.copy(),
                         mode, {"iterations": 0, "solve_time_s": 0.0, "build_time_s": 0.0,
                                "removed": self.removed, "n_kept": int(self.kept.sum())})
@@ -448,11 +449,10 @@ def _solve_full(prep: _Prepared, q_init: np.ndarray | None) -> Solution:
 def _solve_eef(prep: _Prepared) -> Solution:
     robot, cam = prep.robot, prep.camera
     t0 = time.perf_counter()
-    T_we0 = frame_poses(robot, prep.q0, [robot.eef_frame])[0]
+    T_we0 = eef_pose(robot, prep.q0)
     idx = np.flatnonzero(prep.kept)
     # end-effector-frame coordinates of the kept (end-effector) points
-    link_T = frame_poses(robot, prep.q0)[prep.link_of[idx]]
-    X = np.einsum("nij,nj->ni", link_T[:, :3, :3], prep.p_link[idx]) + link_T[:, :3, 3]
+    X = link_points_to_world(frame_poses(robot, prep.q0), prep.link_of[idx], prep.p_link[idx])
     obj = ((X - T_we0[:3, 3]) @ T_we0[:3, :3]).astype(np.float64)
     T_cw = np.linalg.inv(cam.T_world_camera)
     T_ce = T_cw @ T_we0
@@ -495,7 +495,7 @@ def _solve_per_step(prep: _Prepared) -> Solution:
         idx = idx_all[w > 0]
         w = w[w > 0] / w[w > 0].sum()
         target = prep.flow.uv[idx, t]
-        T_prev = frame_poses(robot, q_prev, [robot.eef_frame])[0]
+        T_prev = eef_pose(robot, q_prev)
         cache: dict[bytes, np.ndarray] = {}
 
         def joints(x: np.ndarray, T_prev=T_prev, q_prev=q_prev, cache=cache) -> np.ndarray:

@@ -14,7 +14,8 @@ import numpy as np
 from .camera import Camera
 from .errors import InvalidInputError
 from .flow import Flow
-from .kinematics import frame_poses
+from .kinematics import eef_pose, frame_poses
+from .points import link_points_to_world
 from .robot import Robot, load_robot
 
 
@@ -37,7 +38,7 @@ class SyntheticScene:
 
     def eef_positions(self) -> np.ndarray:
         """True end-effector positions at frames 1..T, (T, 3)."""
-        return np.stack([frame_poses(self.robot, q, [self.robot.eef_frame])[0, :3, 3] for q in self.q_true[1:]])
+        return np.stack([eef_pose(self.robot, q)[:3, 3] for q in self.q_true[1:]])
 
 
 def look_at(eye: np.ndarray, target: np.ndarray, up: tuple[float, float, float] = (0.0, 0.0, 1.0)) -> np.ndarray:
@@ -103,7 +104,7 @@ def synthetic_scene(
         link_of = np.asarray(moving)[rng.choice(len(moving), size=n_points, p=area / area.sum())]
         sample = rng.integers(0, len(robot.links[0].surface_points), n_points)
         p_link = np.stack([robot.links[j].surface_points[k] for j, k in zip(link_of, sample, strict=True)])
-        X = np.stack([np.einsum("nij,nj->ni", P[link_of, :3, :3], p_link) + P[link_of, :3, 3] for P in poses])
+        X = np.stack([link_points_to_world(P, link_of, p_link) for P in poses])
         uv = np.stack([camera.project(Xt)[0] for Xt in X], axis=1)  # N, T+1, 2
         if np.all(camera.in_image(uv, margin=5)):
             break

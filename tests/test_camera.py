@@ -125,8 +125,6 @@ def _meta_world_with_markers():
     import metaworld
     import mujoco
 
-    from ecflow_opt.sim.mujoco_model import mjcf_robot  # noqa: F401  (sets MUJOCO_GL)
-
     path = f"{metaworld.__path__[0]}/assets/sawyer_xyz/sawyer_door_pull.xml"
     spec = mujoco.MjSpec.from_file(path)
     names = []

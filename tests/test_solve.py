@@ -77,10 +77,9 @@ def _link_coords(robot, scene):
 
 def _points_at(robot, scene, q):
     from ecflow_opt.kinematics import frame_poses
+    from ecflow_opt.points import link_points_to_world
 
-    P = frame_poses(robot, q)[scene.link_true]
-    p = _link_coords(robot, scene)
-    return np.einsum("nij,nj->ni", P[:, :3, :3], p) + P[:, :3, 3]
+    return link_points_to_world(frame_poses(robot, q), scene.link_true, _link_coords(robot, scene))
 
 
 def test_sawyer_synthetic(sawyer):
