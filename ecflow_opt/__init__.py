@@ -7,6 +7,8 @@ Public API::
     poses = frame_poses(robot, q)         # numeric FK of every link (pinocchio)
     fk = casadi_fk(robot)                 # symbolic FK (CasADi), q -> 4x4 per link
     sol = solve_horizon(Flow(uv=uv, visible=vis), robot="franka", camera=cam, q0=q0, depth=depth0)
+    traj = time_parameterize(np.vstack([q0, sol.q]), "franka")   # TOPP-RA, at rest at both ends
+    t, q, qd, qdd = traj.resample(0.001)                         # 1 kHz for a controller
 """
 
 from .camera import Camera
@@ -23,6 +25,7 @@ from .kinematics import casadi_fk, frame_poses
 from .points import PointFilter
 from .robot import BUILTIN_ROBOTS, Gripper, Link, Robot, load_robot
 from .solve import Solution, SolveOptions, solve_horizon
+from .timing import JointTrajectory, time_parameterize, transition
 
 __version__ = "0.1.0"
 
@@ -33,6 +36,7 @@ __all__ = [
     "Flow",
     "Gripper",
     "InvalidInputError",
+    "JointTrajectory",
     "Link",
     "MissingDependencyError",
     "PointFilter",
@@ -46,4 +50,6 @@ __all__ = [
     "frame_poses",
     "load_robot",
     "solve_horizon",
+    "time_parameterize",
+    "transition",
 ]
