@@ -7,7 +7,7 @@ Public API::
     poses = frame_poses(robot, q)         # numeric FK of every link (pinocchio)
     fk = casadi_fk(robot)                 # symbolic FK (CasADi), q -> 4x4 per link
     sol = solve_horizon(Flow(uv=uv, visible=vis), robot="franka", camera=cam, q0=q0, depth=depth0)
-    traj = time_parameterize(np.vstack([q0, sol.q]), "franka")   # TOPP-RA, at rest at both ends
+    traj = time_parameterize(sol, "franka")        # TOPP-RA through q0, q1..qT; refuses a failed solve
     t, q, qd, qdd = traj.resample(0.001)                         # 1 kHz for a controller
 """
 

@@ -33,7 +33,7 @@ def run_demo(robot: str = "franka", seed: int = 0) -> int:
     if full is None:
         print("full mode did not give a trustworthy solution: nothing to time-parameterise")
         return 1
-    traj = time_parameterize(np.vstack([scene.q_true[0], full.q]), scene.robot)
+    traj = time_parameterize(full, scene.robot)
     _, qd, qdd = traj.sample(np.linspace(0.0, traj.duration, 2000))
     print(f"TOPP-RA trajectory through the full solution: {traj.duration:.2f} s, peak |qd|/v_max "
           f"{np.max(np.abs(qd) / scene.robot.velocity_limit):.3f}, peak |qdd|/a_max "

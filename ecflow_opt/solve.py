@@ -110,6 +110,7 @@ class Solution:
         kept: which points survived filtering and assignment, (N,) bool.
         link_of: index into ``robot.links`` of each point's link, ``-1`` if none, (N,).
         mode: the mode used.
+        q0: the frame-0 configuration the plan starts from, (n,).
         stats: ``iterations`` (IPOPT iterations for ``full``, cost evaluations for ``per_step``, frames for
             ``eef``), ``solve_time_s``, ``build_time_s`` (0 when a cached problem was reused), ``n_kept``, and
             ``removed``: the numbers of points removed by each filter criterion.
@@ -124,6 +125,12 @@ class Solution:
     link_of: np.ndarray
     mode: str
     stats: dict
+    q0: np.ndarray
+
+    @property
+    def waypoints(self) -> np.ndarray:
+        """The plan q_0..q_T, (T+1, n), for :func:`ecflow_opt.time_parameterize` (which refuses it when not ok)."""
+        return np.vstack([self.q0, self.q])
 
     def raise_if_failed(self) -> Solution:
         """Return self when ok, else raise :class:`SolverError` carrying this solution."""
@@ -307,14 +314,14 @@ class _Prepared:
                                 f"exceeds max_residual_px={self.options.max_residual_px}"
         eef = np.stack([eef_pose(self.robot, qt) for qt in q])
         return Solution(ok, status, q, eef, res, self.kept.copy(), self.link_of.copy(), mode,
-                        {**stats, "removed": self.removed, "n_kept": int(self.kept.sum())})
+                        {**stats, "removed": self.removed, "n_kept": int(self.kept.sum())}, self.q0.copy())
 
     def failed(self, status: str, mode: str) -> Solution:
         q = np.tile(self.q0, (self.T, 1))
         eef = np.tile(eef_pose(self.robot, self.q0), (self.T, 1, 1))
         return Solution(False, status, q, eef, np.full(self.T, np.nan), self.kept.copy(), self.link_of.copy(),
                         mode, {"iterations": 0, "solve_time_s": 0.0, "build_time_s": 0.0,
-                               "removed": self.removed, "n_kept": int(self.kept.sum())})
+                               "removed": self.removed, "n_kept": int(self.kept.sum())}, self.q0.copy())
 
 
 # ------------------------------------------------------------------------------------------ full mode

@@ -34,6 +34,7 @@ from scipy.interpolate import CubicSpline, PchipInterpolator
 from .errors import InvalidInputError, SolverError
 from .kinematics import eef_pose
 from .robot import Robot, load_robot
+from .solve import Solution
 from .validate import as_array
 
 ta.setup_logging("WARNING")
@@ -204,16 +205,18 @@ def time_parameterize(
     """Time-optimal trajectory through joint waypoints, at rest at both ends (see the module docstring).
 
     Args:
-        q_waypoints: (M, n) configurations q_0..q_{M-1}, M >= 2, inside the joint limits (a solve_horizon
-            plan is ``np.vstack([q0, sol.q])``).
+        q_waypoints: (M, n) configurations q_0..q_{M-1}, M >= 2, inside the joint limits, or a
+            :class:`~ecflow_opt.solve.Solution` (its ``waypoints``; a solution that is not ok is refused).
         robot: robot name, URDF path or :class:`Robot`; its velocity and acceleration limits apply.
         velocity_scale, acceleration_scale: safety factors in (0, 1] on those limits.
 
     Raises:
         InvalidInputError: wrong shape, NaN, a single waypoint, waypoints outside limits, bad scales.
-        SolverError: TOPP-RA found no feasible parameterisation.
+        SolverError: TOPP-RA found no feasible parameterisation, or the solution given is not ok.
     """
     robot = load_robot(robot)
+    if isinstance(q_waypoints, Solution):
+        q_waypoints = q_waypoints.raise_if_failed().waypoints
     for name, val in (("velocity_scale", velocity_scale), ("acceleration_scale", acceleration_scale)):
         if not 0.0 < val <= 1.0:
             raise InvalidInputError(f"{name} must be in (0, 1], got {val}")

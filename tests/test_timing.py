@@ -139,3 +139,17 @@ def test_shape_preserving_path_when_the_spline_would_leave_the_limits(franka, rn
     _check_trajectory(franka, traj, W)
     free = time_parameterize(W - np.array([0.8, 0, 0, 0, 0, 0, 0]), franka)  # away from the limit
     assert not free.segments[0].path.shape_preserving
+
+
+def test_takes_a_solution_and_refuses_a_failed_one(franka):
+    from ecflow_opt import SolverError, solve_horizon
+    from ecflow_opt.synthetic import synthetic_scene
+
+    scene = synthetic_scene(franka, noise_px=0.5, seed=0)
+    sol = solve_horizon(scene.flow, robot=franka)
+    traj = time_parameterize(sol, franka)
+    _check_trajectory(franka, traj, sol.waypoints)
+    failed = solve_horizon(scene.flow.replace(visible=np.zeros_like(scene.flow.visible)), robot=franka)
+    assert not failed.ok
+    with pytest.raises(SolverError, match="too few points"):
+        time_parameterize(failed, franka)
