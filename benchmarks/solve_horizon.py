@@ -4,7 +4,7 @@ For each robot: synthetic scenes (T=8, N=400, 0.5 px noise, 20% occluded points,
 mode solved on the same flows in this run. Reports median / p90 solve time (after the first build), the
 ratios full/per_step and full/eef, and the end-effector position error (mm) against ground truth.
 
-    python benchmarks/solve_horizon.py --scenes 10
+    python benchmarks/solve_horizon.py --scenes 10 --jit
 """
 
 from __future__ import annotations
@@ -21,19 +21,21 @@ from ecflow_opt.solve import MODES, solve_horizon  # noqa: E402
 from ecflow_opt.synthetic import synthetic_scene  # noqa: E402
 
 
-def run(robot: str, n_scenes: int) -> dict:
+def run(robot: str, n_scenes: int, jit: bool) -> dict:
     scenes = [synthetic_scene(robot, horizon=8, n_points=400, noise_px=0.5, occluded=0.2, outliers=0.1, seed=s)
               for s in range(n_scenes)]
-    solve_horizon(scenes[0].flow, robot=robot, mode="full")  # build the cached problem outside the timings
+    variants = [(mode, mode, {}) for mode in MODES] + ([("full_jit", "full", {"jit": True})] if jit else [])
     out: dict = {}
-    for mode in MODES:
+    for label, mode, extra in variants:
+        first = solve_horizon(scenes[0].flow, robot=robot, mode=mode, **extra)  # build outside the timings
         times, errors, ok = [], [], []
         for sc in scenes:
-            sol = solve_horizon(sc.flow, robot=robot, mode=mode)
+            sol = solve_horizon(sc.flow, robot=robot, mode=mode, **extra)
             times.append(sol.stats["solve_time_s"] * 1000)
             errors.append(1000 * np.linalg.norm(sol.eef_poses[:, :3, 3] - sc.eef_positions(), axis=1).mean())
             ok.append(sol.ok)
-        out[mode] = {
+        out[label] = {
+            "build_s": first.stats["build_time_s"],
             "time_ms_median": float(np.median(times)),
             "time_ms_p90": float(np.percentile(times, 90)),
             "eef_error_mm_median": float(np.median(errors)),
@@ -42,6 +44,8 @@ def run(robot: str, n_scenes: int) -> dict:
         }
     out["ratio_time_full_over_per_step"] = out["full"]["time_ms_median"] / out["per_step"]["time_ms_median"]
     out["ratio_time_full_over_eef"] = out["full"]["time_ms_median"] / out["eef"]["time_ms_median"]
+    if jit:
+        out["ratio_time_full_jit_over_per_step"] = out["full_jit"]["time_ms_median"] / out["per_step"]["time_ms_median"]
     out["ratio_error_full_over_per_step"] = out["full"]["eef_error_mm_median"] / out["per_step"]["eef_error_mm_median"]
     return out
 
@@ -50,10 +54,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--scenes", type=int, default=10)
     parser.add_argument("--robots", default="franka,sawyer")
+    parser.add_argument("--jit", action="store_true", help="also time full mode compiled with the C compiler")
     args = parser.parse_args()
     report = {"setup": {"T": 8, "N": 400, "noise_px": 0.5, "occluded": 0.2, "outliers": 0.1, "scenes": args.scenes}}
     for robot in args.robots.split(","):
-        report[robot] = run(robot, args.scenes)
+        report[robot] = run(robot, args.scenes, args.jit)
     print(json.dumps(report, indent=2))
 
 

@@ -70,6 +70,8 @@ class SolveOptions:
         max_residual_px: a solve whose per-frame robust residual exceeds this is reported not ok.
         max_outside_fraction: a frame where more of the kept points leave the image is reported not ok.
         max_iter: IPOPT iteration limit.
+        hessian: ``"gauss-newton"`` (Σ 2 w ρ'(s) JᵀJ through the joints' projection rows: positive
+            semi-definite and cheap) or ``"exact"`` (CasADi's exact Hessian of the Lagrangian).
         jit: compile the NLP's functions to C with the system compiler (pays off for repeated solves).
     """
 
@@ -83,6 +85,7 @@ class SolveOptions:
     max_residual_px: float = 6.0
     max_outside_fraction: float = 0.5
     max_iter: int = 200
+    hessian: str = "gauss-newton"
     jit: bool = False
 
     def __post_init__(self) -> None:
@@ -92,6 +95,8 @@ class SolveOptions:
             raise InvalidInputError("loss_scale_px must be > 0 and smoothness >= 0")
         if self.max_step is not None and self.max_step <= 0:
             raise InvalidInputError("max_step must be positive (rad per frame) or None")
+        if self.hessian not in ("gauss-newton", "exact"):
+            raise InvalidInputError(f"hessian must be 'gauss-newton' or 'exact', got {self.hessian!r}")
         if self.assignment not in ("box_3d", "image_box"):
             raise InvalidInputError(f"assignment must be 'box_3d' or 'image_box', got {self.assignment!r}")
 
@@ -337,39 +342,90 @@ class HorizonProblem:
         # joint projection rows: q, P (3x4) -> G (K x 12), G_k = row-major P · oM_k(q); a point is expressed
         # in the frame of its link's joint, so K (joints) rather than the number of links sizes the gather
         q_s, P_s = ca.SX.sym("q", n), ca.SX.sym("P", 3, 4)
-        rows = []
+        cols = []
         for R, p in symbolic_joint_poses(robot, q_s):
             G = P_s[:, :3] @ ca.horzcat(R, p) + ca.horzcat(ca.SX.zeros(3, 3), P_s[:, 3])
-            rows.append(ca.reshape(G.T, 1, 12))
-        joint_rows = ca.Function("joint_rows", [q_s, P_s], [ca.vertcat(*rows)])
+            cols.append(ca.reshape(G.T, 12, 1))  # row-major 3x4
+        G_s = ca.horzcat(*cols)  # 12 x K
+        joint_rows = ca.Function("joint_rows", [q_s, P_s], [G_s])
+        joint_rows_jac = ca.Function("joint_rows_jac", [q_s, P_s], [ca.jacobian(ca.vec(G_s), q_s)])  # 12K x n
         # per link: its joint, and its placement in that joint's frame (points are moved there once per solve)
         self._joint_of_link = np.array([robot.model.frames[link.frame_id].parentJoint for link in robot.links])
         self._link_in_joint = np.stack([robot.model.frames[link.frame_id].placement.homogeneous
                                         for link in robot.links])
 
+        # One point: its joint's projection row g (12), joint-frame coordinates x (4), target uv, weight w.
+        # h = [g_0:4·x, g_4:8·x, g_8:12·x], r = h_xy / h_z − uv, cost w ρ(‖r‖²). With J_π = ∂r/∂h (2x3) and
+        # a = 2 w ρ'(‖r‖²): ∂cost/∂g = (a J_πᵀ r) ⊗ x, and the Gauss-Newton block in g is (a J_πᵀ J_π) ⊗ (x xᵀ).
+        g_s, x_s, uv_s, w_s = ca.SX.sym("g", 12), ca.SX.sym("x", 4), ca.SX.sym("uv", 2), ca.SX.sym("w")
+        h = ca.vertcat(ca.dot(g_s[0:4], x_s), ca.dot(g_s[4:8], x_s), ca.fmax(ca.dot(g_s[8:12], x_s), 1e-6))
+        r = h[:2] / h[2] - uv_s
+        J_pi = ca.vertcat(ca.horzcat(1 / h[2], 0, -h[0] / h[2] ** 2), ca.horzcat(0, 1 / h[2], -h[1] / h[2] ** 2))
+        sq = ca.SX.sym("s")
+        rho = ca.Function("rho", [sq], [robust_loss(sq, options.loss, options.loss_scale_px)])
+        drho = ca.Function("drho", [sq], [ca.gradient(rho(sq), sq)])
+        s_sq = ca.sumsqr(r)
+        a_s = 2 * w_s * drho(s_sq)
+        grad_g = ca.vec(x_s @ (a_s * (J_pi.T @ r)).T)  # 12, ordered (row a of the 3x4, column b): 4a + b
+        hess_h = a_s * (J_pi.T @ J_pi)
+        iu = [(i, j) for i in range(3) for j in range(i, 3)]
+        ju = [(i, j) for i in range(4) for j in range(i, 4)]
+        hess_terms = ca.vertcat(*[hess_h[i, j] * x_s[k] * x_s[m] for i, j in iu for k, m in ju])  # 60
+        args = [g_s, x_s, uv_s, w_s]
+        point_cost = ca.Function("point_cost", args, [w_s * rho(s_sq)]).map(budget)
+        point_grad = ca.Function("point_grad", args, [grad_g]).map(budget)
+        point_hess = ca.Function("point_hess", args, [hess_terms]).map(budget)
+        # chain rule through J_k = ∂g_k/∂q (12 x n) of every joint k, from per-joint sums over its points
+        JG_s = ca.SX.sym("JG", 12 * K, n)
+        GG_s, HG_s = ca.SX.sym("GG", 12, K), ca.SX.sym("HG", 60, K)
+        grad_q = sum(JG_s[12 * k : 12 * (k + 1), :].T @ GG_s[:, k] for k in range(K))
+        hess_q = 0
+        for k in range(K):
+            Hk = ca.SX.zeros(12, 12)
+            for idx, ((i, j), (kk, m)) in enumerate((p, q) for p in iu for q in ju):
+                val = HG_s[idx, k]
+                for (i1, j1), (k1, m1) in {((i, j), (kk, m)), ((j, i), (kk, m)), ((i, j), (m, kk)), ((j, i), (m, kk))}:
+                    Hk[4 * i1 + k1, 4 * j1 + m1] = val
+            Jk = JG_s[12 * k : 12 * (k + 1), :]
+            hess_q += Jk.T @ Hk @ Jk
+        chain_grad = ca.Function("chain_grad", [GG_s, JG_s], [grad_q])
+        chain_hess = ca.Function("chain_hess", [HG_s, JG_s], [hess_q])
+
         Q = ca.MX.sym("Q", n, T)
         P = ca.MX.sym("P", 3, 4)
-        A = ca.MX.sym("A", budget, K)
-        Xh = ca.MX.sym("X", budget, 4)
-        U, V, W = (ca.MX.sym(s, budget, T) for s in "UVW")
+        A = ca.MX.sym("A", K, budget)  # one-hot: the joint of each point slot
+        Xh = ca.MX.sym("X", 4, budget)
+        UV = ca.MX.sym("UV", 2, budget * T)
+        W = ca.MX.sym("W", 1, budget * T)
         q0, lam = ca.MX.sym("q0", n), ca.MX.sym("lam")
-        c = options.loss_scale_px
-        G_all = joint_rows.map(T)(Q, ca.repmat(P, 1, T))  # L x 12T (maps stack horizontally)
-        data = 0
-        for t in range(T):
-            H = A @ G_all[:, 12 * t : 12 * (t + 1)]  # budget x 12
-            hx = ca.sum2(H[:, 0:4] * Xh)
-            hy = ca.sum2(H[:, 4:8] * Xh)
-            hz = ca.fmax(ca.sum2(H[:, 8:12] * Xh), 1e-6)
-            s = (hx / hz - U[:, t]) ** 2 + (hy / hz - V[:, t]) ** 2
-            data += ca.dot(W[:, t], robust_loss(s, options.loss, c))
+        G_all = joint_rows.map(T)(Q, ca.repmat(P, 1, T))  # 12 x KT
+        JG_all = joint_rows_jac.map(T)(Q, ca.repmat(P, 1, T))  # 12K x nT
+        rows_of = [G_all[:, K * t : K * (t + 1)] @ A for t in range(T)]  # per t: 12 x budget (gathered rows)
+        frame = [slice(budget * t, budget * (t + 1)) for t in range(T)]
+        pts = [(rows_of[t], Xh, UV[:, frame[t]], W[:, frame[t]]) for t in range(T)]
+        data = sum(ca.sum2(point_cost(*pts[t])) for t in range(T))
         dQ = Q - ca.horzcat(q0, Q[:, :-1])
-        cost = data + lam * ca.sumsqr(dQ)
-        params = [P, A, Xh, U, V, W, q0, lam]
+        smooth = lam * ca.sumsqr(dQ)
+        params = [P, A, Xh, UV, W, q0, lam]
         self._param_shapes = [p.shape for p in params]
-        nlp = {"x": ca.vec(Q), "p": ca.vertcat(*[ca.vec(p) for p in params]), "f": cost}
+        x, p_all = ca.vec(Q), ca.vertcat(*[ca.vec(p) for p in params])
+        cost = data + smooth
+        nlp = {"x": x, "p": p_all, "f": cost}
         if options.max_step is not None:
             nlp["g"] = ca.vec(dQ)
+        JG_t = [JG_all[:, n * t : n * (t + 1)] for t in range(T)]
+        grad = ca.vertcat(*[chain_grad(point_grad(*pts[t]) @ A.T, JG_t[t]) for t in range(T)])
+        grad += ca.gradient(smooth, x)
+        fopts = ({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"], "verbose": False}}
+                 if options.jit else {})
+        extra: dict = {"grad_f": ca.Function("nlp_grad_f", [x, p_all], [cost, grad], ["x", "p"], ["f", "grad_f_x"],
+                                             fopts)}
+        if options.hessian == "gauss-newton":
+            blocks = [chain_hess(point_hess(*pts[t]) @ A.T, JG_t[t]) for t in range(T)]
+            lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", nlp["g"].numel() if "g" in nlp else 0)
+            H = lam_f * (ca.diagcat(*blocks) + ca.hessian(smooth, x)[0])
+            extra["hess_lag"] = ca.Function("nlp_hess_l", [x, p_all, lam_f, lam_g], [ca.triu(H)],
+                                            ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"], fopts)
         opts = {
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",
@@ -380,8 +436,8 @@ class HorizonProblem:
             "ipopt.bound_relax_factor": 0.0,  # joint limits are hard
             "ipopt.mu_strategy": "adaptive",
         }
-        if options.jit:
-            opts.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"], "verbose": False}})
+        opts.update(extra)
+        opts.update(fopts)
         self.solver = ca.nlpsol("horizon", "ipopt", nlp, opts)
         self.max_step = options.max_step
         self.build_time_s = time.perf_counter() - t0
@@ -392,16 +448,16 @@ class HorizonProblem:
         k = len(idx)
         fill = np.concatenate([idx, np.full(B - k, idx[0])])  # unused slots copy a real point, weight 0
         links = prep.link_of[fill]
-        A = np.zeros((B, robot.model.njoints))
-        A[np.arange(B), self._joint_of_link[links]] = 1.0
+        A = np.zeros((robot.model.njoints, B))
+        A[self._joint_of_link[links], np.arange(B)] = 1.0
         # link-frame to joint-frame coordinates: x_joint = M_link · x_link
-        Xh = np.einsum("nij,nj->ni", self._link_in_joint[links], np.column_stack([prep.p_link[fill], np.ones(B)]))
-        U, V = prep.flow.uv[fill, 1:, 0], prep.flow.uv[fill, 1:, 1]
+        Xh = np.einsum("nij,nj->in", self._link_in_joint[links], np.column_stack([prep.p_link[fill], np.ones(B)]))
+        UV = prep.flow.uv[fill, 1:].transpose(2, 1, 0).reshape(2, T * B)  # column t*B + i
         W = prep.weights[fill].copy()
         W[k:] = 0.0
-        W /= max(W.sum(), 1e-12)
+        W = (W / max(W.sum(), 1e-12)).T.reshape(1, T * B)
         P = prep.camera.K @ np.linalg.inv(prep.camera.T_world_camera)[:3]
-        values = [P, A, Xh, U, V, W, prep.q0, prep.options.smoothness]
+        values = [P, A, Xh, UV, W, prep.q0, prep.options.smoothness]
         p = np.concatenate([np.asarray(v, dtype=float).reshape(s).ravel(order="F")
                             for v, s in zip(values, self._param_shapes, strict=True)])
         lbx, ubx = np.tile(robot.lower, T), np.tile(robot.upper, T)
@@ -425,7 +481,7 @@ def point_budget(n: int) -> int:
 def horizon_problem(robot: Robot, T: int, n_points: int, options: SolveOptions) -> tuple[HorizonProblem, bool]:
     """The cached problem for this set-up, and whether it was built by this call."""
     key = (id(robot), robot.name, T, point_budget(n_points), options.loss, options.loss_scale_px,
-           options.max_step, options.max_iter, options.jit)
+           options.max_step, options.max_iter, options.hessian, options.jit)
     if key in _PROBLEMS:
         return _PROBLEMS[key], False
     _PROBLEMS[key] = HorizonProblem(robot, T, point_budget(n_points), options)

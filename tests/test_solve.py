@@ -229,3 +229,22 @@ def test_sawyer_in_a_real_meta_world_render(sawyer, door_env):
     assert err_mm.max() < 1.0, err_mm  # exact simulator tracks: only depth quantisation remains
     assert np.all(sol.residual_px < 1.5)
     assert _within_limits(sawyer, sol.q)
+
+
+def test_gauss_newton_and_exact_hessians_reach_the_same_optimum(franka):
+    scene = synthetic_scene(franka, noise_px=0.5, outliers=0.1, seed=12)
+    gn = solve_horizon(scene.flow, robot=franka, hessian="gauss-newton")
+    exact = solve_horizon(scene.flow, robot=franka, hessian="exact")
+    assert gn.ok and exact.ok
+    np.testing.assert_allclose(gn.eef_poses[:, :3, 3], exact.eef_poses[:, :3, 3], atol=2e-4)
+    with pytest.raises(InvalidInputError, match="hessian"):
+        SolveOptions(hessian="bfgs")
+
+
+@pytest.mark.skipif(__import__("shutil").which("gcc") is None, reason="JIT needs a C compiler (gcc)")
+def test_jit_compiled_problem_gives_the_same_solution(franka):
+    scene = synthetic_scene(franka, noise_px=0.5, seed=13)
+    plain = solve_horizon(scene.flow, robot=franka)
+    jit = solve_horizon(scene.flow, robot=franka, jit=True)
+    assert jit.ok
+    np.testing.assert_allclose(jit.q, plain.q, atol=1e-6)
