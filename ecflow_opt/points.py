@@ -135,23 +135,28 @@ def assign_points(
         raise InvalidInputError(f"assignment rule must be 'box_3d' or 'image_box', got {rule!r}")
     joint_of = np.array([robot.model.frames[link.frame_id].parentJoint for link in robot.links])
     volume = np.array([np.prod(link.upper - link.lower) for link in robot.links])
-    link_of = np.full(n, NO_LINK)
-    for i in np.flatnonzero(inside.any(axis=1)):
-        cands = np.flatnonzero(inside[i])
-        if len(set(joint_of[cands])) == 1:  # unique up to links rigidly attached to one joint
-            link_of[i] = cands[np.argmin(volume[cands])]
-        elif rule == "box_3d":
-            dist = np.array([_surface_distance(robot.links[j], poses[j], X_world[i]) for j in cands])
-            order = np.argsort(dist)
-            if dist[order[0]] < 0.5 * dist[order[1]]:
-                link_of[i] = cands[order[0]]
+    # unique up to links rigidly attached to one joint: give the point to the smallest such box
+    masked_volume = np.where(inside, volume[None, :], np.inf)
+    smallest = np.argmin(masked_volume, axis=1)
+    joints_hit = np.where(inside, joint_of[None, :], -1)
+    first_joint = joints_hit.max(axis=1)
+    unique = inside.any(axis=1) & np.all((joints_hit == -1) | (joints_hit == first_joint[:, None]), axis=1)
+    link_of = np.where(unique, smallest, NO_LINK)
+    ambiguous = inside.any(axis=1) & ~unique
+    if rule == "box_3d" and np.any(ambiguous):
+        # distance of each ambiguous point to the nearest surface sample of each candidate link
+        idx = np.flatnonzero(ambiguous)
+        dist = np.full((len(idx), len(robot.links)), np.inf)
+        for j in np.flatnonzero(inside[idx].any(axis=0)):
+            rows = inside[idx, j]
+            p = (X_world[idx[rows]] - poses[j, :3, 3]) @ poses[j, :3, :3]
+            d2 = np.sum(p**2, 1)[:, None] - 2 * p @ robot.links[j].surface_points.T \
+                + np.sum(robot.links[j].surface_points**2, 1)[None, :]
+            dist[rows, j] = np.sqrt(np.maximum(d2.min(axis=1), 0.0))
+        order = np.sort(dist, axis=1)
+        clear = order[:, 0] < 0.5 * order[:, 1]
+        link_of[idx[clear]] = np.argmin(dist[clear], axis=1)
     return link_of
-
-
-def _surface_distance(link, T_world_link: np.ndarray, X: np.ndarray) -> float:
-    """Distance (m) from a world point to the nearest of a link's surface samples."""
-    p = (X - T_world_link[:3, 3]) @ T_world_link[:3, :3]
-    return float(np.min(np.linalg.norm(link.surface_points - p, axis=1)))
 
 
 def link_coordinates(robot: Robot, q0: np.ndarray, X_world: np.ndarray, link_of: np.ndarray) -> np.ndarray:

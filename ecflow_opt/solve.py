@@ -38,7 +38,7 @@ from .camera import Camera
 from .errors import InvalidInputError, SolverError
 from .flow import Flow
 from .ik import solve_ik
-from .kinematics import eef_pose, frame_poses, symbolic_joint_poses
+from .kinematics import eef_pose, frame_poses, pinocchio_configuration, symbolic_joint_poses
 from .points import (
     NO_LINK,
     PointFilter,
@@ -333,14 +333,24 @@ class _Prepared:
 
 
 class HorizonProblem:
-    """The parametric multi-horizon NLP for one (robot, T, point budget, options); built once, solved often."""
+    """The parametric multi-horizon NLP for one (robot, T, point budget, options); built once, solved often.
 
-    def __init__(self, robot: Robot, T: int, budget: int, options: SolveOptions):
+    The point budget is a number of slots per joint (``capacity``): slots are laid out in contiguous blocks,
+    one block per joint, so that a slot's joint is structural and gathering a point's joint pose or summing
+    derivatives per joint costs nothing. Which points fill the slots, their coordinates, their links within
+    the joint, targets and weights are parameters; unused slots carry zero weight.
+    """
+
+    def __init__(self, robot: Robot, T: int, capacity: tuple[int, ...], options: SolveOptions):
         t0 = time.perf_counter()
-        self.robot, self.T, self.budget = robot, T, budget
         n, K = robot.n_dof, robot.model.njoints  # joints 0 (the fixed base) .. n
-        # joint projection rows: q, P (3x4) -> G (K x 12), G_k = row-major P · oM_k(q); a point is expressed
-        # in the frame of its link's joint, so K (joints) rather than the number of links sizes the gather
+        if len(capacity) != K:
+            raise InvalidInputError(f"capacity needs one entry per joint ({K}), got {len(capacity)}")
+        self.robot, self.T, self.capacity = robot, T, tuple(int(c) for c in capacity)
+        self.budget = budget = sum(self.capacity)
+        self._starts = np.concatenate([[0], np.cumsum(self.capacity)[:-1]]).astype(int)
+        # joint projection rows: q, P (3x4) -> G (12 x K), G_k = row-major P · oM_k(q); a point is expressed
+        # in the frame of its link's joint
         q_s, P_s = ca.SX.sym("q", n), ca.SX.sym("P", 3, 4)
         cols = []
         for R, p in symbolic_joint_poses(robot, q_s):
@@ -393,20 +403,31 @@ class HorizonProblem:
 
         Q = ca.MX.sym("Q", n, T)
         P = ca.MX.sym("P", 3, 4)
-        A = ca.MX.sym("A", K, budget)  # one-hot: the joint of each point slot
         Xh = ca.MX.sym("X", 4, budget)
         UV = ca.MX.sym("UV", 2, budget * T)
         W = ca.MX.sym("W", 1, budget * T)
         q0, lam = ca.MX.sym("q0", n), ca.MX.sym("lam")
         G_all = joint_rows.map(T)(Q, ca.repmat(P, 1, T))  # 12 x KT
         JG_all = joint_rows_jac.map(T)(Q, ca.repmat(P, 1, T))  # 12K x nT
-        rows_of = [G_all[:, K * t : K * (t + 1)] @ A for t in range(T)]  # per t: 12 x budget (gathered rows)
+        used = [k for k in range(K) if self.capacity[k] > 0]
+
+        def spread(G_t: ca.MX) -> ca.MX:
+            """Each joint's row copied over its block of slots: (12 x K) -> (12 x budget)."""
+            return ca.horzcat(*[ca.repmat(G_t[:, k], 1, self.capacity[k]) for k in used])
+
+        def per_joint(values: ca.MX) -> ca.MX:
+            """Sum over each joint's block of slots: (m x budget) -> (m x K)."""
+            m = values.shape[0]
+            cols = {k: ca.sum2(values[:, self._starts[k] : self._starts[k] + self.capacity[k]]) for k in used}
+            return ca.horzcat(*[cols.get(k, ca.MX.zeros(m, 1)) for k in range(K)])
+
+        rows_of = [spread(G_all[:, K * t : K * (t + 1)]) for t in range(T)]  # per t: 12 x budget
         frame = [slice(budget * t, budget * (t + 1)) for t in range(T)]
         pts = [(rows_of[t], Xh, UV[:, frame[t]], W[:, frame[t]]) for t in range(T)]
         data = sum(ca.sum2(point_cost(*pts[t])) for t in range(T))
         dQ = Q - ca.horzcat(q0, Q[:, :-1])
         smooth = lam * ca.sumsqr(dQ)
-        params = [P, A, Xh, UV, W, q0, lam]
+        params = [P, Xh, UV, W, q0, lam]
         self._param_shapes = [p.shape for p in params]
         x, p_all = ca.vec(Q), ca.vertcat(*[ca.vec(p) for p in params])
         cost = data + smooth
@@ -414,14 +435,14 @@ class HorizonProblem:
         if options.max_step is not None:
             nlp["g"] = ca.vec(dQ)
         JG_t = [JG_all[:, n * t : n * (t + 1)] for t in range(T)]
-        grad = ca.vertcat(*[chain_grad(point_grad(*pts[t]) @ A.T, JG_t[t]) for t in range(T)])
+        grad = ca.vertcat(*[chain_grad(per_joint(point_grad(*pts[t])), JG_t[t]) for t in range(T)])
         grad += ca.gradient(smooth, x)
         fopts = ({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"], "verbose": False}}
                  if options.jit else {})
         extra: dict = {"grad_f": ca.Function("nlp_grad_f", [x, p_all], [cost, grad], ["x", "p"], ["f", "grad_f_x"],
                                              fopts)}
         if options.hessian == "gauss-newton":
-            blocks = [chain_hess(point_hess(*pts[t]) @ A.T, JG_t[t]) for t in range(T)]
+            blocks = [chain_hess(per_joint(point_hess(*pts[t])), JG_t[t]) for t in range(T)]
             lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", nlp["g"].numel() if "g" in nlp else 0)
             H = lam_f * (ca.diagcat(*blocks) + ca.hessian(smooth, x)[0])
             extra["hess_lag"] = ca.Function("nlp_hess_l", [x, p_all, lam_f, lam_g], [ca.triu(H)],
@@ -431,33 +452,51 @@ class HorizonProblem:
             "ipopt.sb": "yes",
             "print_time": False,
             "ipopt.max_iter": options.max_iter,
-            "ipopt.tol": 1e-6,
-            "ipopt.acceptable_tol": 1e-5,
+            "ipopt.tol": 1e-4,  # the cost is a mean of px²: this is far below what moves a point by 0.01 px
+            "ipopt.acceptable_tol": 1e-3,
             "ipopt.bound_relax_factor": 0.0,  # joint limits are hard
-            "ipopt.mu_strategy": "adaptive",
+            "ipopt.mu_strategy": "monotone",
+            "ipopt.mu_init": 1e-4,
         }
+        if not options.jit:  # SX virtual machine: far fewer, cheaper operations than the MX graph
+            extra = {name: fn.expand() for name, fn in extra.items()}
+            opts["expand"] = True
         opts.update(extra)
         opts.update(fopts)
         self.solver = ca.nlpsol("horizon", "ipopt", nlp, opts)
         self.max_step = options.max_step
         self.build_time_s = time.perf_counter() - t0
 
+    def fits(self, counts: np.ndarray) -> bool:
+        """Whether points per joint ``counts`` fit in this problem's slots."""
+        return bool(np.all(np.asarray(counts) <= self.capacity))
+
     def solve(self, prep: _Prepared, q_init: np.ndarray) -> tuple[np.ndarray, bool, str, int]:
         robot, T, B = self.robot, self.T, self.budget
         idx = np.flatnonzero(prep.kept)
-        k = len(idx)
-        fill = np.concatenate([idx, np.full(B - k, idx[0])])  # unused slots copy a real point, weight 0
-        links = prep.link_of[fill]
-        A = np.zeros((robot.model.njoints, B))
-        A[self._joint_of_link[links], np.arange(B)] = 1.0
-        # link-frame to joint-frame coordinates: x_joint = M_link · x_link
-        Xh = np.einsum("nij,nj->in", self._link_in_joint[links], np.column_stack([prep.p_link[fill], np.ones(B)]))
+        joint = self._joint_of_link[prep.link_of[idx]]
+        # joint-frame coordinates of the kept points: x_joint = M_link · x_link
+        x_joint = np.einsum("nij,nj->ni", self._link_in_joint[prep.link_of[idx]],
+                            np.column_stack([prep.p_link[idx], np.ones(len(idx))]))
+        # unused slots hold a real point re-expressed in their joint's frame (in front of the camera), weight 0
+        data = robot.model.createData()
+        pin.forwardKinematics(robot.model, data, pinocchio_configuration(robot, prep.q0))
+        T_link = frame_poses(robot, prep.q0)[prep.link_of[idx[0]]]
+        X_ref = np.append(T_link[:3, :3] @ prep.p_link[idx[0]] + T_link[:3, 3], 1.0)
+        fill = np.full(B, idx[0])
+        Xh = np.empty((4, B))
+        real = np.zeros(B, dtype=bool)
+        for k, (start, cap) in enumerate(zip(self._starts, self.capacity, strict=True)):
+            mine = np.flatnonzero(joint == k)
+            fill[start : start + len(mine)] = idx[mine]
+            Xh[:, start : start + len(mine)] = x_joint[mine].T
+            real[start : start + len(mine)] = True
+            Xh[:, start + len(mine) : start + cap] = (np.linalg.inv(data.oMi[k].homogeneous) @ X_ref)[:, None]
         UV = prep.flow.uv[fill, 1:].transpose(2, 1, 0).reshape(2, T * B)  # column t*B + i
-        W = prep.weights[fill].copy()
-        W[k:] = 0.0
+        W = prep.weights[fill] * real[:, None]
         W = (W / max(W.sum(), 1e-12)).T.reshape(1, T * B)
         P = prep.camera.K @ np.linalg.inv(prep.camera.T_world_camera)[:3]
-        values = [P, A, Xh, UV, W, prep.q0, prep.options.smoothness]
+        values = [P, Xh, UV, W, prep.q0, prep.options.smoothness]
         p = np.concatenate([np.asarray(v, dtype=float).reshape(s).ravel(order="F")
                             for v, s in zip(values, self._param_shapes, strict=True)])
         lbx, ubx = np.tile(robot.lower, T), np.tile(robot.upper, T)
@@ -470,22 +509,32 @@ class HorizonProblem:
         return q, bool(st["success"]), str(st["return_status"]), int(st.get("iter_count", 0))
 
 
-_PROBLEMS: dict[tuple, HorizonProblem] = {}
+_PROBLEMS: dict[tuple, list[HorizonProblem]] = {}
+_SLOT_BLOCK = 16
 
 
-def point_budget(n: int) -> int:
-    """Problem size for n kept points: the next multiple of 64, so similar point counts share a problem."""
-    return int(64 * np.ceil(max(n, 1) / 64))
+def slot_capacity(counts: np.ndarray, floor: np.ndarray | None = None) -> tuple[int, ...]:
+    """Slots per joint for ``counts`` points per joint: 25 % head-room rounded up to a multiple of 16,
+    and at least ``floor`` (the capacity of a problem that did not fit), so capacities only grow."""
+    cap = (_SLOT_BLOCK * np.ceil(1.25 * np.asarray(counts) / _SLOT_BLOCK)).astype(int)
+    if floor is not None:
+        cap = np.maximum(cap, floor)
+    return tuple(int(c) for c in cap)
 
 
-def horizon_problem(robot: Robot, T: int, n_points: int, options: SolveOptions) -> tuple[HorizonProblem, bool]:
-    """The cached problem for this set-up, and whether it was built by this call."""
-    key = (id(robot), robot.name, T, point_budget(n_points), options.loss, options.loss_scale_px,
-           options.max_step, options.max_iter, options.hessian, options.jit)
-    if key in _PROBLEMS:
-        return _PROBLEMS[key], False
-    _PROBLEMS[key] = HorizonProblem(robot, T, point_budget(n_points), options)
-    return _PROBLEMS[key], True
+def horizon_problem(robot: Robot, T: int, counts: np.ndarray, options: SolveOptions) -> tuple[HorizonProblem, bool]:
+    """The cached problem for this set-up with room for ``counts`` points per joint (the smallest that
+    fits), and whether this call built it."""
+    key = (id(robot), robot.name, T, options.loss, options.loss_scale_px, options.max_step, options.max_iter,
+           options.hessian, options.jit)
+    cached = _PROBLEMS.setdefault(key, [])
+    fitting = [p for p in cached if p.fits(counts)]
+    if fitting:
+        return min(fitting, key=lambda p: p.budget), False
+    floor = np.max([p.capacity for p in cached], axis=0) if cached else None
+    problem = HorizonProblem(robot, T, slot_capacity(counts, floor), options)
+    cached.append(problem)
+    return problem, True
 
 
 def _solve_full(prep: _Prepared, q_init: np.ndarray | None) -> Solution:
@@ -496,7 +545,9 @@ def _solve_full(prep: _Prepared, q_init: np.ndarray | None) -> Solution:
         q_init = np.asarray(q_init, dtype=float)
         if q_init.shape != (T, n) or not np.all(np.isfinite(q_init)):
             raise InvalidInputError(f"q_init must be a finite [{T}, {n}] array, got {list(q_init.shape)}")
-    problem, built = horizon_problem(prep.robot, T, int(prep.kept.sum()), prep.options)
+    model = prep.robot.model
+    joint = np.array([model.frames[prep.robot.links[j].frame_id].parentJoint for j in prep.link_of[prep.kept]])
+    problem, built = horizon_problem(prep.robot, T, np.bincount(joint, minlength=model.njoints), prep.options)
     t0 = time.perf_counter()
     q, success, status, iters = problem.solve(prep, q_init)
     stats = {"iterations": iters, "solve_time_s": time.perf_counter() - t0,

@@ -7,7 +7,7 @@ import pytest
 
 from ecflow_opt import InvalidInputError, SolverError
 from ecflow_opt.flow import Flow
-from ecflow_opt.solve import SolveOptions, point_budget, solve_horizon
+from ecflow_opt.solve import SolveOptions, solve_horizon
 from ecflow_opt.synthetic import synthetic_scene
 
 
@@ -91,15 +91,17 @@ def test_sawyer_synthetic(sawyer):
 
 
 def test_problem_is_built_once_and_reused(franka):
-    a = synthetic_scene(franka, noise_px=0.5, seed=6)
-    b = synthetic_scene(franka, noise_px=0.5, seed=7)
+    """The same set-up twice never rebuilds; across many scenes the slot capacities grow a few times, then
+    one problem serves every call."""
     opts = SolveOptions(loss_scale_px=2.5)  # a set-up no other test uses
-    first = solve_horizon(a.flow, robot=franka, options=opts)
-    second = solve_horizon(b.flow, robot=franka, options=opts)
-    assert first.stats["build_time_s"] > 0
-    assert point_budget(first.stats["n_kept"]) == point_budget(second.stats["n_kept"])
-    assert second.stats["build_time_s"] == 0.0
-    assert second.ok
+    scenes = [synthetic_scene(franka, noise_px=0.5, seed=s) for s in range(20, 28)]
+    first = solve_horizon(scenes[0].flow, robot=franka, options=opts)
+    again = solve_horizon(scenes[0].flow, robot=franka, options=opts)
+    assert first.stats["build_time_s"] > 0 and again.stats["build_time_s"] == 0.0
+    np.testing.assert_array_equal(first.q, again.q)
+    builds = [solve_horizon(sc.flow, robot=franka, options=opts).stats["build_time_s"] > 0 for sc in scenes[1:]]
+    assert sum(builds) <= 2
+    assert not any(builds[-3:])
 
 
 def test_warm_start_from_previous_solution(franka):
