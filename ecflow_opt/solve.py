@@ -10,10 +10,13 @@ Modes (all share filtering, lifting and link assignment, see :mod:`ecflow_opt.po
   with p_i the point's link-frame coordinates at q_0, P = K [R_cw | t_cw] the camera, ρ a robust loss of
   scale c (Cauchy: ρ(s) = c² log(1 + s/c²)), and w_{i,t} = v_{i,t} · w_{j,t} the point's visibility times
   its link's visibility weight w_{j,t} (the mean visibility of the link's points at frame t). Solved by
-  IPOPT through CasADi with exact derivatives. The symbolic problem is built once per (robot, T, point
-  budget, options) and cached: camera, points, targets, weights and link assignment are parameters.
-  The link assignment enters as a one-hot matrix A (budget x L): the homogeneous projection of point i is
-  (A · G_t)_i [p_i; 1], with G_t the L x 12 stack of the links' 3x4 projection matrices P · T_j(q_t).
+  IPOPT through CasADi with an exact gradient and, by default, the Gauss-Newton Hessian
+  Σ 2 w ρ'(s) Jᵀ J (positive semi-definite; ``hessian="exact"`` gives CasADi's exact Hessian). Both are
+  written through the joints' 3x4 projection matrices G_k = P · oM_k(q_t): a point i on joint k projects as
+  G_k [x_i; 1], x_i its coordinates in the joint frame, so per-point derivatives are summed per joint and then
+  chained through ∂G_k/∂q. The symbolic problem is built once per (robot, T, slots per joint, options) and
+  cached: camera, points, targets, weights and which point sits in which slot are parameters. Slot
+  capacities carry 25 % head-room and only grow, so after a few calls one problem serves every flow.
 
 ``eef``: end-effector points only (the links rigid with the end-effector frame): per frame a robust PnP
   (RANSAC, then Levenberg-Marquardt on the inliers) gives the end-effector pose, then IK gives q_t.
@@ -72,7 +75,9 @@ class SolveOptions:
         max_iter: IPOPT iteration limit.
         hessian: ``"gauss-newton"`` (Σ 2 w ρ'(s) JᵀJ through the joints' projection rows: positive
             semi-definite and cheap) or ``"exact"`` (CasADi's exact Hessian of the Lagrangian).
-        jit: compile the NLP's functions to C with the system compiler (pays off for repeated solves).
+        jit: compile the NLP's functions to C with the system compiler (gcc): about 17 s once per problem
+            and process, then 3-5x faster solves (benchmarks/solve_horizon.py --jit). Without it the
+            functions run in CasADi's SX virtual machine.
     """
 
     loss: str = "cauchy"
