@@ -72,6 +72,8 @@ class SolveOptions:
         min_points: fewest kept points (and visible points per frame) for a trustworthy solve.
         max_residual_px: a solve whose per-frame robust residual exceeds this is reported not ok.
         max_outside_fraction: a frame where more of the kept points leave the image is reported not ok.
+        max_pose_uncertainty_m: ``eef`` mode: a frame whose end-effector position its points determine only
+            to worse than this (3σ, metres) is reported not ok.
         max_iter: IPOPT iteration limit.
         hessian: ``"gauss-newton"`` (Σ 2 w ρ'(s) JᵀJ through the joints' projection rows: positive
             semi-definite and cheap) or ``"exact"`` (CasADi's exact Hessian of the Lagrangian).
@@ -89,6 +91,7 @@ class SolveOptions:
     min_points: int = 6
     max_residual_px: float = 6.0
     max_outside_fraction: float = 0.5
+    max_pose_uncertainty_m: float = 0.05
     max_iter: int = 200
     hessian: str = "gauss-newton"
     jit: bool = False
@@ -576,7 +579,7 @@ def _solve_eef(prep: _Prepared) -> Solution:
     T_cw = np.linalg.inv(cam.T_world_camera)
     T_ce = T_cw @ T_we0
     rvec, tvec = cv2.Rodrigues(T_ce[:3, :3])[0], T_ce[:3, 3].reshape(3, 1).copy()
-    q_prev, qs = prep.q0, []
+    q_prev, qs, spread = prep.q0, [], []
     thr = 3.0 * prep.options.loss_scale_px
     for t in range(1, prep.T + 1):
         seen = prep.vis[idx, t] >= 0.5
@@ -592,12 +595,31 @@ def _solve_eef(prep: _Prepared) -> Solution:
         inl = inliers.ravel()
         rvec_t, tvec_t = cv2.solvePnPRefineLM(obj[seen][inl], img[inl], cam.K, None, rvec_t, tvec_t)
         rvec, tvec = rvec_t, tvec_t
+        spread.append(_pnp_position_3sigma(obj[seen][inl], img[inl], cam.K, rvec, tvec))
+        if spread[-1] > prep.options.max_pose_uncertainty_m:
+            return prep.failed(f"untrustworthy: end-effector position at frame {t} is determined only to "
+                               f"{1000 * spread[-1]:.0f} mm (3 sigma) by its {len(inl)} points, more than "
+                               f"max_pose_uncertainty_m={prep.options.max_pose_uncertainty_m}", "eef")
         T_ce_t = np.eye(4)
         T_ce_t[:3, :3], T_ce_t[:3, 3] = cv2.Rodrigues(rvec)[0], tvec.ravel()
         q_prev, _ = solve_ik(robot, cam.T_world_camera @ T_ce_t, q_prev)
         qs.append(q_prev)
-    stats = {"iterations": prep.T, "solve_time_s": time.perf_counter() - t0, "build_time_s": 0.0}
+    stats = {"iterations": prep.T, "solve_time_s": time.perf_counter() - t0, "build_time_s": 0.0,
+             "pose_3sigma_m": spread}
     return prep.finish(np.array(qs), True, "solved", "eef", stats)
+
+
+def _pnp_position_3sigma(obj: np.ndarray, img: np.ndarray, K: np.ndarray, rvec, tvec) -> float:
+    """3σ bound (m) of a PnP position estimate along its worst direction: σ² (JᵀJ)⁻¹ with J the reprojection
+    Jacobian in (rvec, tvec) and σ the residual RMS (at least 0.3 px)."""
+    proj, J = cv2.projectPoints(obj, rvec, tvec, K, None)
+    sigma = max(float(np.sqrt(np.mean((proj.reshape(-1, 2) - img) ** 2))), 0.3)
+    J = J[:, :6]
+    try:
+        cov = sigma**2 * np.linalg.inv(J.T @ J)
+    except np.linalg.LinAlgError:
+        return float("inf")
+    return float(3.0 * np.sqrt(max(np.linalg.eigvalsh(cov[3:, 3:]).max(), 0.0)))
 
 
 # ------------------------------------------------------------------------------------------ per_step mode

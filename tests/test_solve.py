@@ -250,3 +250,19 @@ def test_jit_compiled_problem_gives_the_same_solution(franka):
     jit = solve_horizon(scene.flow, robot=franka, jit=True)
     assert jit.ok
     np.testing.assert_allclose(jit.q, plain.q, atol=1e-6)
+
+
+def test_eef_mode_reports_a_poorly_determined_pose(franka):
+    """From the hand's points alone its depth is weakly determined: eef mode flags the frames whose PnP
+    position uncertainty (3 sigma) exceeds the bound, and an ok eef solution stays within that bound."""
+    results = []
+    for seed in range(4):
+        scene = synthetic_scene(franka, noise_px=0.5, occluded=0.2, outliers=0.1, seed=seed)
+        sol = solve_horizon(scene.flow, robot=franka, mode="eef")
+        results.append(sol.ok)
+        if sol.ok:
+            err = np.linalg.norm(sol.eef_poses[:, :3, 3] - scene.eef_positions(), axis=1)
+            assert np.all(err < 0.05) and np.all(np.array(sol.stats["pose_3sigma_m"]) <= 0.05)
+        else:
+            assert "untrustworthy" in sol.status and "3 sigma" in sol.status
+    assert any(results) and not all(results)
