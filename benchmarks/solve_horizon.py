@@ -1,8 +1,8 @@
 """Benchmark solve_horizon's modes on equal inputs; prints JSON.
 
 For each robot: synthetic scenes (T=8, N=400, 0.5 px noise, 20% occluded points, 10% outlier tracks), every
-mode solved on the same flows in this run. Reports median / p90 solve time (after the first build), the
-ratios full/per_step and full/eef, and the end-effector position error (mm) against ground truth.
+mode solved on the same flows in this run. Reports median / p90 wall time of the whole solve_horizon call (after the first build), the
+ratios full/per_step and full/eef, and the end-effector position error (mm) against ground truth over the solutions reported ok, with the fraction reported ok.
 
     python benchmarks/solve_horizon.py --scenes 10 --jit
 """
@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import time
 
 import numpy as np
 
@@ -27,19 +28,23 @@ def run(robot: str, n_scenes: int, jit: bool) -> dict:
     variants = [(mode, mode, {}) for mode in MODES] + ([("full_jit", "full", {"jit": True})] if jit else [])
     out: dict = {}
     for label, mode, extra in variants:
-        first = solve_horizon(scenes[0].flow, robot=robot, mode=mode, **extra)  # build outside the timings
+        # warm-up pass: builds the problem and lets its slot capacities settle, outside the timings
+        builds = [solve_horizon(sc.flow, robot=robot, mode=mode, **extra).stats["build_time_s"] for sc in scenes]
         times, errors, ok = [], [], []
         for sc in scenes:
+            t0 = time.perf_counter()
             sol = solve_horizon(sc.flow, robot=robot, mode=mode, **extra)
-            times.append(sol.stats["solve_time_s"] * 1000)
-            errors.append(1000 * np.linalg.norm(sol.eef_poses[:, :3, 3] - sc.eef_positions(), axis=1).mean())
+            times.append((time.perf_counter() - t0) * 1000)  # the whole call: filtering, assignment, solve
+            if sol.ok:  # a solution reported not ok is not motion: its error is not counted
+                errors.append(1000 * np.linalg.norm(sol.eef_poses[:, :3, 3] - sc.eef_positions(), axis=1).mean())
             ok.append(sol.ok)
         out[label] = {
-            "build_s": first.stats["build_time_s"],
+            "builds": int(np.count_nonzero(builds)),
+            "build_s_total": float(np.sum(builds)),
             "time_ms_median": float(np.median(times)),
             "time_ms_p90": float(np.percentile(times, 90)),
-            "eef_error_mm_median": float(np.median(errors)),
-            "eef_error_mm_p90": float(np.percentile(errors, 90)),
+            "eef_error_mm_median": float(np.median(errors)) if errors else None,
+            "eef_error_mm_p90": float(np.percentile(errors, 90)) if errors else None,
             "ok_fraction": float(np.mean(ok)),
         }
     out["ratio_time_full_over_per_step"] = out["full"]["time_ms_median"] / out["per_step"]["time_ms_median"]
