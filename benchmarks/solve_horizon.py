@@ -1,8 +1,9 @@
 """Benchmark solve_horizon's modes on equal inputs; prints JSON.
 
 For each robot: synthetic scenes (T=8, N=400, 0.5 px noise, 20% occluded points, 10% outlier tracks), every
-mode solved on the same flows in this run. Reports median / p90 wall time of the whole solve_horizon call (after the first build), the
-ratios full/per_step and full/eef, and the end-effector position error (mm) against ground truth over the solutions reported ok, with the fraction reported ok.
+mode solved on the same flows in this run. After a warm-up pass that builds the problems, reports the median
+and p90 wall time of the whole solve_horizon call, the ratios full/per_step and full/eef, and the end-effector
+position error (mm) against ground truth over the solutions reported ok, with the fraction reported ok.
 
     python benchmarks/solve_horizon.py --scenes 10 --jit
 """

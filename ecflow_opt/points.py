@@ -133,7 +133,7 @@ def assign_points(
                 inside[:, j] = np.all((p >= link.lower - margin_m) & (p <= link.upper + margin_m), axis=1)
     else:
         raise InvalidInputError(f"assignment rule must be 'box_3d' or 'image_box', got {rule!r}")
-    joint_of = np.array([robot.model.frames[link.frame_id].parentJoint for link in robot.links])
+    joint_of = robot.link_joints
     volume = np.array([np.prod(link.upper - link.lower) for link in robot.links])
     # unique up to links rigidly attached to one joint: give the point to the smallest such box
     masked_volume = np.where(inside, volume[None, :], np.inf)

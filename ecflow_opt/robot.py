@@ -129,6 +129,11 @@ class Robot:
     def link_names(self) -> tuple[str, ...]:
         return tuple(link.name for link in self.links)
 
+    @property
+    def link_joints(self) -> np.ndarray:
+        """The pinocchio joint (0 = fixed base) each of :attr:`links` moves with, (L,) int."""
+        return np.array([self.model.frames[link.frame_id].parentJoint for link in self.links])
+
     def frame_id(self, name: str) -> int:
         """Pinocchio frame index of ``name``; raises :class:`InvalidInputError` listing the frames."""
         try:
@@ -156,7 +161,7 @@ class Robot:
         """Indices in :attr:`links` of links moving rigidly with the end-effector frame (hand and fingers,
         fingers being fixed in the arm model), the hand first."""
         joint = self.model.frames[self.frame_id(self.eef_frame)].parentJoint
-        rigid = [i for i, link in enumerate(self.links) if self.model.frames[link.frame_id].parentJoint == joint]
+        rigid = [int(i) for i in np.flatnonzero(self.link_joints == joint)]
         if not rigid:
             raise RobotModelError(f"robot {self.name!r}: no link moves with the end-effector frame")
         eef_pos = self.model.frames[self.frame_id(self.eef_frame)].placement.translation

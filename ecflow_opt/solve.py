@@ -368,7 +368,7 @@ class HorizonProblem:
         joint_rows = ca.Function("joint_rows", [q_s, P_s], [G_s])
         joint_rows_jac = ca.Function("joint_rows_jac", [q_s, P_s], [ca.jacobian(ca.vec(G_s), q_s)])  # 12K x n
         # per link: its joint, and its placement in that joint's frame (points are moved there once per solve)
-        self._joint_of_link = np.array([robot.model.frames[link.frame_id].parentJoint for link in robot.links])
+        self._joint_of_link = robot.link_joints
         self._link_in_joint = np.stack([robot.model.frames[link.frame_id].placement.homogeneous
                                         for link in robot.links])
 
@@ -489,8 +489,8 @@ class HorizonProblem:
         # unused slots hold a real point re-expressed in their joint's frame (in front of the camera), weight 0
         data = robot.model.createData()
         pin.forwardKinematics(robot.model, data, pinocchio_configuration(robot, prep.q0))
-        T_link = frame_poses(robot, prep.q0)[prep.link_of[idx[0]]]
-        X_ref = np.append(T_link[:3, :3] @ prep.p_link[idx[0]] + T_link[:3, 3], 1.0)
+        X_ref = np.append(link_points_to_world(frame_poses(robot, prep.q0), prep.link_of[idx[:1]],
+                                               prep.p_link[idx[:1]])[0], 1.0)
         fill = np.full(B, idx[0])
         Xh = np.empty((4, B))
         real = np.zeros(B, dtype=bool)
@@ -553,9 +553,8 @@ def _solve_full(prep: _Prepared, q_init: np.ndarray | None) -> Solution:
         q_init = np.asarray(q_init, dtype=float)
         if q_init.shape != (T, n) or not np.all(np.isfinite(q_init)):
             raise InvalidInputError(f"q_init must be a finite [{T}, {n}] array, got {list(q_init.shape)}")
-    model = prep.robot.model
-    joint = np.array([model.frames[prep.robot.links[j].frame_id].parentJoint for j in prep.link_of[prep.kept]])
-    problem, built = horizon_problem(prep.robot, T, np.bincount(joint, minlength=model.njoints), prep.options)
+    counts = np.bincount(prep.robot.link_joints[prep.link_of[prep.kept]], minlength=prep.robot.model.njoints)
+    problem, built = horizon_problem(prep.robot, T, counts, prep.options)
     t0 = time.perf_counter()
     q, success, status, iters = problem.solve(prep, q_init)
     stats = {"iterations": iters, "solve_time_s": time.perf_counter() - t0,

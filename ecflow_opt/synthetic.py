@@ -92,7 +92,7 @@ def synthetic_scene(
     for _ in range(100):  # a configuration and camera that keep every link in view over the horizon
         q = random_trajectory(robot, horizon, rng)
         poses = [frame_poses(robot, qt) for qt in q]
-        moving = [j for j, link in enumerate(robot.links) if robot.model.frames[link.frame_id].parentJoint > 0]
+        moving = np.flatnonzero(robot.link_joints > 0).tolist()
         origins = poses[0][moving, :3, 3]  # frame the moving arm, not a pedestal
         center = origins.mean(axis=0)
         radius = np.max(np.linalg.norm(origins - center, axis=1)) + 0.2
