@@ -38,6 +38,7 @@ import pinocchio as pin
 from scipy.optimize import minimize
 
 from .camera import Camera
+from .compiled import compiled_functions
 from .errors import InvalidInputError, SolverError
 from .flow import Flow
 from .ik import solve_ik
@@ -77,9 +78,10 @@ class SolveOptions:
         max_iter: IPOPT iteration limit.
         hessian: ``"gauss-newton"`` (Σ 2 w ρ'(s) JᵀJ through the joints' projection rows: positive
             semi-definite and cheap) or ``"exact"`` (CasADi's exact Hessian of the Lagrangian).
-        jit: compile the NLP's functions to C with the system compiler (gcc): about 17 s once per problem
-            and process, then 3-5x faster solves (benchmarks/solve_horizon.py --jit). Without it the
-            functions run in CasADi's SX virtual machine.
+        jit: compile the gradient and Hessian to C with the system compiler, cached on disk
+            (:mod:`ecflow_opt.compiled`): about 20 s the first time a problem is met, milliseconds in later
+            processes, then 2-3x faster solves (benchmarks/solve_horizon.py --jit). Without it every function
+            runs in CasADi's SX virtual machine.
     """
 
     loss: str = "cauchy"
@@ -105,6 +107,8 @@ class SolveOptions:
             raise InvalidInputError("max_step must be positive (rad per frame) or None")
         if self.hessian not in ("gauss-newton", "exact"):
             raise InvalidInputError(f"hessian must be 'gauss-newton' or 'exact', got {self.hessian!r}")
+        if self.jit and self.hessian == "exact":
+            raise InvalidInputError("jit=True compiles the Gauss-Newton Hessian: use hessian='gauss-newton'")
         if self.assignment not in ("box_3d", "image_box"):
             raise InvalidInputError(f"assignment must be 'box_3d' or 'image_box', got {self.assignment!r}")
 
@@ -445,16 +449,13 @@ class HorizonProblem:
         JG_t = [JG_all[:, n * t : n * (t + 1)] for t in range(T)]
         grad = ca.vertcat(*[chain_grad(per_joint(point_grad(*pts[t])), JG_t[t]) for t in range(T)])
         grad += ca.gradient(smooth, x)
-        fopts = ({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"], "verbose": False}}
-                 if options.jit else {})
-        extra: dict = {"grad_f": ca.Function("nlp_grad_f", [x, p_all], [cost, grad], ["x", "p"], ["f", "grad_f_x"],
-                                             fopts)}
+        extra: dict = {"grad_f": ca.Function("nlp_grad_f", [x, p_all], [cost, grad], ["x", "p"], ["f", "grad_f_x"])}
         if options.hessian == "gauss-newton":
             blocks = [chain_hess(per_joint(point_hess(*pts[t])), JG_t[t]) for t in range(T)]
             lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", nlp["g"].numel() if "g" in nlp else 0)
             H = lam_f * (ca.diagcat(*blocks) + ca.hessian(smooth, x)[0])
             extra["hess_lag"] = ca.Function("nlp_hess_l", [x, p_all, lam_f, lam_g], [ca.triu(H)],
-                                            ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"], fopts)
+                                            ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
         opts = {
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",
@@ -466,11 +467,17 @@ class HorizonProblem:
             "ipopt.mu_strategy": "monotone",
             "ipopt.mu_init": 1e-4,
         }
-        if not options.jit:  # SX virtual machine: far fewer, cheaper operations than the MX graph
-            extra = {name: fn.expand() for name, fn in extra.items()}
+        self.compiled_now = False
+        if not options.jit:  # CasADi's SX virtual machine: far fewer, cheaper operations than the MX graph
             opts["expand"] = True
+            extra = {option: fn.expand() for option, fn in extra.items()}
+        else:  # compile the MX graphs to C, cached on disk (their maps stay loops; expanded SX would be unrolled)
+            cost_fn = ca.Function("cost", [x, p_all], [cost], ["x", "p"], ["f"])
+            fns = [cost_fn, cost_fn.jacobian(), *extra.values()]  # jac_cost: derivatives of the external cost
+            loaded, self.compiled_now = compiled_functions({fn.name(): fn for fn in fns})
+            nlp["f"] = loaded["cost"](x, p_all)
+            extra = {option: loaded[fn.name()] for option, fn in extra.items()}
         opts.update(extra)
-        opts.update(fopts)
         self.solver = ca.nlpsol("horizon", "ipopt", nlp, opts)
         self.max_step = options.max_step
         self.build_time_s = time.perf_counter() - t0

@@ -244,12 +244,16 @@ def test_gauss_newton_and_exact_hessians_reach_the_same_optimum(franka):
 
 
 @pytest.mark.skipif(__import__("shutil").which("gcc") is None, reason="JIT needs a C compiler (gcc)")
-def test_jit_compiled_problem_gives_the_same_solution(franka):
+def test_jit_compiled_problem_gives_the_same_solution(franka, tmp_path, monkeypatch):
+    monkeypatch.setenv("ECFLOW_OPT_CACHE", str(tmp_path))
     scene = synthetic_scene(franka, noise_px=0.5, seed=13)
     plain = solve_horizon(scene.flow, robot=franka)
     jit = solve_horizon(scene.flow, robot=franka, jit=True)
     assert jit.ok
     np.testing.assert_allclose(jit.q, plain.q, atol=1e-6)
+    assert len(list(tmp_path.glob("*.so"))) == 1
+    with pytest.raises(InvalidInputError, match="gauss-newton"):
+        SolveOptions(jit=True, hessian="exact")
 
 
 def test_eef_mode_reports_a_poorly_determined_pose(franka):
