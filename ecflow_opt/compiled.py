@@ -9,6 +9,7 @@ temporary file, then renamed), so concurrent processes never load a half-written
 from __future__ import annotations
 
 import hashlib
+import logging
 import os
 import shutil
 import subprocess
@@ -20,6 +21,7 @@ import casadi as ca
 from .errors import MissingDependencyError, SolverError
 
 FLAGS = ("-O2", "-shared", "-fPIC")
+log = logging.getLogger(__name__)
 
 
 def cache_dir() -> Path:
@@ -48,6 +50,7 @@ def compiled_functions(functions: dict[str, ca.Function]) -> tuple[dict[str, ca.
         if compiler is None:
             raise MissingDependencyError("a C compiler (cc or gcc) for jit=True", "system")
         lib.parent.mkdir(parents=True, exist_ok=True)
+        log.warning("compiling %d CasADi functions to %s (once; later runs load it)", len(functions), lib)
         with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
             src, out = Path(tmp) / "problem.c", Path(tmp) / "problem.so"
             src.write_text(source)
