@@ -467,14 +467,13 @@ class HorizonProblem:
             "ipopt.mu_strategy": "monotone",
             "ipopt.mu_init": 1e-4,
         }
-        self.compiled_now = False
         if not options.jit:  # CasADi's SX virtual machine: far fewer, cheaper operations than the MX graph
             opts["expand"] = True
             extra = {option: fn.expand() for option, fn in extra.items()}
         else:  # compile the MX graphs to C, cached on disk (their maps stay loops; expanded SX would be unrolled)
             cost_fn = ca.Function("cost", [x, p_all], [cost], ["x", "p"], ["f"])
             fns = [cost_fn, cost_fn.jacobian(), *extra.values()]  # jac_cost: derivatives of the external cost
-            loaded, self.compiled_now = compiled_functions({fn.name(): fn for fn in fns})
+            loaded, _ = compiled_functions({fn.name(): fn for fn in fns})
             nlp["f"] = loaded["cost"](x, p_all)
             extra = {option: loaded[fn.name()] for option, fn in extra.items()}
         opts.update(extra)
