@@ -66,22 +66,27 @@ def frame_poses(robot: Robot, q: object, frames: Sequence[str] | None = None) ->
 
     Args:
         robot: the robot.
-        q: arm configuration, (n,).
+        q: arm configuration (n,), or a batch of them (T, n).
         frames: frame names; default the robot's links.
 
     Returns:
-        (F, 4, 4) homogeneous transforms, world from frame.
+        (F, 4, 4) homogeneous transforms, world from frame; (T, F, 4, 4) for a batch.
     """
-    qv = np.asarray(q, dtype=float).reshape(robot.n_dof)
+    qv = np.asarray(q, dtype=float)
+    batch = qv.reshape(-1, robot.n_dof)
     ids = [link.frame_id for link in robot.links] if frames is None else [robot.frame_id(f) for f in frames]
     data = robot.model.createData()
-    pin.framesForwardKinematics(robot.model, data, pinocchio_configuration(robot, qv))
-    return np.stack([data.oMf[i].homogeneous for i in ids])
+    out = np.empty((len(batch), len(ids), 4, 4))
+    for t, qt in enumerate(batch):
+        pin.forwardKinematics(robot.model, data, pinocchio_configuration(robot, qt))
+        for f, i in enumerate(ids):
+            out[t, f] = pin.updateFramePlacement(robot.model, data, i).homogeneous
+    return out[0] if qv.ndim == 1 else out
 
 
 def eef_pose(robot: Robot, q: object) -> np.ndarray:
-    """World pose (4, 4) of the end-effector frame at configuration ``q``."""
-    return frame_poses(robot, q, [robot.eef_frame])[0]
+    """World pose of the end-effector frame: (4, 4) for a configuration (n,), (T, 4, 4) for a batch (T, n)."""
+    return frame_poses(robot, q, [robot.eef_frame])[..., 0, :, :]
 
 
 def _rotation(axis: np.ndarray, angle):

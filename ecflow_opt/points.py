@@ -170,13 +170,16 @@ def link_coordinates(robot: Robot, q0: np.ndarray, X_world: np.ndarray, link_of:
 
 
 def link_points_to_world(link_poses: np.ndarray, link_of: np.ndarray, p_link: np.ndarray) -> np.ndarray:
-    """World coordinates (N, 3) of link-frame points: X_i = R_j(i) p_i + t_j(i), with ``link_poses`` (L, 4, 4)."""
-    T = link_poses[link_of]
-    return np.einsum("nij,nj->ni", T[:, :3, :3], p_link) + T[:, :3, 3]
+    """World coordinates of link-frame points, X_i = R_j(i) p_i + t_j(i).
+
+    ``link_poses`` is (L, 4, 4), or (T, L, 4, 4) for T configurations; the result is (N, 3) or (T, N, 3).
+    """
+    T = link_poses[..., link_of, :, :]
+    return np.einsum("...nij,nj->...ni", T[..., :3, :3], p_link) + T[..., :3, 3]
 
 
 def project_link_points(
     robot: Robot, camera: Camera, q: np.ndarray, link_of: np.ndarray, p_link: np.ndarray
 ) -> np.ndarray:
-    """Pixels (N, 2) of link-attached points at configuration ``q``."""
+    """Pixels of link-attached points: (N, 2) at a configuration ``q`` (n,), (T, N, 2) for a batch (T, n)."""
     return camera.project(link_points_to_world(frame_poses(robot, q), link_of, p_link))[0]

@@ -16,7 +16,7 @@ Modes (all share filtering, lifting and link assignment, see :mod:`ecflow_opt.po
   G_k [x_i; 1], x_i its coordinates in the joint frame, so per-point derivatives are summed per joint and then
   chained through ∂G_k/∂q. The symbolic problem is built once per (robot, T, slots per joint, options) and
   cached: camera, points, targets, weights and which point sits in which slot are parameters. Slot
-  capacities carry 25 % head-room and only grow, so after a few calls one problem serves every flow.
+  capacities carry 20 % head-room and only grow, so after a few calls one problem serves every flow.
 
 ``eef``: end-effector points only (the links rigid with the end-effector frame): per frame a robust PnP
   (RANSAC, then Levenberg-Marquardt on the inliers) gives the end-effector pose, then IK gives q_t.
@@ -76,6 +76,8 @@ class SolveOptions:
         max_pose_uncertainty_m: ``eef`` mode: a frame whose end-effector position its points determine only
             to worse than this (3σ, metres) is reported not ok.
         max_iter: IPOPT iteration limit.
+        tol: IPOPT's convergence tolerance on the scaled KKT error; the cost is a weighted mean of px², so
+            1e-3 stops once the steps move the end effector by well under 0.1 mm.
         hessian: ``"gauss-newton"`` (Σ 2 w ρ'(s) JᵀJ through the joints' projection rows: positive
             semi-definite and cheap) or ``"exact"`` (CasADi's exact Hessian of the Lagrangian).
         jit: compile the gradient and Hessian to C with the system compiler, cached on disk
@@ -95,6 +97,7 @@ class SolveOptions:
     max_outside_fraction: float = 0.5
     max_pose_uncertainty_m: float = 0.05
     max_iter: int = 200
+    tol: float = 1e-3
     hessian: str = "gauss-newton"
     jit: bool = False
 
@@ -105,6 +108,8 @@ class SolveOptions:
             raise InvalidInputError("loss_scale_px must be > 0 and smoothness >= 0")
         if self.max_step is not None and self.max_step <= 0:
             raise InvalidInputError("max_step must be positive (rad per frame) or None")
+        if not 0 < self.tol < 1:
+            raise InvalidInputError(f"tol must be in (0, 1), got {self.tol}")
         if self.hessian not in ("gauss-newton", "exact"):
             raise InvalidInputError(f"hessian must be 'gauss-newton' or 'exact', got {self.hessian!r}")
         if self.jit and self.hessian == "exact":
@@ -311,15 +316,16 @@ class _Prepared:
 
     def residuals(self, q: np.ndarray) -> np.ndarray:
         """Per frame robust mean reprojection error (mean of the best 90% visible kept points), (T,)."""
-        out = np.full(self.T, np.nan)
         idx = np.flatnonzero(self.kept)
-        for t in range(self.T):
-            uv = project_link_points(self.robot, self.camera, q[t], self.link_of[idx], self.p_link[idx])
-            err = np.linalg.norm(uv - self.flow.uv[idx, t + 1], axis=1)
-            err = np.sort(err[self.vis[idx, t + 1] >= 0.5])
-            if len(err):
-                out[t] = err[: max(1, int(np.ceil(0.9 * len(err))))].mean()
-        return out
+        uv = project_link_points(self.robot, self.camera, q, self.link_of[idx], self.p_link[idx])  # T, n, 2
+        err = np.linalg.norm(uv - self.flow.uv[idx, 1:].transpose(1, 0, 2), axis=-1)
+        err = np.sort(np.where(self.vis[idx, 1:].T >= 0.5, err, np.inf), axis=1)  # unseen points sort last
+        n_seen = np.sum(np.isfinite(err), axis=1)
+        n_best = np.maximum(1, np.ceil(0.9 * n_seen)).astype(int)
+        best = np.arange(err.shape[1])[None, :] < n_best[:, None]
+        with np.errstate(invalid="ignore"):
+            out = np.sum(np.where(best, err, 0.0), axis=1) / n_best
+        return np.where(n_seen > 0, out, np.nan)
 
     def finish(self, q: np.ndarray, solver_ok: bool, status: str, mode: str, stats: dict) -> Solution:
         q = np.clip(q, self.robot.lower, self.robot.upper)  # never outside joint limits
@@ -329,8 +335,7 @@ class _Prepared:
             t = int(np.nanargmax(res)) + 1
             ok, status = False, f"untrustworthy: residual {np.nanmax(res):.1f} px at frame {t} " \
                                 f"exceeds max_residual_px={self.options.max_residual_px}"
-        eef = np.stack([eef_pose(self.robot, qt) for qt in q])
-        return Solution(ok, status, q, eef, res, self.kept.copy(), self.link_of.copy(), mode,
+        return Solution(ok, status, q, eef_pose(self.robot, q), res, self.kept.copy(), self.link_of.copy(), mode,
                         {**stats, "removed": self.removed, "n_kept": int(self.kept.sum())}, self.q0.copy())
 
     def failed(self, status: str, mode: str) -> Solution:
@@ -461,8 +466,8 @@ class HorizonProblem:
             "ipopt.sb": "yes",
             "print_time": False,
             "ipopt.max_iter": options.max_iter,
-            "ipopt.tol": 1e-4,  # the cost is a mean of px²: this is far below what moves a point by 0.01 px
-            "ipopt.acceptable_tol": 1e-3,
+            "ipopt.tol": options.tol,
+            "ipopt.acceptable_tol": 10 * options.tol,
             "ipopt.bound_relax_factor": 0.0,  # joint limits are hard
             "ipopt.mu_strategy": "monotone",
             "ipopt.mu_init": 1e-4,
@@ -524,13 +529,13 @@ class HorizonProblem:
 
 
 _PROBLEMS: dict[tuple, list[HorizonProblem]] = {}
-_SLOT_BLOCK = 16
+_SLOT_BLOCK = 8
 
 
 def slot_capacity(counts: np.ndarray, floor: np.ndarray | None = None) -> tuple[int, ...]:
-    """Slots per joint for ``counts`` points per joint: 25 % head-room rounded up to a multiple of 16,
+    """Slots per joint for ``counts`` points per joint: 20 % head-room rounded up to a multiple of 8,
     and at least ``floor`` (the capacity of a problem that did not fit), so capacities only grow."""
-    cap = (_SLOT_BLOCK * np.ceil(1.25 * np.asarray(counts) / _SLOT_BLOCK)).astype(int)
+    cap = (_SLOT_BLOCK * np.ceil(1.2 * np.asarray(counts) / _SLOT_BLOCK)).astype(int)
     if floor is not None:
         cap = np.maximum(cap, floor)
     return tuple(int(c) for c in cap)
@@ -540,7 +545,7 @@ def horizon_problem(robot: Robot, T: int, counts: np.ndarray, options: SolveOpti
     """The cached problem for this set-up with room for ``counts`` points per joint (the smallest that
     fits), and whether this call built it."""
     key = (id(robot), robot.name, T, options.loss, options.loss_scale_px, options.max_step, options.max_iter,
-           options.hessian, options.jit)
+           options.tol, options.hessian, options.jit)
     cached = _PROBLEMS.setdefault(key, [])
     fitting = [p for p in cached if p.fits(counts)]
     if fitting:
