@@ -59,6 +59,10 @@ MODES = ("full", "eef", "per_step")
 LOSSES = ("cauchy", "huber", "l2")
 
 
+# a measured q0 may sit this far past a limit (encoder noise, a simulator's soft joint limits); it is clipped
+Q0_TOLERANCE_RAD = 0.01
+
+
 @dataclass(frozen=True)
 class SolveOptions:
     """Options of :func:`solve_horizon`.
@@ -75,6 +79,9 @@ class SolveOptions:
         max_outside_fraction: a frame where more of the kept points leave the image is reported not ok.
         max_pose_uncertainty_m: ``eef`` mode: a frame whose end-effector position its points determine only
             to worse than this (3σ, metres) is reported not ok.
+        exclude_links: names of links whose points the solve ignores (they keep ``link_of`` and ``p_link``),
+            e.g. the fingers, whose motion the arm model (fingers locked) cannot explain; see
+            :func:`ecflow_opt.gripper.gripper_closure`.
         max_iter: IPOPT iteration limit.
         tol: IPOPT's convergence tolerance on the scaled KKT error; the cost is a weighted mean of px², so
             1e-3 stops once the steps move the end effector by well under 0.1 mm.
@@ -96,6 +103,7 @@ class SolveOptions:
     max_residual_px: float = 6.0
     max_outside_fraction: float = 0.5
     max_pose_uncertainty_m: float = 0.05
+    exclude_links: tuple[str, ...] = ()
     max_iter: int = 200
     tol: float = 1e-3
     hessian: str = "gauss-newton"
@@ -129,10 +137,12 @@ class Solution:
         eef_poses: end-effector poses (world) at frames 1..T, (T, 4, 4).
         residual_px: per frame, the robust mean reprojection error (mean over the best 90% of the visible
             kept points), pixels, (T,).
-        kept: which points survived filtering and assignment, (N,) bool.
-        link_of: index into ``robot.links`` of each point's link, ``-1`` if none, (N,).
+        kept: which points the solve used (they survived filtering, were assigned, and the mode and
+            ``exclude_links`` allow them), (N,) bool.
+        link_of: index into ``robot.links`` of each point's link, ``-1`` if filtered out or on no link, (N,).
         mode: the mode used.
         q0: the frame-0 configuration the plan starts from, (n,).
+        p_link: each point's coordinates in its link's frame (lifted at ``q0``), m, (N, 3); NaN off-link.
         stats: ``iterations`` (IPOPT iterations for ``full``, cost evaluations for ``per_step``, frames for
             ``eef``), ``solve_time_s``, ``build_time_s`` (0 when a cached problem was reused), ``n_kept``, and
             ``removed``: the numbers of points removed by each filter criterion.
@@ -148,6 +158,7 @@ class Solution:
     mode: str
     stats: dict
     q0: np.ndarray
+    p_link: np.ndarray
 
     @property
     def waypoints(self) -> np.ndarray:
@@ -209,7 +220,7 @@ def solve_horizon(
     q0 = q0 if q0 is not None else flow.q0
     if q0 is None:
         raise InvalidInputError("the frame-0 joint state is needed: pass q0= or use a flow that carries it")
-    q0 = robot.check_configuration(q0, "q0", tol=1e-6)
+    q0 = robot.check_configuration(q0, "q0", tol=Q0_TOLERANCE_RAD)
     q0 = np.clip(q0, robot.lower, robot.upper)
     if points_3d is None and depth is None:
         points_3d, depth = flow.points_3d, flow.depth
@@ -235,12 +246,16 @@ def solve_horizon(
     link_of[kept] = assign_points(robot, camera, q0, flow.uv[kept, 0], X[kept], options.assignment)
     removed["no_link"] = int(np.sum(kept & (link_of == NO_LINK)))
     kept &= link_of != NO_LINK
+    link_of[~kept] = NO_LINK
+    p_link = link_coordinates(robot, q0, X, link_of)  # every assigned point, used in the solve or not
+    if options.exclude_links:
+        excluded = np.isin(link_of, [robot.link_index(name) for name in options.exclude_links])
+        removed["excluded_link"] = int(np.sum(kept & excluded))
+        kept &= ~excluded
     if mode == "eef":
         eef = np.isin(link_of, robot.eef_links)
         removed["not_end_effector"] = int(np.sum(kept & ~eef))
         kept &= eef
-    link_of[~kept] = NO_LINK
-    p_link = link_coordinates(robot, q0, X, link_of)
 
     problem = _Prepared(robot, camera, flow, vis, q0, kept, link_of, p_link, options, removed)
     failure = problem.precheck(min_points=4 if mode == "eef" else options.min_points)
@@ -336,14 +351,16 @@ class _Prepared:
             ok, status = False, f"untrustworthy: residual {np.nanmax(res):.1f} px at frame {t} " \
                                 f"exceeds max_residual_px={self.options.max_residual_px}"
         return Solution(ok, status, q, eef_pose(self.robot, q), res, self.kept.copy(), self.link_of.copy(), mode,
-                        {**stats, "removed": self.removed, "n_kept": int(self.kept.sum())}, self.q0.copy())
+                        {**stats, "removed": self.removed, "n_kept": int(self.kept.sum())}, self.q0.copy(),
+                        self.p_link.copy())
 
     def failed(self, status: str, mode: str) -> Solution:
         q = np.tile(self.q0, (self.T, 1))
         eef = np.tile(eef_pose(self.robot, self.q0), (self.T, 1, 1))
         return Solution(False, status, q, eef, np.full(self.T, np.nan), self.kept.copy(), self.link_of.copy(),
                         mode, {"iterations": 0, "solve_time_s": 0.0, "build_time_s": 0.0,
-                               "removed": self.removed, "n_kept": int(self.kept.sum())}, self.q0.copy())
+                               "removed": self.removed, "n_kept": int(self.kept.sum())}, self.q0.copy(),
+                        self.p_link.copy())
 
 
 # ------------------------------------------------------------------------------------------ full mode

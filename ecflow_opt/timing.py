@@ -37,7 +37,7 @@ from .robot import Robot, load_robot
 from .solve import Solution
 from .validate import as_array
 
-ta.setup_logging("WARNING")
+ta.setup_logging("ERROR")  # infeasible tries are retried or raised as SolverError
 
 _DUPLICATE_RAD = 1e-9
 _GRID_PER_SEGMENT = 20
@@ -236,18 +236,20 @@ def time_parameterize(
     q_dense = path(s_dense)
     if np.any(q_dense < robot.lower) or np.any(q_dense > robot.upper):
         path = _SplinePath(ss, q_unique, shape_preserving=True)
-    # grid: uniform within each segment, plus points just before each inner waypoint, where q'' may jump
+    # grid: uniform within each segment, plus points just before each inner waypoint, where q'' may jump;
+    # TOPP-RA can find those tiny intervals infeasible when q'' jumps a lot, so the plain grid is the fallback
+    uniform = np.concatenate([np.linspace(a, b, _GRID_PER_SEGMENT + 1) for a, b in zip(ss[:-1], ss[1:], strict=True)])
     eps = 1e-3 * np.diff(ss).min() / _GRID_PER_SEGMENT
-    grid = np.unique(np.concatenate(
-        [np.linspace(a, b, _GRID_PER_SEGMENT + 1) for a, b in zip(ss[:-1], ss[1:], strict=True)] + [ss[1:-1] - eps]))
     vmax = velocity_scale * robot.velocity_limit
     amax = acceleration_scale * robot.acceleration_limit
-    instance = ta_algo.TOPPRA(
-        [ta_constraint.JointVelocityConstraint(np.column_stack([-vmax, vmax])),
-         ta_constraint.JointAccelerationConstraint(np.column_stack([-amax, amax]))],
-        path, gridpoints=grid, parametrizer="ParametrizeConstAccel")
-    sdd, sd, _, _ = instance.compute_parameterization(0.0, 0.0, return_data=True)
-    if sd is None or np.any(~np.isfinite(sd)) or np.any(~np.isfinite(sdd)):
+    constraints = [ta_constraint.JointVelocityConstraint(np.column_stack([-vmax, vmax])),
+                   ta_constraint.JointAccelerationConstraint(np.column_stack([-amax, amax]))]
+    for grid in (np.unique(np.concatenate([uniform, ss[1:-1] - eps])), np.unique(uniform)):
+        instance = ta_algo.TOPPRA(constraints, path, gridpoints=grid, parametrizer="ParametrizeConstAccel")
+        sdd, sd, _, _ = instance.compute_parameterization(0.0, 0.0, return_data=True)
+        if sd is not None and np.all(np.isfinite(sd)) and np.all(np.isfinite(sdd)):
+            break
+    else:
         raise SolverError("TOPP-RA found no feasible time parameterisation of the path", problem=q)
     sd = np.maximum(sd, 0.0)
     ds = np.diff(grid)

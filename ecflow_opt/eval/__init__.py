@@ -1,0 +1,1 @@
+"""Evaluation on benchmarks (Meta-World: ``python -m ecflow_opt.eval.metaworld``)."""

@@ -1,0 +1,254 @@
+"""Meta-World evaluation: episodes in worker processes, results appended as JSON lines, the paper's table.
+
+    python -m ecflow_opt.eval.metaworld --tasks door-open,hammer --seeds 0-24 --camera corner \\
+        --flow oracle --mode full --gripper flow --workers 2 --out results.jsonl
+
+Each finished episode is appended to ``--out`` at once (flushed and fsynced); a rerun with the same
+settings skips the episodes already there. Success means ``info['success']`` within the step limit; an
+exception is recorded as a failure with its message, never as a success. The final table lists the
+success per task and the average beside the rows of the EC-Flow paper's Table 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import os
+import resource
+import sys
+import time
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InvalidInputError
+from ..sim.tasks import PAPER_RESULTS, PAPER_TASKS
+
+FLOW_SOURCES = ("oracle", "model")
+SETTINGS = ("flow", "mode", "gripper", "camera", "width", "height", "horizon", "points", "max_steps")
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"0-24"``, ``"3"`` or ``"0,2,5-7"`` to a sorted list of seeds."""
+    seeds: set[int] = set()
+    try:
+        for part in text.split(","):
+            part = part.strip()
+            if "-" in part:
+                lo, hi = (int(x) for x in part.split("-", 1))
+                if hi < lo:
+                    raise ValueError
+                seeds.update(range(lo, hi + 1))
+            elif part:
+                seeds.add(int(part))
+    except ValueError:
+        raise InvalidInputError(f"seeds must look like '0-24' or '0,3,5-7', got {text!r}") from None
+    if not seeds:
+        raise InvalidInputError("no seeds given")
+    return sorted(seeds)
+
+
+def parse_tasks(text: str) -> list[str]:
+    """Comma-separated task names, or ``"paper"`` for the paper's nine."""
+    from ..sim.tasks import task_info
+
+    names = list(PAPER_TASKS) if text == "paper" else [t.strip() for t in text.split(",") if t.strip()]
+    return [task_info(n).name for n in names]  # validates, strips "-v3"
+
+
+def settings_of(args: argparse.Namespace) -> dict:
+    return {k: getattr(args, k) for k in SETTINGS}
+
+
+def read_results(path: Path) -> list[dict]:
+    """Records of a JSONL results file (a torn last line from an interrupted run is ignored)."""
+    if not path.exists():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue
+    return out
+
+
+def _flow_source(settings: dict, scene, seed: int):
+    if settings["flow"] == "oracle":
+        from ..sim.oracle import OracleFlow
+
+        return OracleFlow(scene, horizon=settings["horizon"], n_points=settings["points"], seed=seed)
+    raise InvalidInputError("--flow model needs a trained flow predictor (ecflow_opt.learn), not yet available")
+
+
+def run_episode(job: tuple[str, int, dict, str | None]) -> dict:
+    """Worker: one episode; never raises (a failure is a record with ``error``)."""
+    task, seed, settings, media_dir = job
+    t0 = time.perf_counter()
+    record = {"task": task, "seed": seed, **settings, "success": False}
+    scene = source = None
+    try:
+        from ..sim.executor import Executor, ExecutorConfig
+        from ..sim.scene import Scene
+
+        scene = Scene(task, seed, settings["camera"], settings["width"], settings["height"])
+        source = _flow_source(settings, scene, seed)
+        config = ExecutorConfig(mode=settings["mode"], gripper=settings["gripper"], max_steps=settings["max_steps"])
+        recorder = _Recorder(scene) if media_dir else None
+        executor = Executor(scene, source, config, on_step=recorder)
+        result = executor.run()
+        record.update(result.to_dict())
+        if recorder is not None:
+            recorder.save(Path(media_dir), f"{task}_seed{seed}", executor)
+    except Exception as exc:  # recorded, never a success
+        record.update(success=False, status=f"error: {type(exc).__name__}: {exc}",
+                      error=traceback.format_exc(limit=5))
+    finally:
+        for thing in (scene, getattr(source, "twin", None)):
+            if thing is not None:
+                thing.close()
+    record["wall_s"] = time.perf_counter() - t0
+    record["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return record
+
+
+class _Recorder:
+    """Keeps every fourth RGB frame of an episode and the first plan's flow, for a GIF and an overlay."""
+
+    def __init__(self, scene, every: int = 4):
+        self.frames: list[np.ndarray] = [scene.render_rgb()]
+        self.every = every
+        self.first_rgb = self.frames[0]
+
+    def __call__(self, scene, plan, i) -> None:
+        if scene.steps % self.every == 0:
+            self.frames.append(scene.render_rgb())
+
+    def save(self, folder: Path, name: str, executor) -> None:
+        import imageio.v3 as iio
+
+        folder.mkdir(parents=True, exist_ok=True)
+        iio.imwrite(folder / f"{name}.gif", np.stack(self.frames), duration=50, loop=0)
+        flow = executor.first_flow
+        if flow is not None:
+            from ..plots import plot_flow
+
+            plot_flow(self.first_rgb, flow, folder / f"{name}_flow.png", title=name)
+
+
+def summarize(records: list[dict], tasks: list[str]) -> dict:
+    """Per-task success rate and counts, the average over tasks, episode wall time and peak memory."""
+    per_task = {}
+    for task in tasks:
+        rs = [r for r in records if r["task"] == task]
+        per_task[task] = {"n": len(rs), "success": float(np.mean([r["success"] for r in rs])) if rs else float("nan")}
+    rates = [v["success"] for v in per_task.values() if v["n"]]
+    return {
+        "per_task": per_task,
+        "average": float(np.mean(rates)) if rates else float("nan"),
+        "episodes": len(records),
+        "errors": sum(1 for r in records if "error" in r),
+        "wall_s_per_episode": float(np.mean([r["wall_s"] for r in records])) if records else float("nan"),
+        "peak_rss_mb": float(max((r.get("peak_rss_mb", 0.0) for r in records), default=0.0)),
+    }
+
+
+def format_table(summary: dict, label: str, tasks: list[str]) -> str:
+    """The paper's layout: one row per method, Avg then the tasks; ours first, then the published rows."""
+    short = {"button-press-topdown": "btn-top", "button-press": "btn", "faucet-close": "fct-close",
+             "faucet-open": "fct-open", "handle-press": "handle", "shelf-place": "shelf"}
+    head = ["method", "avg", *[short.get(t, t) for t in tasks]]
+    rows = [[label, summary["average"], *[summary["per_task"][t]["success"] for t in tasks]]]
+    if set(tasks) <= set(PAPER_TASKS):
+        for name, vals in PAPER_RESULTS.items():
+            by_task = dict(zip(PAPER_TASKS, vals[:-1], strict=True))
+            avg = vals[-1] if list(tasks) == list(PAPER_TASKS) else float(np.mean([by_task[t] for t in tasks]))
+            rows.append([name, avg, *[by_task[t] for t in tasks]])
+    width = max(len(r[0]) for r in rows) + 2
+    cols = [max(len(h), 5) + 2 for h in head[1:]]
+    lines = [head[0].ljust(width) + "".join(h.rjust(c) for h, c in zip(head[1:], cols, strict=True))]
+    for r in rows:
+        lines.append(r[0].ljust(width) + "".join(f"{v:.3f}".rjust(c) for v, c in zip(r[1:], cols, strict=True)))
+    return "\n".join(lines)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m ecflow_opt.eval.metaworld", description=__doc__.split("\n\n")[0])
+    p.add_argument("--tasks", default="paper", help="comma-separated tasks, or 'paper' for the paper's nine")
+    p.add_argument("--seeds", default="0-24", help="e.g. 0-24 or 0,3,5-7 (default 0-24)")
+    p.add_argument("--camera", default="corner")
+    p.add_argument("--width", type=int, default=320)
+    p.add_argument("--height", type=int, default=240)
+    p.add_argument("--flow", choices=FLOW_SOURCES, default="oracle")
+    p.add_argument("--mode", choices=("full", "eef", "per_step"), default="full")
+    p.add_argument("--gripper", choices=("flow", "paper"), default="flow")
+    p.add_argument("--horizon", type=int, default=8, help="T, future frames per flow")
+    p.add_argument("--points", type=int, default=400, help="N, points per flow")
+    p.add_argument("--max-steps", dest="max_steps", type=int, default=500)
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--out", type=Path, default=Path("results.jsonl"))
+    p.add_argument("--media", type=int, default=0, help="save a GIF rollout and a flow overlay for this many episodes")
+    p.add_argument("--media-dir", type=Path, default=Path("media"))
+    p.add_argument("--json", action="store_true", help="print the summary as JSON instead of the table")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        tasks, seeds = parse_tasks(args.tasks), parse_seeds(args.seeds)
+        if args.workers < 1:
+            raise InvalidInputError("--workers must be >= 1")
+    except InvalidInputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    settings = settings_of(args)
+    mine = [r for r in read_results(args.out) if all(r.get(k) == v for k, v in settings.items())]
+    done = {(r["task"], r["seed"]) for r in mine}
+    todo = [(t, s) for t in tasks for s in seeds if (t, s) not in done]
+    jobs = [(t, s, settings, str(args.media_dir) if i < args.media else None) for i, (t, s) in enumerate(todo)]
+    print(f"{len(tasks) * len(seeds)} episodes, {len(tasks) * len(seeds) - len(todo)} already in {args.out}, "
+          f"running {len(todo)} on {args.workers} worker(s)", file=sys.stderr)
+    if jobs:
+        from tqdm import tqdm
+
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        with open(args.out, "a") as out:
+            def keep(record: dict) -> None:
+                out.write(json.dumps(record) + "\n")
+                out.flush()
+                os.fsync(out.fileno())
+                mine.append(record)
+
+            bar = tqdm(total=len(jobs), unit="episode", desc="meta-world")
+            if args.workers == 1:
+                results = map(run_episode, jobs)
+                pool = None
+            else:
+                pool = mp.get_context("spawn").Pool(args.workers)
+                results = pool.imap_unordered(run_episode, jobs)
+            try:
+                for record in results:
+                    keep(record)
+                    bar.update()
+                    bar.set_postfix(success=f"{np.mean([r['success'] for r in mine]):.2f}")
+            finally:
+                bar.close()
+                if pool is not None:
+                    pool.terminate()
+    wanted = [r for r in mine if r["task"] in tasks and r["seed"] in seeds]
+    summary = summarize(wanted, tasks)
+    if args.json:
+        print(json.dumps({"settings": settings, **summary}, indent=1))
+    else:
+        label = f"ours ({args.flow}, {args.mode}, {args.gripper})"
+        print(format_table(summary, label, tasks))
+        print(f"\n{summary['episodes']} episodes, {summary['errors']} with errors; "
+              f"{summary['wall_s_per_episode']:.1f} s per episode; peak worker memory {summary['peak_rss_mb']:.0f} MB")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

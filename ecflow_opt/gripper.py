@@ -1,0 +1,114 @@
+"""How far the gripper closed, read from the flow of points on its fingers.
+
+The arm model holds the fingers at their reference opening, so a solved plan moves each finger rigidly
+with the hand. The fingers close together: a closure c (m, the drop in finger separation since frame 0)
+moves the prismatic joint k of each finger by σ_k c/2 toward its closed end (σ_k = ±1). A point on finger k
+then sits at X_i(c) = X_i + a_k σ_k c/2, where X_i is the point under the plan (q_t, reference opening) and
+a_k the joint's world direction. With d_i = ∂π(X_i(c))/∂c (px per m), each visible finger point gives
+c_i = d_iᵀ (uv_i − π(X_i)) / ‖d_i‖², and the estimate is their median weighted by ‖d_i‖² (points whose
+slide runs along the viewing ray say little and weigh little). Pooling both fingers keeps the estimate
+alive when one of them is hidden.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from .camera import Camera
+from .errors import InvalidInputError
+from .flow import Flow
+from .kinematics import pinocchio_configuration
+from .robot import Robot, load_robot
+from .solve import Solution
+
+
+def finger_links(robot: Robot) -> dict[int, int]:
+    """Links moved by a gripper joint: {index into ``robot.links``: index into ``robot.gripper.joints``}."""
+    fm = robot.full_model
+    if fm is None or robot.gripper is None:
+        return {}
+    joint_ids = [fm.getJointId(j) for j in robot.gripper.joints]
+    out = {}
+    for j, link in enumerate(robot.links):
+        parent = fm.frames[fm.getFrameId(link.name)].parentJoint
+        if parent in joint_ids:
+            out[j] = joint_ids.index(parent)
+    return out
+
+
+def _full_configuration(robot: Robot, q: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """Configuration of ``robot.full_model`` for arm joints ``q`` and gripper joints ``g``."""
+    fm = robot.full_model
+    arm = pinocchio_configuration(robot, q)
+    out = pin.neutral(fm)
+    for name in robot.joint_names:
+        dst, src = fm.getJointId(name), robot.model.getJointId(name)
+        out[fm.idx_qs[dst] : fm.idx_qs[dst] + fm.nqs[dst]] = \
+            arm[robot.model.idx_qs[src] : robot.model.idx_qs[src] + robot.model.nqs[src]]
+    for name, value in zip(robot.gripper.joints, g, strict=True):
+        out[fm.idx_qs[fm.getJointId(name)]] = value
+    return out
+
+
+def finger_separation(robot: str | Robot, g: np.ndarray | None = None) -> float:
+    """Distance between the origins of the first two finger links at gripper joints ``g`` (default the
+    reference opening), m."""
+    robot = load_robot(robot)
+    fingers = list(finger_links(robot))
+    if len(fingers) < 2:
+        raise InvalidInputError(f"robot {robot.name!r} has fewer than two finger links")
+    g = robot.gripper.reference if g is None else np.asarray(g, dtype=float)
+    fm = robot.full_model
+    data = fm.createData()
+    pin.framesForwardKinematics(fm, data, _full_configuration(robot, np.zeros(robot.n_dof), g))
+    a, b = (data.oMf[fm.getFrameId(robot.links[j].name)].translation for j in fingers[:2])
+    return float(np.linalg.norm(a - b))
+
+
+def gripper_closure(flow: Flow, solution: Solution, robot: str | Robot, camera: Camera | None = None,
+                    min_points: int = 2, eps: float = 1e-4) -> np.ndarray:
+    """Closure of the gripper since frame 0 per future frame, (T,) metres of finger separation
+    (positive = closing), NaN where fewer than ``min_points`` visible finger points are seen (see the
+    module docstring). Solve with ``exclude_links`` set to the finger links, so that the plan's hand pose
+    is not pulled by the fingers' own motion."""
+    robot = load_robot(robot)
+    camera = camera if camera is not None else flow.camera
+    if camera is None:
+        raise InvalidInputError("gripper_closure needs the flow's camera")
+    fingers = finger_links(robot)
+    fm = robot.full_model
+    data = fm.createData()
+    grip = robot.gripper
+    g_ref = grip.reference
+    # σ_k: the joint's direction from its reference toward its closed end (the farther limit)
+    sigma = np.where(grip.upper - g_ref >= g_ref - grip.lower, 1.0, -1.0)
+    out = np.full(flow.horizon, np.nan)
+    for t in range(flow.horizon):
+        seen = (flow.visible[:, t + 1] >= 0.5) & np.all(np.isfinite(solution.p_link), axis=1)
+        c, w = [], []
+        for link, k in fingers.items():
+            idx = np.flatnonzero(seen & (solution.link_of == link))
+            if len(idx) == 0:
+                continue
+            fid = fm.getFrameId(robot.links[link].name)
+            poses = []
+            for dg in (0.0, 0.5 * sigma[k] * eps):
+                g = g_ref.copy()
+                g[k] += dg
+                pin.framesForwardKinematics(fm, data, _full_configuration(robot, solution.q[t], g))
+                poses.append(data.oMf[fid].homogeneous.copy())
+            X = solution.p_link[idx] @ poses[0][:3, :3].T + poses[0][:3, 3]
+            uv_ref = camera.project(X)[0]
+            d = (camera.project(X + poses[1][:3, 3] - poses[0][:3, 3])[0] - uv_ref) / eps  # px per m of closure
+            wi = np.sum(d**2, axis=1)
+            good = wi > 1e-9
+            c.append(np.sum(d * (flow.uv[idx, t + 1] - uv_ref), axis=1)[good] / wi[good])
+            w.append(wi[good])
+        if not c or sum(len(x) for x in c) < min_points:
+            continue
+        c, w = np.concatenate(c), np.concatenate(w)
+        order = np.argsort(c)
+        cw = np.cumsum(w[order])
+        out[t] = c[order][np.searchsorted(cw, 0.5 * cw[-1])]
+    return out

@@ -1,0 +1,288 @@
+"""Closed-loop execution of EC-Flow in Meta-World: flow -> joint plan -> end-effector targets -> actions.
+
+Per plan: ``solve_horizon`` (Sawyer) gives joint waypoints q_0..q_T, ``time_parameterize`` a time-optimal
+trajectory through them (a Ruckig transition first when the arm is moving), and the hand positions along
+it at the control period become targets. An action moves Meta-World's mocap by
+a = clip(Δ_ff / s + k_p (x_target − x_hand), −1, 1), with s the env's action scale (m per unit) and Δ_ff
+the target's own step (feed-forward).
+
+Gripper rules:
+- ``"paper"``: push tasks keep the gripper closed; grasp tasks grasp at the object's mask medoid lifted
+  with depth, then follow the plan from the waypoint nearest to that point.
+- ``"flow"``: the gripper is closed wherever the finger separation the flow predicts
+  (:func:`ecflow_opt.gripper.gripper_closure`) drops below ``close_ratio`` of the open separation.
+
+A grasp phase (move above the grasp point, descend, close, hold, then follow the rest of the plan) runs when
+the gripper must close around something while it is open. The plan is replaced when the hand stalls
+(moves less than ``stall_distance_m`` over ``stall_steps`` steps), at most ``max_replans`` times.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.ndimage import median_filter
+
+from ..errors import ECFlowError, InvalidInputError
+from ..flow import Flow
+from ..gripper import finger_links, finger_separation, gripper_closure
+from ..solve import Solution, solve_horizon
+from ..timing import time_parameterize, transition
+from .scene import Scene
+
+GRIPPER_RULES = ("paper", "flow")
+CLOSED, OPEN = 1.0, -1.0
+
+
+@dataclass(frozen=True)
+class ExecutorConfig:
+    """How flows become actions (see the module docstring).
+
+    Attributes:
+        mode: ``solve_horizon`` mode (``"full"``, ``"eef"``, ``"per_step"``).
+        gripper: ``"paper"`` or ``"flow"``.
+        stall_distance_m, stall_steps: the hand stalls when it moves less than this over that many steps.
+        max_replans: plans after the first.
+        max_steps: the episode's step limit (Meta-World: 500).
+        gain: k_p, action units per metre of hand error.
+        velocity_scale: fraction of the Sawyer's joint velocity and acceleration limits used by the plan.
+        close_ratio: ``flow`` rule: closed below this fraction of the open finger separation.
+        approach_height_m: grasp phase: height of the approach point above the grasp point.
+        grasp_depth_m: grasp phase: how far below the grasp point the hand descends (the flow's sparse
+            frames rarely catch the lowest point of the approach).
+        grasp_speed_m: grasp phase: hand speed, m per control step.
+        hold_steps: grasp phase: steps the closed gripper holds still.
+        solve_options: extra keyword arguments of ``solve_horizon``.
+    """
+
+    mode: str = "full"
+    gripper: str = "flow"
+    stall_distance_m: float = 1e-3
+    stall_steps: int = 15
+    max_replans: int = 5
+    max_steps: int = 500
+    gain: float = 25.0
+    velocity_scale: float = 0.5
+    close_ratio: float = 0.8
+    approach_height_m: float = 0.08
+    grasp_depth_m: float = 0.015
+    grasp_speed_m: float = 0.006
+    hold_steps: int = 15
+    solve_options: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.gripper not in GRIPPER_RULES:
+            raise InvalidInputError(f"gripper rule must be one of {GRIPPER_RULES}, got {self.gripper!r}")
+        if self.max_replans < 0 or self.stall_steps < 1 or self.max_steps < 1:
+            raise InvalidInputError("max_replans >= 0, stall_steps >= 1 and max_steps >= 1 are required")
+
+
+@dataclass
+class Plan:
+    """Per control step: hand target (K, 3), gripper command (K,), and whether the stall check applies."""
+
+    targets: np.ndarray
+    grip: np.ndarray
+    watch: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.targets)
+
+    @classmethod
+    def hold(cls, position: np.ndarray, grip: float, steps: int) -> Plan:
+        return cls(np.tile(position, (steps, 1)), np.full(steps, grip), np.ones(steps, dtype=bool))
+
+    def then(self, other: Plan) -> Plan:
+        return Plan(np.vstack([self.targets, other.targets]), np.concatenate([self.grip, other.grip]),
+                    np.concatenate([self.watch, other.watch]))
+
+
+def straight_line(start: np.ndarray, end: np.ndarray, speed: float, grip: float) -> Plan:
+    """Hand targets from ``start`` to ``end`` at ``speed`` metres per step."""
+    n = max(1, int(np.ceil(np.linalg.norm(end - start) / speed)))
+    s = np.linspace(0.0, 1.0, n + 1)[1:, None]
+    return Plan(start + s * (end - start), np.full(n, grip), np.ones(n, dtype=bool))
+
+
+@dataclass
+class EpisodeResult:
+    """Outcome of one episode (JSON-serialisable through :meth:`to_dict`)."""
+
+    task: str
+    seed: int
+    success: bool
+    steps: int
+    plans: int
+    failed_solves: int
+    wall_s: float
+    solve_s: float
+    flow_s: float
+    status: str = ""
+    solve_status: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+class Executor:
+    """Runs one episode in a :class:`Scene`, asking ``flow_source(scene)`` for a flow at every (re)plan."""
+
+    def __init__(self, scene: Scene, flow_source: Callable[[Scene], Flow], config: ExecutorConfig | None = None,
+                 on_step: Callable[[Scene, Plan | None, int], None] | None = None):
+        self.scene, self.flow_source = scene, flow_source
+        self.config = config or ExecutorConfig()
+        self.robot = scene.robot
+        self.on_step = on_step
+        self.fingers = tuple(self.robot.links[j].name for j in finger_links(self.robot))
+        self.open_separation = finger_separation(self.robot)
+        self.first_flow: Flow | None = None
+        self.last_flow: Flow | None = None
+        self.last_solution: Solution | None = None
+        self._solve_s = self._flow_s = 0.0
+        self._solve_status: list[str] = []
+
+    # ------------------------------------------------------------------------------------ planning
+    def _solve(self, flow: Flow) -> Solution:
+        options = dict(self.config.solve_options)
+        if self.config.gripper == "flow":  # fingers move on their own: keep them out of the arm's fit
+            options.setdefault("exclude_links", self.fingers)
+        t0 = time.perf_counter()
+        sol = solve_horizon(flow, self.robot, mode=self.config.mode, **options)
+        self._solve_s += time.perf_counter() - t0
+        self._solve_status.append(sol.status)
+        return sol
+
+    def _gripper_closed(self, flow: Flow, sol: Solution, closed_now: bool) -> np.ndarray:
+        """Closed (True) or open at waypoints 0..T."""
+        cfg, task = self.config, self.scene.task
+        T = flow.horizon
+        if cfg.gripper == "paper":
+            return np.full(T + 1, task.strategy == "push" or closed_now)
+        closure = gripper_closure(flow, sol, self.robot)
+        closure = np.concatenate([[0.0], closure])
+        for t in range(1, T + 1):  # an unseen gripper keeps its state
+            if not np.isfinite(closure[t]):
+                closure[t] = closure[t - 1]
+        closure = median_filter(closure, size=3, mode="nearest")  # one bad frame does not flip the gripper
+        separation = self.scene.gripper_separation() - closure
+        closed = separation < cfg.close_ratio * self.open_separation
+        closed[0] = closed_now
+        return closed
+
+    def _grasp_point(self, sol: Solution, closed: np.ndarray) -> tuple[np.ndarray, int] | None:
+        """(tool-centre target, index of the first waypoint after the grasp) or None if no grasp is due."""
+        scene, cfg = self.scene, self.config
+        hands = np.vstack([scene.hand_position(), sol.eef_poses[:, :3, 3]])
+        tcps = hands - scene.tcp_offset()
+        if cfg.gripper == "flow":
+            if closed[0] or not closed.any():
+                return None
+            w = int(np.argmax(closed))
+            # the fingers closed somewhere since the last waypoints (those may hide them): grasp at the
+            # lowest of them, as Meta-World's top-down grasps close at the bottom of the approach
+            low = max(1, w - 2) + int(np.argmin(tcps[max(1, w - 2) : w + 1, 2]))
+            return tcps[low], w
+        if scene.task.strategy != "grasp" or closed[0]:
+            return None
+        obs = scene.observe(rgb=False)
+        mask = scene.body_mask(scene.task.grasp_bodies, obs.body) & np.isfinite(obs.depth)
+        if not mask.any():
+            return None
+        v, u = np.nonzero(mask)
+        pix = np.column_stack([u, v]).astype(float)
+        if len(pix) > 2000:
+            pix = pix[np.random.default_rng(0).choice(len(pix), 2000, replace=False)]
+        medoid = pix[np.argmin(np.linalg.norm(pix[:, None] - pix[None], axis=-1).sum(axis=1))]
+        point = obs.camera.unproject(medoid, obs.depth[int(medoid[1]), int(medoid[0])])
+        w = int(np.argmin(np.linalg.norm(tcps - point, axis=1)))
+        return point, max(w, 1)
+
+    def _follow(self, waypoints: np.ndarray, closed: np.ndarray, moving: bool) -> Plan:
+        """Hand targets along the time-optimal trajectory through ``waypoints``."""
+        scene, cfg, robot = self.scene, self.config, self.robot
+        traj = time_parameterize(waypoints, robot, velocity_scale=cfg.velocity_scale,
+                                 acceleration_scale=cfg.velocity_scale)
+        if moving:
+            q, qd, qdd = scene.joint_state()
+            q = np.clip(q, robot.lower, robot.upper)
+            qd = np.clip(qd, -robot.velocity_limit, robot.velocity_limit)
+            qdd = np.clip(qdd, -robot.acceleration_limit, robot.acceleration_limit)
+            traj = transition(q, qd, qdd, traj, robot)
+        t, poses = traj.eef_poses(robot, scene.dt)
+        segment = np.clip(np.searchsorted(traj.waypoint_times, t, side="right"), 0, len(closed) - 1)
+        grip = np.where(closed[segment], CLOSED, OPEN)
+        return Plan(poses[1:, :3, 3], grip[1:], np.ones(len(t) - 1, dtype=bool))
+
+    def plan(self) -> Plan:
+        """A new plan from the current state (a hold-still plan when the solve fails, so a replan follows)."""
+        scene, cfg = self.scene, self.config
+        closed_now = scene.gripper_separation() < cfg.close_ratio * self.open_separation
+        here = scene.hand_position()
+        t0 = time.perf_counter()
+        flow = self.flow_source(scene)
+        self._flow_s += time.perf_counter() - t0
+        sol = self._solve(flow)
+        self.last_flow, self.last_solution = flow, sol
+        self.first_flow = self.first_flow or flow
+        grip_now = CLOSED if closed_now else OPEN
+        if not sol.ok:
+            return Plan.hold(here, grip_now, cfg.stall_steps)
+        closed = self._gripper_closed(flow, sol, closed_now)
+        moving = bool(np.linalg.norm(scene.joint_state()[1]) > 1e-2)
+        grasp = self._grasp_point(sol, closed)
+        if grasp is None:
+            return self._follow(sol.waypoints, closed, moving)
+        point, w = grasp
+        target = point + scene.tcp_offset() - np.array([0.0, 0.0, cfg.grasp_depth_m])
+        above = target + np.array([0.0, 0.0, cfg.approach_height_m])
+        phase = straight_line(here, above, cfg.grasp_speed_m, OPEN)
+        phase = phase.then(straight_line(above, target, cfg.grasp_speed_m, OPEN))
+        hold = Plan.hold(target, CLOSED, cfg.hold_steps)
+        hold.watch[:] = False
+        phase = phase.then(hold)
+        rest = sol.waypoints[w:]
+        if len(rest) >= 2:
+            phase = phase.then(self._follow(rest, np.ones(len(rest), dtype=bool), moving=False))
+        return phase
+
+    # ------------------------------------------------------------------------------------ episode
+    def run(self) -> EpisodeResult:
+        scene, cfg = self.scene, self.config
+        t_start = time.perf_counter()
+        plans, failed, success, status = 0, 0, False, "step limit reached"
+        plan: Plan | None = None
+        k = since_plan = 0
+        hand_history: list[np.ndarray] = []
+        try:
+            while scene.steps < cfg.max_steps:
+                stalled = (plan is not None and since_plan >= cfg.stall_steps and plan.watch[min(k, len(plan) - 1)]
+                           and np.linalg.norm(hand_history[-1] - hand_history[-cfg.stall_steps]) < cfg.stall_distance_m)
+                if plan is None or stalled:
+                    if plans > cfg.max_replans:
+                        status = "out of replans"
+                        break
+                    plan, k, since_plan = self.plan(), 0, 0
+                    plans += 1
+                    failed += int(not self.last_solution.ok)
+                i = min(k, len(plan) - 1)
+                prev = plan.targets[i - 1] if i > 0 else plan.targets[0]
+                hand = scene.hand_position()
+                feed = (plan.targets[i] - prev) / scene.env.action_scale
+                action = np.append(feed + cfg.gain * (plan.targets[i] - hand), plan.grip[i])
+                success, _ = scene.step(action)
+                hand_history.append(scene.hand_position())
+                if self.on_step is not None:
+                    self.on_step(scene, plan, i)
+                k += 1
+                since_plan += 1
+                if success:
+                    status = "success"
+                    break
+        except ECFlowError as exc:  # a typed failure ends the episode as a failure, with its reason
+            success, status = False, f"{type(exc).__name__}: {exc}"
+        return EpisodeResult(scene.task.name, scene.seed, bool(success), scene.steps, plans, failed,
+                             time.perf_counter() - t_start, self._solve_s, self._flow_s, status,
+                             self._solve_status)

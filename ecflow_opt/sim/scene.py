@@ -1,0 +1,193 @@
+"""A Meta-World scene seen by one camera: RGB, metric depth, the robot's mask, joint and gripper state.
+
+Depth is MuJoCo's depth buffer linearised to metres along the optical axis (z_c, the ``Camera``
+convention); segmentation gives each pixel's geom, hence its body. The robot is the kinematic subtree
+of the Sawyer's root body ``base`` (arm, hand, finger pads, pedestal and head), never the table or objects.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..camera import Camera
+from ..robot import Robot, load_robot
+from . import require_mujoco
+from .metaworld_env import make_env
+from .tasks import TaskInfo, task_info
+
+ROBOT_ROOT = "base"
+FINGER_PADS = ("rightpad", "leftpad")
+
+
+@dataclass(frozen=True, eq=False)
+class Observation:
+    """What the camera and the robot's own sensors give at one control step.
+
+    Attributes:
+        rgb: (H, W, 3) uint8 image, or None when not rendered.
+        depth: (H, W) metres along the optical axis.
+        body: (H, W) MuJoCo body id seen at each pixel, -1 for background.
+        robot_mask: (H, W) bool, pixels showing the robot.
+        q: (7,) arm joint positions, rad.
+        gripper: finger-pad separation, m.
+        hand: (3,) hand (end-effector body) position, m, world.
+        camera: the :class:`Camera`.
+        step: control steps taken in the episode.
+    """
+
+    rgb: np.ndarray | None
+    depth: np.ndarray
+    body: np.ndarray
+    robot_mask: np.ndarray
+    q: np.ndarray
+    gripper: float
+    hand: np.ndarray
+    camera: Camera
+    step: int
+
+
+class Scene:
+    """One seeded Meta-World episode seen by one camera.
+
+    Args:
+        task: a Meta-World task name (``"door-open"``, ``"hammer"``, ...).
+        seed: fixes the object and goal layout.
+        camera: a camera of the Meta-World model (``"corner"``, ``"corner2"``, ``"topview"``, ...).
+        width, height: image size, pixels.
+    """
+
+    def __init__(self, task: str, seed: int = 0, camera: str = "corner", width: int = 320, height: int = 240):
+        self.mujoco = require_mujoco()
+        self.task: TaskInfo = task_info(task)
+        self.seed = int(seed)
+        self.env = make_env(self.task.env_name, self.seed)
+        self.model, self.data = self.env.model, self.env.data
+        self.robot: Robot = load_robot("sawyer")
+        self.camera_name, self.width, self.height = camera, int(width), int(height)
+        self.camera()  # validates the camera name
+        self._renderer = None
+        m = self.model
+        root = m.body(ROBOT_ROOT).id
+        in_robot = np.zeros(m.nbody, dtype=bool)
+        for b in range(m.nbody):  # bodies are numbered parents first
+            in_robot[b] = b == root or (b > 0 and in_robot[m.body_parentid[b]])
+        self.robot_bodies = np.flatnonzero(in_robot)
+        self._is_robot_body = np.append(in_robot, False)  # index -1 = background
+        self._qpos = np.array([m.jnt_qposadr[m.joint(j).id] for j in self.robot.joint_names])
+        self._qvel = np.array([m.jnt_dofadr[m.joint(j).id] for j in self.robot.joint_names])
+        self._pads = [m.body(p).id for p in FINGER_PADS]
+
+    # ------------------------------------------------------------------------------------ state
+    @property
+    def steps(self) -> int:
+        return int(self.env.curr_path_length)
+
+    @property
+    def dt(self) -> float:
+        """Control period, s (Meta-World: 5 physics steps of 2.5 ms)."""
+        return float(self.env.dt)
+
+    def camera(self) -> Camera:
+        return Camera.from_mujoco(self.model, self.data, self.camera_name, self.width, self.height)
+
+    def joint_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Arm (q, q̇, q̈): rad, rad/s, rad/s²."""
+        d = self.data
+        return d.qpos[self._qpos].copy(), d.qvel[self._qvel].copy(), d.qacc[self._qvel].copy()
+
+    def hand_position(self) -> np.ndarray:
+        return self.data.body(self.robot.eef_frame).xpos.copy()
+
+    def gripper_separation(self) -> float:
+        """Distance between the finger pads' origins, m."""
+        return float(np.linalg.norm(self.data.xpos[self._pads[0]] - self.data.xpos[self._pads[1]]))
+
+    def tcp_offset(self) -> np.ndarray:
+        """Hand position minus the tool centre point (between the fingertips), m, world."""
+        return self.hand_position() - np.asarray(self.env.tcp_center)
+
+    def step(self, action: np.ndarray) -> tuple[bool, dict]:
+        """One control step with a Meta-World action [dx, dy, dz, grip] in [-1, 1]; returns (success, info)."""
+        _, _, _, _, info = self.env.step(np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0))
+        return bool(info.get("success", 0.0)), info
+
+    def get_state(self) -> dict:
+        """Everything needed to continue this episode elsewhere (physics and the env's step bookkeeping)."""
+        mj = self.mujoco
+        spec = mj.mjtState.mjSTATE_INTEGRATION
+        physics = np.empty(mj.mj_stateSize(self.model, spec))
+        mj.mj_getState(self.model, self.data, physics, spec)
+        return {"physics": physics, "steps": self.steps, "prev_obs": np.copy(self.env._prev_obs)}
+
+    def set_state(self, state: dict) -> None:
+        mj = self.mujoco
+        mj.mj_setState(self.model, self.data, state["physics"], mj.mjtState.mjSTATE_INTEGRATION)
+        mj.mj_forward(self.model, self.data)
+        self.env.curr_path_length = state["steps"]
+        self.env._prev_obs = np.copy(state["prev_obs"])
+
+    def expert_observation(self) -> np.ndarray:
+        """The observation vector Meta-World's scripted experts read (privileged: object poses)."""
+        return self.env._get_obs()
+
+    # ------------------------------------------------------------------------------------ rendering
+    def _render(self, kind: str) -> np.ndarray:
+        if self._renderer is None:
+            self._renderer = self.mujoco.Renderer(self.model, self.height, self.width)
+        r = self._renderer
+        r.disable_depth_rendering()
+        r.disable_segmentation_rendering()
+        if kind == "depth":
+            r.enable_depth_rendering()
+        elif kind == "segmentation":
+            r.enable_segmentation_rendering()
+        r.update_scene(self.data, camera=self.camera_name)
+        return r.render()
+
+    def render_rgb(self) -> np.ndarray:
+        return self._render("rgb").copy()
+
+    def render_depth(self) -> np.ndarray:
+        """(H, W) metres along the optical axis."""
+        return self._render("depth").astype(float)
+
+    def render_bodies(self) -> np.ndarray:
+        """(H, W) body id at each pixel, -1 where no geom is seen."""
+        seg = self._render("segmentation")
+        geom = np.where(seg[..., 1] == int(self.mujoco.mjtObj.mjOBJ_GEOM), seg[..., 0], -1)
+        return np.where(geom >= 0, self.model.geom_bodyid[np.maximum(geom, 0)], -1)
+
+    def is_robot(self, body: np.ndarray) -> np.ndarray:
+        """Boolean mask of robot bodies for an array of body ids (-1 = background)."""
+        return self._is_robot_body[np.where(body >= 0, body, -1)]
+
+    def body_mask(self, bodies: tuple[str, ...], body_map: np.ndarray | None = None) -> np.ndarray:
+        """Pixels showing any of the named bodies or their descendants."""
+        body_map = self.render_bodies() if body_map is None else body_map
+        m = self.model
+        roots = {m.body(b).id for b in bodies}
+        inside = np.zeros(m.nbody + 1, dtype=bool)
+        for b in range(m.nbody):
+            inside[b] = b in roots or (b > 0 and inside[m.body_parentid[b]])
+        return inside[np.where(body_map >= 0, body_map, -1)]
+
+    def observe(self, rgb: bool = True) -> Observation:
+        """Render and read the current state."""
+        body = self.render_bodies()
+        q, _, _ = self.joint_state()
+        return Observation(self.render_rgb() if rgb else None, self.render_depth(), body, self.is_robot(body),
+                           q, self.gripper_separation(), self.hand_position(), self.camera(), self.steps)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        self.env.close()
+
+    def __enter__(self) -> Scene:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
