@@ -24,6 +24,7 @@ from .flow import Flow
 from .kinematics import casadi_fk, frame_poses
 from .points import PointFilter
 from .robot import BUILTIN_ROBOTS, Gripper, Link, Robot, load_robot
+from .sim import headless_rendering  # noqa: F401  (sets MUJOCO_GL before anything imports mujoco)
 from .solve import Solution, SolveOptions, solve_horizon
 from .timing import JointTrajectory, time_parameterize, transition
 

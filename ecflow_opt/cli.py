@@ -12,6 +12,14 @@ def main(argv: list[str] | None = None) -> int:
     demo = sub.add_parser("demo", help="solve a synthetic EC-Flow scene in every mode and print the result")
     demo.add_argument("--robot", default="franka", help="franka, sawyer or a URDF path (default franka)")
     demo.add_argument("--seed", type=int, default=0)
+    demos = sub.add_parser("collect-demos", help="record Meta-World scripted-expert videos (no actions) as .npz")
+    demos.add_argument("--tasks", default="paper", help="comma-separated tasks, or 'paper' for the paper's nine")
+    demos.add_argument("--seeds", default="0-4", help="e.g. 0-4 or 0,3,5-7")
+    demos.add_argument("--out", default="demos", help="output folder (existing demos are skipped)")
+    demos.add_argument("--camera", default="corner")
+    demos.add_argument("--width", type=int, default=320)
+    demos.add_argument("--height", type=int, default=240)
+    demos.add_argument("--every", type=int, default=1, help="keep every k-th frame")
     sub.add_parser("metaworld", add_help=False,
                    help="evaluate on Meta-World (python -m ecflow_opt.eval.metaworld; 'ecflow metaworld --help')")
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -24,6 +32,14 @@ def main(argv: list[str] | None = None) -> int:
         from .demo import run_demo
 
         return run_demo(args.robot, args.seed)
+    if args.command == "collect-demos":
+        from .eval.metaworld import parse_seeds, parse_tasks
+        from .sim.demos import collect_demos
+
+        paths = collect_demos(parse_tasks(args.tasks), parse_seeds(args.seeds), args.out, camera=args.camera,
+                              width=args.width, height=args.height, every=args.every)
+        print(f"{len(paths)} demos in {args.out}")
+        return 0
     return 1
 
 

@@ -61,3 +61,7 @@ class MissingDependencyError(ECFlowError, ImportError):
         super().__init__(
             f"{package!r} is required for this feature: pip install 'ecflow-opt[{extra}]'"
         )
+
+
+class RenderingError(ECFlowError, RuntimeError):
+    """MuJoCo's offscreen renderer could not start (no OpenGL backend for a headless machine)."""

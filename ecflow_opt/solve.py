@@ -82,6 +82,9 @@ class SolveOptions:
         exclude_links: names of links whose points the solve ignores (they keep ``link_of`` and ``p_link``),
             e.g. the fingers, whose motion the arm model (fingers locked) cannot explain; see
             :func:`ecflow_opt.gripper.gripper_closure`.
+        link_balance: α in [0, 1]: each point's weight is scaled by n_link^(−α), n_link the kept points on its
+            link; 0 weighs every point alike (big links dominate), 1 gives every link the same total weight
+            (a hand with a few points counts as much as the upper arm).
         max_iter: IPOPT iteration limit.
         tol: IPOPT's convergence tolerance on the scaled KKT error; the cost is a weighted mean of px², so
             1e-3 stops once the steps move the end effector by well under 0.1 mm.
@@ -104,6 +107,7 @@ class SolveOptions:
     max_outside_fraction: float = 0.5
     max_pose_uncertainty_m: float = 0.05
     exclude_links: tuple[str, ...] = ()
+    link_balance: float = 0.0
     max_iter: int = 200
     tol: float = 1e-3
     hessian: str = "gauss-newton"
@@ -116,6 +120,8 @@ class SolveOptions:
             raise InvalidInputError("loss_scale_px must be > 0 and smoothness >= 0")
         if self.max_step is not None and self.max_step <= 0:
             raise InvalidInputError("max_step must be positive (rad per frame) or None")
+        if not 0.0 <= self.link_balance <= 1.0:
+            raise InvalidInputError(f"link_balance must be in [0, 1], got {self.link_balance}")
         if not 0 < self.tol < 1:
             raise InvalidInputError(f"tol must be in (0, 1), got {self.tol}")
         if self.hessian not in ("gauss-newton", "exact"):
@@ -306,8 +312,10 @@ class _Prepared:
         T = self.flow.horizon
         v = self.vis[:, 1:] * self.kept[:, None]
         link_w = np.zeros((len(self.robot.links), T))
+        alpha = self.options.link_balance
         for j in np.unique(self.link_of[self.kept]):
-            link_w[j] = self.vis[self.link_of == j, 1:].mean(axis=0)
+            on_link = self.kept & (self.link_of == j)
+            link_w[j] = self.vis[on_link, 1:].mean(axis=0) * float(on_link.sum()) ** -alpha
         self.weights = v * np.where(self.kept[:, None], link_w[np.maximum(self.link_of, 0)], 0.0)
 
     @property

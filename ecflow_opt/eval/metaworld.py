@@ -27,6 +27,7 @@ from ..errors import InvalidInputError
 from ..sim.tasks import PAPER_RESULTS, PAPER_TASKS
 
 FLOW_SOURCES = ("oracle", "model")
+EPISODES_PER_WORKER = 8
 SETTINGS = ("flow", "mode", "gripper", "camera", "width", "height", "horizon", "points", "max_steps")
 
 
@@ -106,7 +107,7 @@ def run_episode(job: tuple[str, int, dict, str | None]) -> dict:
         record.update(success=False, status=f"error: {type(exc).__name__}: {exc}",
                       error=traceback.format_exc(limit=5))
     finally:
-        for thing in (scene, getattr(source, "twin", None)):
+        for thing in (getattr(source, "twin", None), scene):
             if thing is not None:
                 thing.close()
     record["wall_s"] = time.perf_counter() - t0
@@ -223,11 +224,12 @@ def main(argv: list[str] | None = None) -> int:
                 mine.append(record)
 
             bar = tqdm(total=len(jobs), unit="episode", desc="meta-world")
-            if args.workers == 1:
+            if args.workers == 1 and len(jobs) <= EPISODES_PER_WORKER:
                 results = map(run_episode, jobs)
                 pool = None
             else:
-                pool = mp.get_context("spawn").Pool(args.workers)
+                # fresh workers every few episodes: MuJoCo's offscreen contexts do not return all their memory
+                pool = mp.get_context("spawn").Pool(args.workers, maxtasksperchild=EPISODES_PER_WORKER)
                 results = pool.imap_unordered(run_episode, jobs)
             try:
                 for record in results:

@@ -5,10 +5,17 @@ from __future__ import annotations
 import os
 import sys
 
-# Headless rendering: OSMesa works on CPU-only machines where EGL does not; respect a user's choice.
-if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY") and sys.platform.startswith("linux"):
-    os.environ["MUJOCO_GL"] = "osmesa"
-    os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
+
+def headless_rendering() -> None:
+    """Choose OSMesa for MuJoCo's offscreen rendering on a headless Linux machine (it works on CPU-only
+    machines where EGL does not), unless the user chose a backend. It must run before ``mujoco`` is
+    first imported; ``import ecflow_opt`` calls it."""
+    if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY") and sys.platform.startswith("linux"):
+        os.environ["MUJOCO_GL"] = "osmesa"
+        os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
+
+
+headless_rendering()
 
 
 def require_mujoco():

@@ -14,7 +14,8 @@ Gripper rules:
 
 A grasp phase (move above the grasp point, descend, close, hold, then follow the rest of the plan) runs when
 the gripper must close around something while it is open. The plan is replaced when the hand stalls
-(moves less than ``stall_distance_m`` over ``stall_steps`` steps), at most ``max_replans`` times.
+(moves less than ``stall_distance_m`` over ``stall_steps`` steps while short of its target, or after the plan
+ended), at most ``max_replans`` times.
 """
 
 from __future__ import annotations
@@ -44,7 +45,8 @@ class ExecutorConfig:
     Attributes:
         mode: ``solve_horizon`` mode (``"full"``, ``"eef"``, ``"per_step"``).
         gripper: ``"paper"`` or ``"flow"``.
-        stall_distance_m, stall_steps: the hand stalls when it moves less than this over that many steps.
+        stall_distance_m, stall_steps: the hand stalls when it moves less than this over that many steps...
+        stuck_distance_m: ...while this far from its target (or when the plan is over).
         max_replans: plans after the first.
         max_steps: the episode's step limit (Meta-World: 500).
         gain: k_p, action units per metre of hand error.
@@ -55,6 +57,8 @@ class ExecutorConfig:
             frames rarely catch the lowest point of the approach).
         grasp_speed_m: grasp phase: hand speed, m per control step.
         hold_steps: grasp phase: steps the closed gripper holds still.
+        link_balance: ``solve_horizon``'s ``link_balance``: 1 lets the hand's few points count as much as
+            a whole upper arm (measured on oracle flows: median end-effector error 2.1 mm against 3.3 mm).
         solve_options: extra keyword arguments of ``solve_horizon``.
     """
 
@@ -62,15 +66,17 @@ class ExecutorConfig:
     gripper: str = "flow"
     stall_distance_m: float = 1e-3
     stall_steps: int = 15
+    stuck_distance_m: float = 0.01
     max_replans: int = 5
     max_steps: int = 500
     gain: float = 25.0
     velocity_scale: float = 0.5
-    close_ratio: float = 0.8
+    close_ratio: float = 0.7
     approach_height_m: float = 0.08
     grasp_depth_m: float = 0.015
     grasp_speed_m: float = 0.006
     hold_steps: int = 15
+    link_balance: float = 1.0
     solve_options: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -146,7 +152,7 @@ class Executor:
 
     # ------------------------------------------------------------------------------------ planning
     def _solve(self, flow: Flow) -> Solution:
-        options = dict(self.config.solve_options)
+        options = {"link_balance": self.config.link_balance, **self.config.solve_options}
         if self.config.gripper == "flow":  # fingers move on their own: keep them out of the arm's fit
             options.setdefault("exclude_links", self.fingers)
         t0 = time.perf_counter()
@@ -155,24 +161,25 @@ class Executor:
         self._solve_status.append(sol.status)
         return sol
 
-    def _gripper_closed(self, flow: Flow, sol: Solution, closed_now: bool) -> np.ndarray:
-        """Closed (True) or open at waypoints 0..T."""
+    def _gripper_closed(self, flow: Flow, sol: Solution, closed_now: bool) -> tuple[np.ndarray, np.ndarray]:
+        """Closed (True) or open at waypoints 0..T, and whether the flow saw the fingers there."""
         cfg, task = self.config, self.scene.task
         T = flow.horizon
+        seen = np.ones(T + 1, dtype=bool)
         if cfg.gripper == "paper":
-            return np.full(T + 1, task.strategy == "push" or closed_now)
-        closure = gripper_closure(flow, sol, self.robot)
-        closure = np.concatenate([[0.0], closure])
+            return np.full(T + 1, task.strategy == "push" or closed_now), seen
+        closure = np.concatenate([[0.0], gripper_closure(flow, sol, self.robot)])
+        seen = np.isfinite(closure)
         for t in range(1, T + 1):  # an unseen gripper keeps its state
-            if not np.isfinite(closure[t]):
+            if not seen[t]:
                 closure[t] = closure[t - 1]
         closure = median_filter(closure, size=3, mode="nearest")  # one bad frame does not flip the gripper
         separation = self.scene.gripper_separation() - closure
         closed = separation < cfg.close_ratio * self.open_separation
         closed[0] = closed_now
-        return closed
+        return closed, seen
 
-    def _grasp_point(self, sol: Solution, closed: np.ndarray) -> tuple[np.ndarray, int] | None:
+    def _grasp_point(self, sol: Solution, closed: np.ndarray, seen: np.ndarray) -> tuple[np.ndarray, int] | None:
         """(tool-centre target, index of the first waypoint after the grasp) or None if no grasp is due."""
         scene, cfg = self.scene, self.config
         hands = np.vstack([scene.hand_position(), sol.eef_poses[:, :3, 3]])
@@ -181,25 +188,13 @@ class Executor:
             if closed[0] or not closed.any():
                 return None
             w = int(np.argmax(closed))
-            # the fingers closed somewhere since the last waypoints (those may hide them): grasp at the
-            # lowest of them, as Meta-World's top-down grasps close at the bottom of the approach
-            low = max(1, w - 2) + int(np.argmin(tcps[max(1, w - 2) : w + 1, 2]))
-            return tcps[low], w
-        if scene.task.strategy != "grasp" or closed[0]:
-            return None
-        obs = scene.observe(rgb=False)
-        mask = scene.body_mask(scene.task.grasp_bodies, obs.body) & np.isfinite(obs.depth)
-        if not mask.any():
-            return None
-        v, u = np.nonzero(mask)
-        pix = np.column_stack([u, v]).astype(float)
-        if len(pix) > 2000:
-            pix = pix[np.random.default_rng(0).choice(len(pix), 2000, replace=False)]
-        medoid = pix[np.argmin(np.linalg.norm(pix[:, None] - pix[None], axis=-1).sum(axis=1))]
-        point = obs.camera.unproject(medoid, obs.depth[int(medoid[1]), int(medoid[0])])
-        w = int(np.argmin(np.linalg.norm(tcps - point, axis=1)))
-        return point, max(w, 1)
-
+            # the fingers closed after the last waypoint where they were seen open, while the hand was at the
+            # bottom of its approach (Meta-World grasps from above; the sparse frames rarely catch that
+            # moment): grasp below that waypoint, at the lowest height reached up to the first closed one
+            last_open = max(1, int(np.flatnonzero(seen[:w])[-1]))
+            point = tcps[last_open].copy()
+            point[2] = tcps[last_open : w + 1, 2].min()
+            return point, w
     def _follow(self, waypoints: np.ndarray, closed: np.ndarray, moving: bool) -> Plan:
         """Hand targets along the time-optimal trajectory through ``waypoints``."""
         scene, cfg, robot = self.scene, self.config, self.robot
@@ -230,9 +225,9 @@ class Executor:
         grip_now = CLOSED if closed_now else OPEN
         if not sol.ok:
             return Plan.hold(here, grip_now, cfg.stall_steps)
-        closed = self._gripper_closed(flow, sol, closed_now)
+        closed, seen = self._gripper_closed(flow, sol, closed_now)
         moving = bool(np.linalg.norm(scene.joint_state()[1]) > 1e-2)
-        grasp = self._grasp_point(sol, closed)
+        grasp = self._grasp_point(sol, closed, seen)
         if grasp is None:
             return self._follow(sol.waypoints, closed, moving)
         point, w = grasp
@@ -249,6 +244,18 @@ class Executor:
         return phase
 
     # ------------------------------------------------------------------------------------ episode
+    def _stalled(self, plan: Plan, k: int, since_plan: int, hand_history: list[np.ndarray]) -> bool:
+        """The hand moved less than ``stall_distance_m`` over the last ``stall_steps`` steps and is either
+        ``stuck_distance_m`` short of its target or at the end of the plan; never during a hold."""
+        n, tol = self.config.stall_steps, self.config.stall_distance_m
+        if since_plan < n or not plan.watch[min(k, len(plan) - 1)]:
+            return False
+        if np.linalg.norm(hand_history[-1] - hand_history[-n]) >= tol:
+            return False
+        if k >= len(plan):
+            return True
+        return bool(np.linalg.norm(plan.targets[k] - hand_history[-1]) >= self.config.stuck_distance_m)
+
     def run(self) -> EpisodeResult:
         scene, cfg = self.scene, self.config
         t_start = time.perf_counter()
@@ -258,8 +265,7 @@ class Executor:
         hand_history: list[np.ndarray] = []
         try:
             while scene.steps < cfg.max_steps:
-                stalled = (plan is not None and since_plan >= cfg.stall_steps and plan.watch[min(k, len(plan) - 1)]
-                           and np.linalg.norm(hand_history[-1] - hand_history[-cfg.stall_steps]) < cfg.stall_distance_m)
+                stalled = plan is not None and self._stalled(plan, k, since_plan, hand_history)
                 if plan is None or stalled:
                     if plans > cfg.max_replans:
                         status = "out of replans"

@@ -13,9 +13,35 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import InvalidInputError
 from ..flow import Flow
 from .metaworld_env import expert
 from .scene import Scene
+
+SAMPLINGS = ("area", "balanced")
+
+
+def sample_pixels(labels: np.ndarray, n: int, rng: np.random.Generator, sampling: str = "balanced") -> np.ndarray:
+    """Indices of ``n`` pixels among candidates with region ``labels`` (e.g. body ids): uniformly
+    (``"area"``) or with per-region shares ∝ √(pixel count) (``"balanced"``), each region sampled
+    without replacement while it has pixels left."""
+    if sampling == "area" or len(labels) == 0:
+        return rng.choice(len(labels), n, replace=len(labels) < n)
+    regions, counts = np.unique(labels, return_counts=True)
+    share = np.sqrt(counts) / np.sqrt(counts).sum()
+    quota = np.minimum(np.floor(share * n).astype(int), counts)
+    order = np.argsort(-share)
+    i = 0
+    while quota.sum() < n and np.any(quota < counts):  # hand out the remainder to regions with room
+        r = order[i % len(order)]
+        if quota[r] < counts[r]:
+            quota[r] += 1
+        i += 1
+    picks = [rng.choice(np.flatnonzero(labels == r), q, replace=False) for r, q in zip(regions, quota, strict=True)]
+    out = np.concatenate(picks)
+    if len(out) < n:  # fewer pixels than points: repeat some
+        out = np.concatenate([out, rng.choice(out, n - len(out))])
+    return rng.permutation(out)
 
 
 class OracleFlow:
@@ -30,11 +56,19 @@ class OracleFlow:
             safely inside the success region.
         max_expert_steps: the longest expert rollout recorded.
         depth_tolerance_m: visibility test |z_rendered − z_point| below this (m).
+        sampling: ``"area"`` samples mask pixels uniformly (big links get most points); ``"balanced"`` gives
+            each visible robot body a share proportional to the square root of its pixel area, so the hand and
+            the fingers (a few hundred pixels) get tens of points instead of a handful.
     """
 
     def __init__(self, scene: Scene, horizon: int = 8, n_points: int = 400, seed: int = 0,
-                 overshoot_steps: int = 10, max_expert_steps: int = 500, depth_tolerance_m: float = 0.01):
-        self.twin = Scene(scene.task.name, scene.seed, scene.camera_name, scene.width, scene.height)
+                 overshoot_steps: int = 10, max_expert_steps: int = 500, depth_tolerance_m: float = 0.01,
+                 sampling: str = "balanced"):
+        if sampling not in SAMPLINGS:
+            raise InvalidInputError(f"sampling must be one of {SAMPLINGS}, got {sampling!r}")
+        self.sampling = sampling
+        self.twin = Scene(scene.task.name, scene.seed, scene.camera_name, scene.width, scene.height,
+                          render_with=scene)
         self.twin.env.max_path_length = np.iinfo(np.int32).max  # the twin may run past the agent's limit
         self.policy = expert(scene.task.policy_class)
         self.horizon, self.n_points = int(horizon), int(n_points)
@@ -65,7 +99,7 @@ class OracleFlow:
         v, u = np.nonzero(obs.robot_mask & np.isfinite(obs.depth) & (obs.depth > 0))
         if len(u) == 0:
             raise RuntimeError(f"the robot is not visible from camera {scene.camera_name!r}")
-        pick = self.rng.choice(len(u), self.n_points, replace=len(u) < self.n_points)
+        pick = sample_pixels(obs.body[v, u], self.n_points, self.rng, self.sampling)
         u, v = u[pick], v[pick]
         uv0 = np.column_stack([u, v]).astype(float)
         X0 = cam.unproject(uv0, obs.depth[v, u])

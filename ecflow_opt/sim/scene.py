@@ -12,12 +12,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..camera import Camera
+from ..errors import InvalidInputError, RenderingError
 from ..robot import Robot, load_robot
 from . import require_mujoco
 from .metaworld_env import make_env
 from .tasks import TaskInfo, task_info
 
 ROBOT_ROOT = "base"
+
 FINGER_PADS = ("rightpad", "leftpad")
 
 
@@ -56,9 +58,12 @@ class Scene:
         seed: fixes the object and goal layout.
         camera: a camera of the Meta-World model (``"corner"``, ``"corner2"``, ``"topview"``, ...).
         width, height: image size, pixels.
+        render_with: another scene of the same task whose renderer this one borrows (an offscreen
+            OpenGL context costs about 150 MB); the models are identical, so its images are this scene's.
     """
 
-    def __init__(self, task: str, seed: int = 0, camera: str = "corner", width: int = 320, height: int = 240):
+    def __init__(self, task: str, seed: int = 0, camera: str = "corner", width: int = 320, height: int = 240,
+                 render_with: Scene | None = None):
         self.mujoco = require_mujoco()
         self.task: TaskInfo = task_info(task)
         self.seed = int(seed)
@@ -68,6 +73,10 @@ class Scene:
         self.camera_name, self.width, self.height = camera, int(width), int(height)
         self.camera()  # validates the camera name
         self._renderer = None
+        if render_with is not None and (render_with.task != self.task or render_with.width != self.width
+                                        or render_with.height != self.height):
+            raise InvalidInputError("render_with must be a scene of the same task and image size")
+        self._render_with = render_with
         m = self.model
         root = m.body(ROBOT_ROOT).id
         in_robot = np.zeros(m.nbody, dtype=bool)
@@ -133,10 +142,23 @@ class Scene:
         return self.env._get_obs()
 
     # ------------------------------------------------------------------------------------ rendering
-    def _render(self, kind: str) -> np.ndarray:
+    def renderer(self):
+        """The offscreen renderer (made on first use, or borrowed from ``render_with``)."""
+        if self._render_with is not None:
+            return self._render_with.renderer()
         if self._renderer is None:
-            self._renderer = self.mujoco.Renderer(self.model, self.height, self.width)
-        r = self._renderer
+            try:
+                self._renderer = self.mujoco.Renderer(self.model, self.height, self.width)
+            except self.mujoco.FatalError as exc:
+                raise RenderingError(
+                    f"MuJoCo could not open an offscreen OpenGL context ({exc}). On a headless machine set "
+                    "MUJOCO_GL=osmesa (apt install libosmesa6) or egl before mujoco is first imported; "
+                    "importing ecflow_opt first does this."
+                ) from None
+        return self._renderer
+
+    def _render(self, kind: str) -> np.ndarray:
+        r = self.renderer()
         r.disable_depth_rendering()
         r.disable_segmentation_rendering()
         if kind == "depth":
@@ -153,10 +175,14 @@ class Scene:
         """(H, W) metres along the optical axis."""
         return self._render("depth").astype(float)
 
+    def render_geoms(self) -> np.ndarray:
+        """(H, W) geom id at each pixel, -1 where no geom is seen."""
+        seg = self._render("segmentation")
+        return np.where(seg[..., 1] == int(self.mujoco.mjtObj.mjOBJ_GEOM), seg[..., 0], -1)
+
     def render_bodies(self) -> np.ndarray:
         """(H, W) body id at each pixel, -1 where no geom is seen."""
-        seg = self._render("segmentation")
-        geom = np.where(seg[..., 1] == int(self.mujoco.mjtObj.mjOBJ_GEOM), seg[..., 0], -1)
+        geom = self.render_geoms()
         return np.where(geom >= 0, self.model.geom_bodyid[np.maximum(geom, 0)], -1)
 
     def is_robot(self, body: np.ndarray) -> np.ndarray:
