@@ -216,7 +216,10 @@ def main(argv: list[str] | None = None) -> int:
         from tqdm import tqdm
 
         args.out.parent.mkdir(parents=True, exist_ok=True)
+        torn = args.out.exists() and args.out.stat().st_size > 0 and not args.out.read_bytes().endswith(b"\n")
         with open(args.out, "a") as out:
+            if torn:  # an interrupted run left half a line: end it, so the next record starts clean
+                out.write("\n")
             def keep(record: dict) -> None:
                 out.write(json.dumps(record) + "\n")
                 out.flush()

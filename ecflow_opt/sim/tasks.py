@@ -42,6 +42,9 @@ _GRASP_BODIES = {
     "coffee-pull": ("obj",),
 }
 
+# where the expert's class name does not follow the task name
+_POLICY_WORDS = {"peg-insert-side": "peg-insertion-side"}
+
 # The paper's Table 1 (success over 25 seeds), columns in PAPER_TASKS order, then the average.
 PAPER_RESULTS = {
     "BC-Scratch": (0.24, 0.36, 0.0, 0.36, 0.12, 0.20, 0.20, 0.36, 0.0, 0.204),
@@ -77,7 +80,8 @@ class TaskInfo:
     @property
     def policy_class(self) -> str:
         """Name of the scripted expert's class in ``metaworld.policies``."""
-        return "Sawyer" + "".join(part.capitalize() for part in self.name.split("-")) + "V3Policy"
+        words = _POLICY_WORDS.get(self.name, self.name)
+        return "Sawyer" + "".join(part.capitalize() for part in words.split("-")) + "V3Policy"
 
 
 def all_tasks() -> tuple[str, ...]:

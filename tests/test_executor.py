@@ -1,0 +1,78 @@
+"""Closed-loop execution: oracle episodes succeed, stalls trigger replans, failed solves never move the arm."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("metaworld")
+
+from ecflow_opt.errors import InvalidInputError  # noqa: E402
+from ecflow_opt.sim.executor import Executor, ExecutorConfig, Plan, straight_line  # noqa: E402
+from ecflow_opt.sim.oracle import OracleFlow  # noqa: E402
+from ecflow_opt.sim.scene import Scene  # noqa: E402
+
+
+def _episode(task: str, seed: int, **config):
+    with Scene(task, seed) as scene:
+        oracle = OracleFlow(scene, seed=seed)
+        actions = []
+        executor = Executor(scene, oracle, ExecutorConfig(**config),
+                            on_step=lambda s, plan, i: actions.append(plan.grip[i]))
+        result = executor.run()
+        oracle.twin.close()
+    return result, np.array(actions)
+
+
+def test_short_oracle_episode_succeeds():
+    result, _ = _episode("button-press", 5)
+    assert result.success and result.status == "success"
+    assert result.steps < 400 and result.plans == 1 and result.failed_solves == 0
+
+
+def test_grasp_episode_closes_the_gripper_and_succeeds():
+    result, grip = _episode("hammer", 0, gripper="flow")
+    assert result.success
+    assert grip[0] == -1.0 and grip[-1] == 1.0  # open on approach, closed on the hammer
+
+
+def test_failed_solves_hold_still_and_end_after_the_replans():
+    with Scene("door-open", 0) as scene:
+        oracle = OracleFlow(scene, n_points=3, seed=0)  # too few points: every solve reports not ok
+        hand0 = scene.hand_position()
+        result = Executor(scene, oracle, ExecutorConfig(max_replans=2)).run()
+        assert not result.success and result.status == "out of replans"
+        assert result.plans == 3 and result.failed_solves == 3
+        assert all("too few points" in s for s in result.solve_status)
+        assert np.linalg.norm(scene.hand_position() - hand0) < 0.01
+        oracle.twin.close()
+
+
+def test_stall_rule():
+    ex = Executor.__new__(Executor)
+    ex.config = ExecutorConfig(stall_steps=15)
+    plan = straight_line(np.zeros(3), np.array([0.2, 0.0, 0.0]), 0.005, -1.0)  # 40 steps
+    still = [np.zeros(3)] * 20
+    assert ex._stalled(plan, 20, 20, still)  # target 10 cm ahead, hand not moving
+    assert not ex._stalled(plan, 20, 10, still)  # too soon after planning
+    moving = [np.array([0.005 * i, 0.0, 0.0]) for i in range(20)]
+    assert not ex._stalled(plan, 20, 20, moving)
+    at_target = [plan.targets[5]] * 20
+    assert not ex._stalled(plan, 5, 20, at_target)  # holding where the plan says: not a stall
+    assert ex._stalled(plan, len(plan), 60, [plan.targets[-1]] * 20)  # plan over, no success
+    hold = Plan.hold(np.zeros(3), 1.0, 30)
+    hold.watch[:] = False
+    assert not ex._stalled(hold, 20, 20, still)
+
+
+def test_plan_pieces():
+    line = straight_line(np.zeros(3), np.array([0.0, 0.0, 0.1]), 0.006, 1.0)
+    assert len(line) == 17 and np.allclose(line.targets[-1], [0, 0, 0.1])
+    assert np.all(np.linalg.norm(np.diff(line.targets, axis=0), axis=1) <= 0.006 + 1e-12)
+    both = line.then(Plan.hold(line.targets[-1], -1.0, 5))
+    assert len(both) == 22 and both.grip[-1] == -1.0
+
+
+def test_bad_config():
+    with pytest.raises(InvalidInputError, match="gripper rule"):
+        ExecutorConfig(gripper="magic")

@@ -1,0 +1,58 @@
+"""Gripper closure from finger flow, against the simulator's finger joints."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+pytest.importorskip("metaworld")
+
+from ecflow_opt import solve_horizon  # noqa: E402
+from ecflow_opt.gripper import finger_links, finger_separation, gripper_closure  # noqa: E402
+from ecflow_opt.sim.oracle import OracleFlow  # noqa: E402
+from ecflow_opt.sim.scene import FINGER_PADS, Scene  # noqa: E402
+
+
+def test_finger_links_and_separation_match_mujoco(sawyer):
+    names = {sawyer.links[j].name for j in finger_links(sawyer)}
+    assert names == set(FINGER_PADS)
+    with Scene("door-open", seed=0) as scene:
+        m, d = scene.model, scene.data
+        adr = [m.jnt_qposadr[m.joint(j).id] for j in sawyer.gripper.joints]
+        for g in ([0.0, 0.0], [0.02, -0.015], [0.04, -0.03]):
+            d.qpos[adr] = g
+            scene.mujoco.mj_forward(m, d)
+            assert finger_separation(sawyer, np.array(g)) == pytest.approx(scene.gripper_separation(), abs=1e-6)
+    assert finger_separation(sawyer) == pytest.approx(0.094, abs=1e-3)  # the reference opening: open
+
+
+def test_closure_from_flow_tracks_the_hammer_grasp():
+    """With the expert's true arm states, the flow of the finger points gives the true closure (median 3 mm);
+    with the solved states (fingers excluded from the arm fit) it is within 12 mm where the grasp holds."""
+    with Scene("hammer", seed=1) as scene:
+        oracle = OracleFlow(scene, seed=1)
+        before = scene.get_state()
+        flow = oracle(scene)
+        states = oracle.rollout(before)
+        frames = np.round(np.linspace(0, len(states) - 1, flow.horizon + 1)).astype(int)
+        q_true, sep = [], []
+        for f in frames[1:]:
+            oracle.twin.set_state(states[f])
+            q_true.append(oracle.twin.joint_state()[0])
+            sep.append(oracle.twin.gripper_separation())
+        truth = scene.gripper_separation() - np.array(sep)
+        sol = solve_horizon(flow, scene.robot, exclude_links=FINGER_PADS, link_balance=1.0)
+        assert sol.ok
+        exact = dataclasses.replace(sol, q=np.clip(np.array(q_true), scene.robot.lower, scene.robot.upper))
+        est_true_q = gripper_closure(flow, exact, scene.robot)
+        est = gripper_closure(flow, sol, scene.robot)
+        oracle.twin.close()
+    seen = np.isfinite(est_true_q)
+    assert seen.sum() >= 6
+    err = np.abs(est_true_q[seen] - truth[seen])
+    assert np.median(err) < 0.003 and np.max(err) < 0.012
+    assert truth.max() > 0.04  # the grasp closes the fingers by more than 4 cm
+    ok = np.isfinite(est)
+    assert np.median(np.abs(est[ok] - truth[ok])) < 0.012

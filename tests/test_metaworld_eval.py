@@ -1,0 +1,63 @@
+"""The Meta-World evaluation script: seeds, resume, failures recorded, the paper's table."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("metaworld")
+
+from ecflow_opt.errors import InvalidInputError  # noqa: E402
+from ecflow_opt.eval import metaworld as ev  # noqa: E402
+from ecflow_opt.sim.tasks import PAPER_RESULTS, PAPER_TASKS  # noqa: E402
+
+
+def test_parse_seeds_and_tasks():
+    assert ev.parse_seeds("0-24") == list(range(25))
+    assert ev.parse_seeds("3, 0,5-7") == [0, 3, 5, 6, 7]
+    for bad in ("", "a", "5-2"):
+        with pytest.raises(InvalidInputError):
+            ev.parse_seeds(bad)
+    assert ev.parse_tasks("paper") == list(PAPER_TASKS)
+    assert ev.parse_tasks("door-open-v3,hammer") == ["door-open", "hammer"]
+    with pytest.raises(InvalidInputError, match="unknown Meta-World task"):
+        ev.parse_tasks("door-open,fly")
+
+
+def test_resume_skips_finished_episodes(tmp_path, capsys):
+    out = tmp_path / "r.jsonl"
+    argv = ["--tasks", "button-press", "--seeds", "0-1", "--max-steps", "10", "--out", str(out), "--json"]
+    assert ev.main(argv) == 0
+    first = ev.read_results(out)
+    assert len(first) == 2 and {r["seed"] for r in first} == {0, 1}
+    assert all(not r["success"] and r["steps"] == 10 for r in first)  # 10 steps are too few
+    with open(out, "a") as f:
+        f.write('{"task": "button-press", "seed"')  # a torn line from an interrupted run
+    capsys.readouterr()
+    assert ev.main(argv) == 0
+    err = capsys.readouterr().err
+    assert "2 already in" in err and "running 0" in err
+    assert len(ev.read_results(out)) == 2
+    # other settings are other episodes
+    assert ev.main([*argv[:-1], "--mode", "eef", "--json"]) == 0
+    assert len(ev.read_results(out)) == 4
+
+
+def test_an_exception_is_a_recorded_failure():
+    settings = {k: v for k, v in vars(ev.build_parser().parse_args([])).items() if k in ev.SETTINGS}
+    record = ev.run_episode(("door-open", 0, {**settings, "flow": "model"}, None))
+    assert record["success"] is False and "error" in record and "flow predictor" in record["status"]
+    json.dumps(record)  # serialisable
+
+
+def test_table_has_ours_beside_the_paper():
+    records = [{"task": t, "seed": s, "success": (s % 2 == 0), "wall_s": 1.0} for t in PAPER_TASKS for s in range(4)]
+    summary = ev.summarize(records, list(PAPER_TASKS))
+    assert summary["average"] == pytest.approx(0.5) and summary["episodes"] == 36
+    table = ev.format_table(summary, "ours", list(PAPER_TASKS))
+    lines = table.splitlines()
+    assert lines[1].startswith("ours") and len(lines) == 2 + len(PAPER_RESULTS)
+    assert "0.720" in table and "EC-Flow (paper)" in table
+    np.testing.assert_allclose(float(lines[1].split()[1]), 0.5)
