@@ -28,7 +28,9 @@ from ..sim.tasks import PAPER_RESULTS, PAPER_TASKS
 
 FLOW_SOURCES = ("oracle", "model")
 EPISODES_PER_WORKER = 8
-SETTINGS = ("flow", "mode", "gripper", "camera", "width", "height", "horizon", "points", "max_steps")
+SETTINGS = ("flow", "mode", "gripper", "camera", "width", "height", "horizon", "points", "max_steps", "sampling")
+# settings added after results were first written: what records without them ran with
+_SETTING_DEFAULTS = {"sampling": "balanced"}
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -80,7 +82,8 @@ def _flow_source(settings: dict, scene, seed: int):
     if settings["flow"] == "oracle":
         from ..sim.oracle import OracleFlow
 
-        return OracleFlow(scene, horizon=settings["horizon"], n_points=settings["points"], seed=seed)
+        return OracleFlow(scene, horizon=settings["horizon"], n_points=settings["points"], seed=seed,
+                          sampling=settings["sampling"])
     raise InvalidInputError("--flow model needs a trained flow predictor (ecflow_opt.learn), not yet available")
 
 
@@ -187,6 +190,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gripper", choices=("flow", "paper"), default="flow")
     p.add_argument("--horizon", type=int, default=8, help="T, future frames per flow")
     p.add_argument("--points", type=int, default=400, help="N, points per flow")
+    p.add_argument("--sampling", choices=("balanced", "area"), default="balanced",
+                   help="oracle point sampling on the robot mask: sqrt-area share per body, or uniform")
     p.add_argument("--max-steps", dest="max_steps", type=int, default=500)
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--out", type=Path, default=Path("results.jsonl"))
@@ -206,7 +211,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     settings = settings_of(args)
-    mine = [r for r in read_results(args.out) if all(r.get(k) == v for k, v in settings.items())]
+    mine = [r for r in read_results(args.out)
+            if all(r.get(k, _SETTING_DEFAULTS.get(k)) == v for k, v in settings.items())]
     done = {(r["task"], r["seed"]) for r in mine}
     todo = [(t, s) for t in tasks for s in seeds if (t, s) not in done]
     jobs = [(t, s, settings, str(args.media_dir) if i < args.media else None) for i, (t, s) in enumerate(todo)]
