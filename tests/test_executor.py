@@ -76,3 +76,21 @@ def test_plan_pieces():
 def test_bad_config():
     with pytest.raises(InvalidInputError, match="gripper rule"):
         ExecutorConfig(gripper="magic")
+
+
+def test_paper_rule_grasps_at_the_object_mask():
+    """Grasp tasks under the paper's rule: the plan closes the gripper at the object's mask medoid."""
+    with Scene("shelf-place", 0) as scene:
+        oracle = OracleFlow(scene, seed=0)
+        plan = Executor(scene, oracle, ExecutorConfig(gripper="paper")).plan()
+        first_closed = int(np.argmax(plan.grip == 1.0))
+        assert plan.grip[0] == -1.0 and plan.grip[first_closed] == 1.0
+        tcp = plan.targets[first_closed] - scene.tcp_offset()
+        block = scene.data.body("obj").xpos
+        assert np.linalg.norm(tcp[:2] - block[:2]) < 0.03
+        oracle.twin.close()
+    with Scene("door-open", 0) as scene:  # a push task: closed all along
+        oracle = OracleFlow(scene, seed=0)
+        plan = Executor(scene, oracle, ExecutorConfig(gripper="paper")).plan()
+        assert np.all(plan.grip == 1.0)
+        oracle.twin.close()

@@ -195,6 +195,23 @@ class Executor:
             point = tcps[last_open].copy()
             point[2] = tcps[last_open : w + 1, 2].min()
             return point, w
+        if scene.task.strategy != "grasp" or closed[0]:
+            return None
+        # the paper's rule (from AVDC): the medoid of the object's mask, lifted with depth; the plan resumes
+        # after the waypoint nearest to it
+        obs = scene.observe(rgb=False)
+        mask = scene.body_mask(scene.task.grasp_bodies, obs.body) & np.isfinite(obs.depth)
+        if not mask.any():
+            return None
+        v, u = np.nonzero(mask)
+        pix = np.column_stack([u, v]).astype(float)
+        if len(pix) > 2000:
+            pix = pix[np.random.default_rng(0).choice(len(pix), 2000, replace=False)]
+        medoid = pix[np.argmin(np.linalg.norm(pix[:, None] - pix[None], axis=-1).sum(axis=1))]
+        point = obs.camera.unproject(medoid, obs.depth[int(medoid[1]), int(medoid[0])])
+        w = int(np.argmin(np.linalg.norm(tcps - point, axis=1)))
+        return point, max(w, 1)
+
     def _follow(self, waypoints: np.ndarray, closed: np.ndarray, moving: bool) -> Plan:
         """Hand targets along the time-optimal trajectory through ``waypoints``."""
         scene, cfg, robot = self.scene, self.config, self.robot
