@@ -76,6 +76,8 @@ def test_plan_pieces():
 def test_bad_config():
     with pytest.raises(InvalidInputError, match="gripper rule"):
         ExecutorConfig(gripper="magic")
+    with pytest.raises(InvalidInputError, match="mode must be"):
+        ExecutorConfig(mode="teleport")
 
 
 def test_paper_rule_grasps_at_the_object_mask():

@@ -30,7 +30,7 @@ from scipy.ndimage import median_filter
 from ..errors import ECFlowError, InvalidInputError
 from ..flow import Flow
 from ..gripper import finger_links, finger_separation, gripper_closure
-from ..solve import Solution, solve_horizon
+from ..solve import MODES, Solution, solve_horizon
 from ..timing import time_parameterize, transition
 from .scene import Scene
 
@@ -80,6 +80,8 @@ class ExecutorConfig:
     solve_options: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise InvalidInputError(f"mode must be one of {MODES}, got {self.mode!r}")
         if self.gripper not in GRIPPER_RULES:
             raise InvalidInputError(f"gripper rule must be one of {GRIPPER_RULES}, got {self.gripper!r}")
         if self.max_replans < 0 or self.stall_steps < 1 or self.max_steps < 1:
