@@ -37,3 +37,12 @@ def test_collect_skips_existing(tmp_path):
     mtime = paths[0].stat().st_mtime_ns
     again = collect_demos(["button-press"], [5], tmp_path, width=80, height=60, every=25)
     assert again == paths and paths[0].stat().st_mtime_ns == mtime
+
+
+def test_collect_demos_cli(tmp_path, capsys):
+    from ecflow_opt.cli import main
+
+    rc = main(["collect-demos", "--tasks", "button-press", "--seeds", "5", "--out", str(tmp_path),
+               "--width", "80", "--height", "60", "--every", "25"])
+    assert rc == 0 and (tmp_path / "button-press_seed5.npz").exists()
+    assert "1 demos in" in capsys.readouterr().out
