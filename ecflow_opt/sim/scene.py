@@ -78,12 +78,8 @@ class Scene:
             raise InvalidInputError("render_with must be a scene of the same task and image size")
         self._render_with = render_with
         m = self.model
-        root = m.body(ROBOT_ROOT).id
-        in_robot = np.zeros(m.nbody, dtype=bool)
-        for b in range(m.nbody):  # bodies are numbered parents first
-            in_robot[b] = b == root or (b > 0 and in_robot[m.body_parentid[b]])
-        self.robot_bodies = np.flatnonzero(in_robot)
-        self._is_robot_body = np.append(in_robot, False)  # index -1 = background
+        self._is_robot_body = self._subtree((ROBOT_ROOT,))
+        self.robot_bodies = np.flatnonzero(self._is_robot_body[:-1])
         self._qpos = np.array([m.jnt_qposadr[m.joint(j).id] for j in self.robot.joint_names])
         self._qvel = np.array([m.jnt_dofadr[m.joint(j).id] for j in self.robot.joint_names])
         self._pads = [m.body(p).id for p in FINGER_PADS]
@@ -189,15 +185,20 @@ class Scene:
         """Boolean mask of robot bodies for an array of body ids (-1 = background)."""
         return self._is_robot_body[np.where(body >= 0, body, -1)]
 
+    def _subtree(self, roots: tuple[str, ...]) -> np.ndarray:
+        """(nbody + 1,) bool: bodies that are one of ``roots`` or descend from one; the last entry (index -1,
+        background) is False. MuJoCo numbers bodies parents first, so one pass suffices."""
+        m = self.model
+        ids = {m.body(b).id for b in roots}
+        inside = np.zeros(m.nbody + 1, dtype=bool)
+        for b in range(m.nbody):
+            inside[b] = b in ids or (b > 0 and inside[m.body_parentid[b]])
+        return inside
+
     def body_mask(self, bodies: tuple[str, ...], body_map: np.ndarray | None = None) -> np.ndarray:
         """Pixels showing any of the named bodies or their descendants."""
         body_map = self.render_bodies() if body_map is None else body_map
-        m = self.model
-        roots = {m.body(b).id for b in bodies}
-        inside = np.zeros(m.nbody + 1, dtype=bool)
-        for b in range(m.nbody):
-            inside[b] = b in roots or (b > 0 and inside[m.body_parentid[b]])
-        return inside[np.where(body_map >= 0, body_map, -1)]
+        return self._subtree(bodies)[np.where(body_map >= 0, body_map, -1)]
 
     def observe(self, rgb: bool = True) -> Observation:
         """Render and read the current state."""
