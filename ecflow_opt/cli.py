@@ -22,11 +22,17 @@ def main(argv: list[str] | None = None) -> int:
     demos.add_argument("--every", type=int, default=1, help="keep every k-th frame")
     sub.add_parser("metaworld", add_help=False,
                    help="evaluate on Meta-World (python -m ecflow_opt.eval.metaworld; 'ecflow metaworld --help')")
+    sub.add_parser("data", add_help=False,
+                   help="flow datasets: collect-metaworld, build, info ('ecflow data --help')")
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["metaworld"]:
         from .eval.metaworld import main as metaworld_main
 
         return metaworld_main(argv[1:])
+    if argv[:1] == ["data"]:
+        from .data.cli import main as data_main
+
+        return data_main(argv[1:])
     args = parser.parse_args(argv)
     if args.command == "demo":
         from .demo import run_demo

@@ -53,14 +53,13 @@ class SolverError(ECFlowError):
 
 
 class MissingDependencyError(ECFlowError, ImportError):
-    """An optional dependency is not installed; the message names the extra to install."""
+    """An optional dependency is not installed; the message names the extra (or the command) to install it."""
 
-    def __init__(self, package: str, extra: str):
+    def __init__(self, package: str, extra: str | None = None, install: str | None = None):
         self.package = package
         self.extra = extra
-        super().__init__(
-            f"{package!r} is required for this feature: pip install 'ecflow-opt[{extra}]'"
-        )
+        how = install or f"pip install 'ecflow-opt[{extra}]'"
+        super().__init__(f"{package!r} is required for this feature: {how}")
 
 
 class RenderingError(ECFlowError, RuntimeError):

@@ -18,7 +18,7 @@ import pinocchio as pin
 from .camera import Camera
 from .errors import InvalidInputError
 from .flow import Flow
-from .kinematics import pinocchio_configuration
+from .kinematics import full_configuration
 from .robot import Robot, load_robot
 from .solve import Solution
 
@@ -37,20 +37,6 @@ def finger_links(robot: Robot) -> dict[int, int]:
     return out
 
 
-def _full_configuration(robot: Robot, q: np.ndarray, g: np.ndarray) -> np.ndarray:
-    """Configuration of ``robot.full_model`` for arm joints ``q`` and gripper joints ``g``."""
-    fm = robot.full_model
-    arm = pinocchio_configuration(robot, q)
-    out = pin.neutral(fm)
-    for name in robot.joint_names:
-        dst, src = fm.getJointId(name), robot.model.getJointId(name)
-        out[fm.idx_qs[dst] : fm.idx_qs[dst] + fm.nqs[dst]] = \
-            arm[robot.model.idx_qs[src] : robot.model.idx_qs[src] + robot.model.nqs[src]]
-    for name, value in zip(robot.gripper.joints, g, strict=True):
-        out[fm.idx_qs[fm.getJointId(name)]] = value
-    return out
-
-
 def finger_separation(robot: str | Robot, g: np.ndarray | None = None) -> float:
     """Distance between the origins of the first two finger links at gripper joints ``g`` (default the
     reference opening), m."""
@@ -61,7 +47,7 @@ def finger_separation(robot: str | Robot, g: np.ndarray | None = None) -> float:
     g = robot.gripper.reference if g is None else np.asarray(g, dtype=float)
     fm = robot.full_model
     data = fm.createData()
-    pin.framesForwardKinematics(fm, data, _full_configuration(robot, np.zeros(robot.n_dof), g))
+    pin.framesForwardKinematics(fm, data, full_configuration(robot, np.zeros(robot.n_dof), g))
     a, b = (data.oMf[fm.getFrameId(robot.links[j].name)].translation for j in fingers[:2])
     return float(np.linalg.norm(a - b))
 
@@ -96,7 +82,7 @@ def gripper_closure(flow: Flow, solution: Solution, robot: str | Robot, camera: 
             for dg in (0.0, 0.5 * sigma[k] * eps):
                 g = g_ref.copy()
                 g[k] += dg
-                pin.framesForwardKinematics(fm, data, _full_configuration(robot, solution.q[t], g))
+                pin.framesForwardKinematics(fm, data, full_configuration(robot, solution.q[t], g))
                 poses.append(data.oMf[fid].homogeneous.copy())
             X = solution.p_link[idx] @ poses[0][:3, :3].T + poses[0][:3, 3]
             uv_ref = camera.project(X)[0]

@@ -16,8 +16,9 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-from .errors import RobotModelError
+from .errors import InvalidInputError, RobotModelError
 from .robot import Robot
+from .validate import as_array
 
 _AXIS = {"X": np.array([1.0, 0.0, 0.0]), "Y": np.array([0.0, 1.0, 0.0]), "Z": np.array([0.0, 0.0, 1.0])}
 
@@ -82,6 +83,36 @@ def frame_poses(robot: Robot, q: object, frames: Sequence[str] | None = None) ->
         for f, i in enumerate(ids):
             out[t, f] = pin.updateFramePlacement(robot.model, data, i).homogeneous
     return out[0] if qv.ndim == 1 else out
+
+
+def full_configuration(robot: Robot, q: np.ndarray, g: np.ndarray | None = None) -> np.ndarray:
+    """Configuration vector of ``robot.full_model`` for arm joints ``q`` and gripper joints ``g`` (default
+    the reference opening)."""
+    fm = robot.full_model
+    arm = pinocchio_configuration(robot, q)
+    out = pin.neutral(fm)
+    for name in robot.joint_names:
+        dst, src = fm.getJointId(name), robot.model.getJointId(name)
+        out[fm.idx_qs[dst] : fm.idx_qs[dst] + fm.nqs[dst]] = \
+            arm[robot.model.idx_qs[src] : robot.model.idx_qs[src] + robot.model.nqs[src]]
+    if robot.gripper is not None:
+        g = robot.gripper.reference if g is None else np.asarray(g, dtype=float)
+        if g.shape != (len(robot.gripper.joints),):
+            raise InvalidInputError(f"gripper must have shape [{len(robot.gripper.joints)}], got {list(g.shape)}")
+        for name, value in zip(robot.gripper.joints, g, strict=True):
+            out[fm.idx_qs[fm.getJointId(name)]] = value
+    return out
+
+
+def link_poses(robot: Robot, q: object, g: object | None = None) -> np.ndarray:
+    """World poses of ``robot.links`` with the gripper joints at ``g`` (default the reference opening), where
+    :func:`frame_poses` holds the fingers at the reference: (L, 4, 4)."""
+    q = as_array(q, "q", (robot.n_dof,))
+    fm = robot.full_model if robot.full_model is not None else robot.model
+    data = fm.createData()
+    qf = full_configuration(robot, q, g) if robot.full_model is not None else pinocchio_configuration(robot, q)
+    pin.framesForwardKinematics(fm, data, qf)
+    return np.stack([data.oMf[fm.getFrameId(link.name)].homogeneous for link in robot.links])
 
 
 def eef_pose(robot: Robot, q: object) -> np.ndarray:

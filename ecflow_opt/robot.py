@@ -39,6 +39,7 @@ class Link:
         lower: box corner with the smallest coordinates, (3,), metres, link frame.
         upper: box corner with the largest coordinates, (3,), metres, link frame.
         surface_points: points sampled uniformly (by area) on the link's geometry, (k, 3), metres.
+        vertices, faces: the link's geometry as one triangle mesh, (v, 3) metres and (f, 3) vertex indices.
     """
 
     name: str
@@ -46,6 +47,8 @@ class Link:
     lower: np.ndarray
     upper: np.ndarray
     surface_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    vertices: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    faces: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), dtype=int))
 
     def corners(self) -> np.ndarray:
         """The 8 box corners in the link frame, (8, 3)."""
@@ -377,7 +380,7 @@ def build_robot(
         offsets = np.cumsum([0] + [len(v) for v, _ in meshes[:-1]])
         faces = np.vstack([f + o for (_, f), o in zip(meshes, offsets, strict=True)])
         surface = sample_surface(pts, faces, SURFACE_SAMPLES_PER_LINK, rng)
-        links.append(Link(fname, arm.getFrameId(fname), pts.min(axis=0), pts.max(axis=0), surface))
+        links.append(Link(fname, arm.getFrameId(fname), pts.min(axis=0), pts.max(axis=0), surface, pts, faces))
     if not links:
         raise RobotModelError(f"{where}: no link carries geometry; bounding boxes cannot be computed")
     links.sort(key=lambda link: link.frame_id)

@@ -1,4 +1,4 @@
-"""Scripted-expert demos: action-free videos with depth, masks, joints and camera, saved atomically."""
+"""Scripted-expert demos: action-free videos with the simulator's truth, saved atomically."""
 
 from __future__ import annotations
 
@@ -7,29 +7,33 @@ import pytest
 
 pytest.importorskip("metaworld")
 
-from ecflow_opt.camera import Camera  # noqa: E402
-from ecflow_opt.sim.demos import collect_demos, load_demo, record_demo, save_demo  # noqa: E402
+from ecflow_opt.data.video import read_video, save_video  # noqa: E402
+from ecflow_opt.sim.demos import collect_demos, load_demo, record_demo  # noqa: E402
 
 
 def test_record_save_load_round_trip(tmp_path):
     demo = record_demo("button-press", 5, width=160, height=120, every=10)
-    assert demo.success
+    assert demo.meta["success"] and demo.meta["task"] == "button-press" and demo.name == "button-press_seed5"
     F = demo.n_frames
-    assert demo.rgb.shape == (F, 120, 160, 3) and demo.rgb.dtype == np.uint8
-    assert demo.depth.shape == demo.robot_mask.shape == (F, 120, 160)
-    assert demo.q.shape == (F, 7) and demo.gripper.shape == (F,)
-    assert np.all(np.diff(demo.step) > 0) and demo.step[0] == 0
+    assert demo.frames.shape == (F, 120, 160, 3) and demo.frames.dtype == np.uint8
+    assert demo.depth.shape == demo.robot_mask.shape == demo.body_index.shape == (F, 120, 160)
+    assert demo.q.shape == (F, 7) and demo.gripper.shape == (F, 2)
+    assert demo.body_pose.shape == (F, len(demo.body_names), 4, 4) and "hand" in demo.body_names
+    steps = np.array(demo.meta["steps"])
+    assert np.all(np.diff(steps) > 0) and steps[0] == 0 and demo.fps == pytest.approx(8.0)
     assert demo.robot_mask[0].sum() > 500 and np.all(np.isfinite(demo.depth))
-    path = save_demo(demo, tmp_path)
-    assert path.name == "button-press_seed5.npz" and not list(tmp_path.glob("*.tmp*"))
+    np.testing.assert_array_equal(demo.robot_mask, demo.body_index >= 0)  # the mask is the robot bodies' pixels
+    path = save_video(demo, tmp_path / f"{demo.name}.npz")
+    assert not list(tmp_path.glob("*.tmp*"))
     back = load_demo(path)
-    np.testing.assert_array_equal(back.rgb, demo.rgb)
-    np.testing.assert_array_equal(back.robot_mask, demo.robot_mask)
-    assert back.instruction == "press the button" and back.success
-    cam = Camera.from_dict(back.camera)
-    assert (cam.width, cam.height) == (160, 120)
+    for key in ("frames", "robot_mask", "body_index", "body_pose", "q", "gripper", "depth"):
+        np.testing.assert_array_equal(getattr(back, key), getattr(demo, key))
+    assert back.instruction == "press the button" and back.meta == demo.meta and back.body_names == demo.body_names
+    assert (back.camera.width, back.camera.height) == (160, 120)
+    np.testing.assert_allclose(back.camera.K, demo.camera.K)
     with np.load(path) as z:
         assert not any("action" in k for k in z.files)  # no action labels in the training data
+    assert read_video(path, instruction="push it").instruction == "push it"
 
 
 def test_collect_skips_existing(tmp_path):

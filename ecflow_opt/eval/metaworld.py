@@ -30,7 +30,8 @@ FLOW_SOURCES = ("oracle", "model")
 EPISODES_PER_WORKER = 8
 SETTINGS = ("flow", "mode", "gripper", "camera", "width", "height", "horizon", "points", "max_steps", "sampling")
 # settings added after results were first written: what records without them ran with
-_SETTING_DEFAULTS = {"sampling": "balanced"}
+_SETTING_DEFAULTS = {"sampling": "links"}
+_OLD_NAMES = {"balanced": "links", "area": "uniform"}  # the sampling names of records before 0.2
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -83,7 +84,7 @@ def _flow_source(settings: dict, scene, seed: int):
         from ..sim.oracle import OracleFlow
 
         return OracleFlow(scene, horizon=settings["horizon"], n_points=settings["points"], seed=seed,
-                          sampling=settings["sampling"])
+                          spread=settings["sampling"])
     raise InvalidInputError("--flow model needs a trained flow predictor (ecflow_opt.learn), not yet available")
 
 
@@ -190,7 +191,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gripper", choices=("flow", "paper"), default="flow")
     p.add_argument("--horizon", type=int, default=8, help="T, future frames per flow")
     p.add_argument("--points", type=int, default=400, help="N, points per flow")
-    p.add_argument("--sampling", choices=("balanced", "area"), default="balanced",
+    p.add_argument("--sampling", choices=("links", "uniform"), default="links",
                    help="oracle point sampling on the robot mask: sqrt-area share per body, or uniform")
     p.add_argument("--max-steps", dest="max_steps", type=int, default=500)
     p.add_argument("--workers", type=int, default=1)
@@ -199,6 +200,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--media-dir", type=Path, default=Path("media"))
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of the table")
     return p
+
+
+def _setting(record: dict, key: str):
+    """A record's value of setting ``key``, with the defaults and names of older records."""
+    value = record.get(key, _SETTING_DEFAULTS.get(key))
+    return _OLD_NAMES.get(value, value) if key == "sampling" else value
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -211,8 +218,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     settings = settings_of(args)
-    mine = [r for r in read_results(args.out)
-            if all(r.get(k, _SETTING_DEFAULTS.get(k)) == v for k, v in settings.items())]
+    mine = [r for r in read_results(args.out) if all(_setting(r, k) == v for k, v in settings.items())]
     done = {(r["task"], r["seed"]) for r in mine}
     todo = [(t, s) for t in tasks for s in seeds if (t, s) not in done]
     jobs = [(t, s, settings, str(args.media_dir) if i < args.media else None) for i, (t, s) in enumerate(todo)]

@@ -1,60 +1,46 @@
-"""Scripted-expert demonstrations saved as action-free videos for building flow datasets.
+"""Scripted-expert demonstrations recorded as action-free videos with the simulator's truth beside them.
 
-One episode per file, ``<task>_seed<seed>.npz`` (compressed), written atomically:
-
-- ``rgb`` (F, H, W, 3) uint8, ``depth`` (F, H, W) float32 metres, ``robot_mask`` (F, H, W) bool,
-- ``q`` (F, 7) arm joints (rad), ``gripper`` (F,) finger separation (m), ``step`` (F,) control step of each frame,
-- ``camera`` (JSON of :meth:`Camera.to_dict`), ``instruction``, ``task``, ``seed``, ``success``.
-
-The expert's actions are deliberately not stored: EC-Flow learns from videos without action labels.
+:func:`record_demo` runs Meta-World's scripted expert from a seeded start and returns a
+:class:`~ecflow_opt.data.Video` with RGB frames, metric depth, the robot's mask, arm and gripper joints, the
+camera, and for every robot body its pose and the pixels where it is seen (what the oracle tracker needs).
+The expert's actions are deliberately not kept: EC-Flow learns from videos without action labels.
+:func:`collect_demos` saves one ``<task>_seed<seed>.npz`` per episode, atomically, skipping existing files.
 """
 
 from __future__ import annotations
 
-import json
-import os
-import tempfile
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from ..data.video import Video, read_video, save_video
 from .metaworld_env import expert
 from .scene import Scene
 
 
-@dataclass(frozen=True, eq=False)
-class Demo:
-    """A loaded demonstration (see the module docstring for the fields)."""
-
-    rgb: np.ndarray
-    depth: np.ndarray
-    robot_mask: np.ndarray
-    q: np.ndarray
-    gripper: np.ndarray
-    step: np.ndarray
-    camera: dict
-    instruction: str
-    task: str
-    seed: int
-    success: bool
-
-    @property
-    def n_frames(self) -> int:
-        return int(len(self.rgb))
+def demo_name(task: str, seed: int) -> str:
+    return f"{task}_seed{int(seed)}"
 
 
 def record_demo(task: str, seed: int, camera: str = "corner", width: int = 320, height: int = 240,
-                every: int = 1, max_steps: int = 500, extra_steps: int = 10) -> Demo:
+                every: int = 1, max_steps: int = 500, extra_steps: int = 10) -> Video:
     """Run the scripted expert from the seeded start until success (plus ``extra_steps``), keeping every
-    ``every``-th frame and the last one."""
+    ``every``-th control step's frame and the last one. ``meta`` holds task, seed, success and the control
+    step of each frame."""
     with Scene(task, seed, camera, width, height) as scene:
         policy = expert(scene.task.policy_class)
-        frames: list = []
+        body_of = np.full(scene.model.nbody + 1, -1, dtype=np.int16)  # MuJoCo body id (or -1) -> robot body
+        body_of[scene.robot_bodies] = np.arange(len(scene.robot_bodies))
+        cols: dict[str, list] = {k: [] for k in ("frames", "depth", "robot_mask", "body_index", "body_pose",
+                                                 "q", "gripper", "step")}
 
         def keep() -> None:
             obs = scene.observe(rgb=True)
-            frames.append((obs.rgb, obs.depth.astype(np.float32), obs.robot_mask, obs.q, obs.gripper, obs.step))
+            for key, val in (("frames", obs.rgb), ("depth", obs.depth.astype(np.float32)),
+                             ("robot_mask", obs.robot_mask), ("body_index", body_of[obs.body]),
+                             ("body_pose", scene.body_poses()), ("q", obs.q), ("gripper", scene.gripper_joints()),
+                             ("step", obs.step)):
+                cols[key].append(val)
 
         keep()
         success, after = False, 0
@@ -64,41 +50,20 @@ def record_demo(task: str, seed: int, camera: str = "corner", width: int = 320, 
             after += int(success)
             if scene.steps % every == 0:
                 keep()
-        if frames[-1][5] != scene.steps:
+        if cols["step"][-1] != scene.steps:
             keep()
-        cols = list(zip(*frames, strict=True))
-        return Demo(np.stack(cols[0]), np.stack(cols[1]), np.stack(cols[2]), np.stack(cols[3]),
-                    np.array(cols[4]), np.array(cols[5]), scene.camera().to_dict(), scene.task.instruction,
-                    scene.task.name, int(seed), bool(success))
-
-
-def save_demo(demo: Demo, folder: str | Path) -> Path:
-    """Write ``demo`` to ``folder/<task>_seed<seed>.npz`` atomically (temporary file, then rename)."""
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"{demo.task}_seed{demo.seed}.npz"
-    fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp.npz")
-    os.close(fd)
-    try:
-        np.savez_compressed(tmp, rgb=demo.rgb, depth=demo.depth, robot_mask=demo.robot_mask, q=demo.q,
-                            gripper=demo.gripper, step=demo.step, camera=json.dumps(demo.camera),
-                            instruction=demo.instruction, task=demo.task, seed=demo.seed, success=demo.success)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-    return path
-
-
-def load_demo(path: str | Path) -> Demo:
-    with np.load(path) as z:
-        return Demo(z["rgb"], z["depth"], z["robot_mask"], z["q"], z["gripper"], z["step"],
-                    json.loads(str(z["camera"])), str(z["instruction"]), str(z["task"]), int(z["seed"]),
-                    bool(z["success"]))
+        arrays = {k: np.stack(v) for k, v in cols.items() if k != "step"}
+        body_names = tuple(scene.model.body(int(b)).name for b in scene.robot_bodies)
+        meta = {"task": scene.task.name, "seed": int(seed), "success": bool(success), "camera_name": camera,
+                "steps": [int(s) for s in cols["step"]], "source": "metaworld scripted expert"}
+        return Video(fps=1.0 / (scene.dt * every), instruction=scene.task.instruction,
+                     name=demo_name(scene.task.name, seed), camera=scene.camera(), body_names=body_names,
+                     meta=meta, **arrays)
 
 
 def collect_demos(tasks: list[str], seeds: list[int], folder: str | Path, **record_options) -> list[Path]:
-    """Record and save one demo per (task, seed), skipping files already there; a progress bar shows."""
+    """Record and save one demo per (task, seed) as ``folder/<task>_seed<seed>.npz``, skipping files already
+    there; a progress bar shows."""
     from tqdm import tqdm
 
     from .tasks import task_info
@@ -107,8 +72,13 @@ def collect_demos(tasks: list[str], seeds: list[int], folder: str | Path, **reco
     out = []
     jobs = [(task_info(t).name, s) for t in tasks for s in seeds]
     for task, seed in tqdm(jobs, unit="demo", desc="demos"):
-        path = folder / f"{task}_seed{seed}.npz"
+        path = folder / f"{demo_name(task, seed)}.npz"
         if not path.exists():
-            path = save_demo(record_demo(task, seed, **record_options), folder)
+            save_video(record_demo(task, seed, **record_options), path)
         out.append(path)
     return out
+
+
+def load_demo(path: str | Path) -> Video:
+    """Read a demo saved by :func:`collect_demos`."""
+    return read_video(path)

@@ -34,6 +34,41 @@ def _joint_model(kind: str, axis: np.ndarray):
     return pin.JointModelRevoluteUnaligned(axis) if kind == "hinge" else pin.JointModelPrismaticUnaligned(axis)
 
 
+def primitive_mesh(geom_type: int, size: np.ndarray, segments: int = 24):
+    """A triangle mesh of a MuJoCo primitive in its geom frame: (vertices (k, 3), faces (m, 3)), or
+    ``(None, None)`` for types without a closed surface (plane, height field).
+
+    Sizes follow MJCF: box half-extents; sphere radius; capsule and cylinder radius and half-length
+    along z; ellipsoid semi-axes. Curved surfaces are a latitude-longitude grid of ``segments`` sectors.
+    """
+    mujoco = require_mujoco()
+    T = mujoco.mjtGeom
+    if geom_type == T.mjGEOM_BOX:
+        return box_mesh(-size[:3], size[:3])
+    if geom_type not in (T.mjGEOM_SPHERE, T.mjGEOM_CAPSULE, T.mjGEOM_CYLINDER, T.mjGEOM_ELLIPSOID):
+        return None, None
+    r, half = size[0], size[1]
+    if geom_type == T.mjGEOM_CYLINDER:  # rings at both ends, closed by the poles
+        rings = [(-half, 0.0), (-half, r), (half, r), (half, 0.0)]
+    else:  # sphere-like rings; a capsule's hemispheres are shifted by ±half
+        lat = np.linspace(-np.pi / 2, np.pi / 2, segments // 2 + 1)
+        shift = half if geom_type == T.mjGEOM_CAPSULE else 0.0
+        rings = [(np.sin(a) * r + np.sign(a) * shift, np.cos(a) * r) for a in lat]
+        if geom_type == T.mjGEOM_CAPSULE:
+            k = len(lat) // 2  # duplicate the equator into the cylinder's two ends
+            rings = rings[:k] + [(-half, r), (half, r)] + rings[k + 1:]
+    phi = np.linspace(0.0, 2 * np.pi, segments, endpoint=False)
+    verts = np.array([[rho * np.cos(p), rho * np.sin(p), z] for z, rho in rings for p in phi])
+    if geom_type == T.mjGEOM_ELLIPSOID:
+        verts = verts / r * size[:3]
+    n, faces = segments, []
+    for i in range(len(rings) - 1):
+        for j in range(n):
+            a, b = i * n + j, i * n + (j + 1) % n
+            faces += [(a, b, b + n), (a, b + n, a + n)]
+    return verts, np.array(faces, dtype=int)
+
+
 def pinocchio_from_mujoco(mj_model, root_body: str):
     """Transcribe the kinematic subtree rooted at ``root_body`` of a compiled MuJoCo model.
 
@@ -103,9 +138,11 @@ def pinocchio_from_mujoco(mj_model, root_body: str):
                 f0, nf = mj_model.mesh_faceadr[mesh], mj_model.mesh_facenum[mesh]
                 verts = mj_model.mesh_vert[v0 : v0 + nv].astype(float)
                 faces = mj_model.mesh_face[f0 : f0 + nf].astype(int)
-            else:  # primitive: its bounding box in the geom frame (exact for boxes)
-                center, half = mj_model.geom_aabb[g, :3], mj_model.geom_aabb[g, 3:]
-                verts, faces = box_mesh(center - half, center + half)
+            else:
+                verts, faces = primitive_mesh(int(mj_model.geom_type[g]), mj_model.geom_size[g].astype(float))
+                if verts is None:  # a plane or height field: its bounding box in the geom frame
+                    center, half = mj_model.geom_aabb[g, :3], mj_model.geom_aabb[g, 3:]
+                    verts, faces = box_mesh(center - half, center + half)
             geometry.setdefault(mj_model.body(b).name, []).append(
                 (M * _se3(mj_model.geom_quat[g], mj_model.geom_pos[g]), verts, faces)
             )

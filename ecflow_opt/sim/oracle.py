@@ -13,35 +13,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import InvalidInputError
+from ..data.sampling import sample_indices
+from ..data.trackers import follow_attached_points
 from ..flow import Flow
 from .metaworld_env import expert
-from .scene import Scene
-
-SAMPLINGS = ("area", "balanced")
-
-
-def sample_pixels(labels: np.ndarray, n: int, rng: np.random.Generator, sampling: str = "balanced") -> np.ndarray:
-    """Indices of ``n`` pixels among candidates with region ``labels`` (e.g. body ids): uniformly
-    (``"area"``) or with per-region shares ∝ √(pixel count) (``"balanced"``), each region sampled
-    without replacement while it has pixels left."""
-    if sampling == "area" or len(labels) == 0:
-        return rng.choice(len(labels), n, replace=len(labels) < n)
-    regions, counts = np.unique(labels, return_counts=True)
-    share = np.sqrt(counts) / np.sqrt(counts).sum()
-    quota = np.minimum(np.floor(share * n).astype(int), counts)
-    order = np.argsort(-share)
-    i = 0
-    while quota.sum() < n and np.any(quota < counts):  # hand out the remainder to regions with room
-        r = order[i % len(order)]
-        if quota[r] < counts[r]:
-            quota[r] += 1
-        i += 1
-    picks = [rng.choice(np.flatnonzero(labels == r), q, replace=False) for r, q in zip(regions, quota, strict=True)]
-    out = np.concatenate(picks)
-    if len(out) < n:  # fewer pixels than points: repeat some
-        out = np.concatenate([out, rng.choice(out, n - len(out))])
-    return rng.permutation(out)
+from .scene import Scene, body_poses
 
 
 class OracleFlow:
@@ -56,17 +32,15 @@ class OracleFlow:
             safely inside the success region.
         max_expert_steps: the longest expert rollout recorded.
         depth_tolerance_m: visibility test |z_rendered − z_point| below this (m).
-        sampling: ``"area"`` samples mask pixels uniformly (big links get most points); ``"balanced"`` gives
-            each visible robot body a share proportional to the square root of its pixel area, so the hand and
-            the fingers (a few hundred pixels) get tens of points instead of a handful.
+        spread: how points spread over the robot mask, ``"links"`` (a share per body ∝ √area) or
+            ``"uniform"`` (see :mod:`ecflow_opt.data.sampling`).
     """
 
     def __init__(self, scene: Scene, horizon: int = 8, n_points: int = 400, seed: int = 0,
                  overshoot_steps: int = 10, max_expert_steps: int = 500, depth_tolerance_m: float = 0.01,
-                 sampling: str = "balanced"):
-        if sampling not in SAMPLINGS:
-            raise InvalidInputError(f"sampling must be one of {SAMPLINGS}, got {sampling!r}")
-        self.sampling = sampling
+                 spread: str = "links"):
+        sample_indices(np.zeros(1), 1, np.random.default_rng(0), spread)  # validates spread
+        self.spread = spread
         self.twin = Scene(scene.task.name, scene.seed, scene.camera_name, scene.width, scene.height,
                           render_with=scene)
         self.twin.env.max_path_length = np.iinfo(np.int32).max  # the twin may run past the agent's limit
@@ -99,31 +73,20 @@ class OracleFlow:
         v, u = np.nonzero(obs.robot_mask & np.isfinite(obs.depth) & (obs.depth > 0))
         if len(u) == 0:
             raise RuntimeError(f"the robot is not visible from camera {scene.camera_name!r}")
-        pick = sample_pixels(obs.body[v, u], self.n_points, self.rng, self.sampling)
+        pick = sample_indices(obs.body[v, u], self.n_points, self.rng, self.spread)
         u, v = u[pick], v[pick]
         uv0 = np.column_stack([u, v]).astype(float)
         X0 = cam.unproject(uv0, obs.depth[v, u])
         body = obs.body[v, u]
-        d = scene.data
-        R0, x0 = d.xmat[body].reshape(-1, 3, 3), d.xpos[body]
-        p_body = np.einsum("nji,nj->ni", R0, X0 - x0)
-
         states = self.rollout(scene.get_state())
         self.last_expert_steps = len(states) - 1
         frames = np.round(np.linspace(0, len(states) - 1, self.horizon + 1)).astype(int)
-        uv = np.empty((self.n_points, self.horizon + 1, 2))
-        vis = np.empty((self.n_points, self.horizon + 1))
-        twin = self.twin
-        for k, f in enumerate(frames):
-            twin.set_state(states[f])
-            td = twin.data
-            X = np.einsum("nij,nj->ni", td.xmat[body].reshape(-1, 3, 3), p_body) + td.xpos[body]
-            uv[:, k], z = cam.project(X)
-            depth = twin.render_depth()
-            inside = cam.in_image(uv[:, k])
-            seen = np.zeros(self.n_points, dtype=bool)
-            pix = np.clip(np.round(uv[inside, k]).astype(int), 0, [cam.width - 1, cam.height - 1])
-            seen[inside] = np.abs(depth[pix[:, 1], pix[:, 0]] - z[inside]) < self.depth_tolerance_m
-            vis[:, k] = seen
-        vis[:, 0] = 1.0  # sampled where the robot is seen
+        poses, depths = [], []
+        for f in frames:
+            self.twin.set_state(states[f])
+            poses.append(body_poses(self.twin.data, body))
+            depths.append(self.twin.render_depth())
+        tracks = follow_attached_points(cam, X0, body_poses(scene.data, body), np.stack(poses), np.stack(depths),
+                                        self.depth_tolerance_m)
+        uv, vis = tracks[..., :2].astype(float), tracks[..., 2].astype(float)
         return Flow(uv, vis, cam, obs.q, obs.depth, X0, scene.task.instruction)

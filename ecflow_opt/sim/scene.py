@@ -23,6 +23,14 @@ ROBOT_ROOT = "base"
 FINGER_PADS = ("rightpad", "leftpad")
 
 
+def body_poses(data, bodies: np.ndarray) -> np.ndarray:
+    """(N, 4, 4) world poses of MuJoCo bodies ``bodies`` (ids) in ``data``."""
+    T = np.tile(np.eye(4), (len(bodies), 1, 1))
+    T[:, :3, :3] = data.xmat[bodies].reshape(-1, 3, 3)
+    T[:, :3, 3] = data.xpos[bodies]
+    return T
+
+
 @dataclass(frozen=True, eq=False)
 class Observation:
     """What the camera and the robot's own sensors give at one control step.
@@ -82,6 +90,7 @@ class Scene:
         self.robot_bodies = np.flatnonzero(self._is_robot_body[:-1])
         self._qpos = np.array([m.jnt_qposadr[m.joint(j).id] for j in self.robot.joint_names])
         self._qvel = np.array([m.jnt_dofadr[m.joint(j).id] for j in self.robot.joint_names])
+        self._grip_qpos = np.array([m.jnt_qposadr[m.joint(j).id] for j in self.robot.gripper.joints])
         self._pads = [m.body(p).id for p in FINGER_PADS]
 
     # ------------------------------------------------------------------------------------ state
@@ -101,6 +110,14 @@ class Scene:
         """Arm (q, q̇, q̈): rad, rad/s, rad/s²."""
         d = self.data
         return d.qpos[self._qpos].copy(), d.qvel[self._qvel].copy(), d.qacc[self._qvel].copy()
+
+    def gripper_joints(self) -> np.ndarray:
+        """Positions of the gripper joints ``robot.gripper.joints`` (m)."""
+        return self.data.qpos[self._grip_qpos].copy()
+
+    def body_poses(self) -> np.ndarray:
+        """(B, 4, 4) world poses of the robot's bodies :attr:`robot_bodies`."""
+        return body_poses(self.data, self.robot_bodies)
 
     def hand_position(self) -> np.ndarray:
         return self.data.body(self.robot.eef_frame).xpos.copy()

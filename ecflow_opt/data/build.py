@@ -1,0 +1,184 @@
+"""From videos to a flow dataset: mask frame 0, sample points in the mask, track them, store the episode.
+
+:func:`episode_from_video` does one video; :func:`build_dataset` does many (resuming: episodes already in
+the dataset are skipped); :func:`collect_metaworld` records Meta-World scripted-expert videos and builds
+them, in parallel worker processes, each writing its episodes atomically.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InvalidInputError
+from .masks import MASK_SOURCES, Sam2Masker, frame0_mask
+from .sampling import SPREADS, sample_points
+from .store import DEFAULT_SMALL_SIZE, Episode, FlowDataset, downsample
+from .trackers import TRACKERS, Tracker, make_tracker
+from .video import Video, read_video
+
+
+@dataclass(frozen=True)
+class BuildConfig:
+    """How episodes are made.
+
+    Attributes:
+        tracker: ``"oracle"`` (simulated videos), ``"lk"`` (any video) or ``"cotracker"`` (local checkpoint).
+        mask: ``"simulator"``, ``"kinematic"``, ``"image"`` or ``"sam2"`` (see :mod:`ecflow_opt.data.masks`).
+        n_points: points tracked per episode (a model trains on random subsets of them).
+        spread: ``"links"`` or ``"uniform"``; ``"links"`` falls back to uniform for masks without labels.
+        seed: seeds the point sampling (per episode it is combined with the episode's name).
+        small_size: (w, h) of the model's copy of the frames.
+        robot: robot for kinematic masks. mask_dir: folder of ``<name>.png`` masks.
+        checkpoint: CoTracker checkpoint. sam2_checkpoint, sam2_config: SAM 2 weights and config.
+    """
+
+    tracker: str = "lk"
+    mask: str = "simulator"
+    n_points: int = 1024
+    spread: str = "links"
+    seed: int = 0
+    small_size: tuple[int, int] = DEFAULT_SMALL_SIZE
+    robot: str | None = None
+    mask_dir: str | None = None
+    checkpoint: str | None = None
+    sam2_checkpoint: str | None = None
+    sam2_config: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.tracker not in TRACKERS:
+            raise InvalidInputError(f"tracker must be one of {TRACKERS}, got {self.tracker!r}")
+        if self.mask not in MASK_SOURCES:
+            raise InvalidInputError(f"mask must be one of {MASK_SOURCES}, got {self.mask!r}")
+        if self.spread not in SPREADS:
+            raise InvalidInputError(f"spread must be one of {SPREADS}, got {self.spread!r}")
+        if int(self.n_points) != self.n_points or self.n_points < 1:
+            raise InvalidInputError(f"n_points must be a positive integer, got {self.n_points!r}")
+        if self.mask == "sam2" and not (self.sam2_checkpoint and self.sam2_config):
+            raise InvalidInputError("the sam2 mask needs sam2_checkpoint and sam2_config")
+
+
+class EpisodeBuilder:
+    """Turns videos into :class:`Episode` s under one :class:`BuildConfig` (models load once)."""
+
+    def __init__(self, config: BuildConfig):
+        self.config = config
+        self.tracker: Tracker = make_tracker(config.tracker, config.checkpoint)
+        self.sam2 = Sam2Masker(config.sam2_checkpoint, config.sam2_config) if config.mask == "sam2" else None
+
+    def __call__(self, video: Video) -> Episode:
+        cfg = self.config
+        mask, labels = frame0_mask(video, cfg.mask, robot=cfg.robot, mask_dir=cfg.mask_dir, sam2=self.sam2)
+        if video.depth is not None:  # points need a depth where one is known (the simulator's background is inf)
+            mask = mask & np.isfinite(video.depth[0]) & (video.depth[0] > 0)
+        spread = cfg.spread if labels is not None else "uniform"
+        rng = np.random.default_rng([cfg.seed, *video.name.encode()])
+        queries = sample_points(mask, cfg.n_points, rng, labels, spread)
+        tracks = self.tracker.track(video, queries)
+        return Episode(video.name, video.frames, downsample(video.frames, cfg.small_size), tracks, mask,
+                       video.instruction, video.fps, video.camera,
+                       None if video.q is None else video.q[0], None if video.gripper is None else video.gripper[0],
+                       cfg.tracker, cfg.mask, spread, dict(video.meta))
+
+
+def episode_from_video(video: Video, config: BuildConfig | None = None) -> Episode:
+    """One :class:`Episode` from ``video`` (see :class:`BuildConfig`)."""
+    return EpisodeBuilder(config or BuildConfig())(video)
+
+
+def build_dataset(videos: Iterable[str | Path | Video], out: str | Path, config: BuildConfig | None = None,
+                  instruction: str | None = None, fps: float | None = None, progress: bool = True,
+                  command: str | None = None) -> FlowDataset:
+    """Build (or resume) the dataset ``out`` from ``videos`` (paths or :class:`Video` s); episodes whose name is
+    already in the dataset are skipped. ``instruction`` / ``fps`` apply to videos that carry none."""
+    from tqdm import tqdm
+
+    config = config or BuildConfig()
+    ds = FlowDataset.create(out, config.small_size)
+    builder = EpisodeBuilder(config)
+    items = list(videos)
+    for item in tqdm(items, unit="video", desc="episodes", disable=not progress):
+        name = item.name if isinstance(item, Video) else _name_of(Path(item))
+        if name in ds:
+            continue
+        video = item if isinstance(item, Video) else read_video(item, fps=fps)
+        if instruction is not None and not video.instruction:
+            video = video.replace(instruction=instruction)
+        if not video.instruction:
+            raise InvalidInputError(f"video {video.name!r} has no instruction; pass one (--instruction)")
+        ds.add(builder(video))
+    ds.write_card(command)
+    return ds
+
+
+def _name_of(path: Path) -> str:
+    return path.name if path.is_dir() else path.stem
+
+
+def list_videos(folder: str | Path) -> list[Path]:
+    """The videos in ``folder``: ``.npz`` videos, video files and sub-folders of images, sorted."""
+    from .video import VIDEO_SUFFIXES
+
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InvalidInputError(f"{folder}: not a folder of videos")
+    found = sorted(p for p in folder.iterdir()
+                   if p.suffix == ".npz" or p.suffix.lower() in VIDEO_SUFFIXES or p.is_dir())
+    if not found:
+        raise InvalidInputError(f"{folder}: no videos (.npz, {', '.join(VIDEO_SUFFIXES)} or image folders)")
+    return found
+
+
+# ----------------------------------------------------------------------------------------- Meta-World
+
+def _collect_one(job: tuple) -> tuple[str, float, int]:
+    task, seed, out, config, record_options, videos_dir = job
+    from ..sim.demos import record_demo
+
+    t0 = time.perf_counter()
+    video = record_demo(task, seed, **record_options)
+    if videos_dir is not None:
+        from .video import save_video
+
+        save_video(video, Path(videos_dir) / f"{video.name}.npz")
+    FlowDataset(out, config.small_size).add(EpisodeBuilder(config)(video))
+    return video.name, time.perf_counter() - t0, video.n_frames
+
+
+def collect_metaworld(tasks: Sequence[str], seeds: Sequence[int], out: str | Path, config: BuildConfig | None = None,
+                      workers: int = 1, videos_dir: str | Path | None = None, progress: bool = True,
+                      command: str | None = None, **record_options) -> FlowDataset:
+    """Record the scripted expert on every (task, seed) and build the episodes into dataset ``out``.
+
+    Episodes already in ``out`` are skipped (an interrupted collection resumes). ``record_options`` go to
+    :func:`ecflow_opt.sim.record_demo` (camera, width, height, every, ...); ``videos_dir`` also keeps the videos.
+    The default config tracks with the oracle and masks with the simulator's segmentation.
+    """
+    from tqdm import tqdm
+
+    from ..sim.demos import demo_name
+    from ..sim.tasks import task_info
+
+    config = config or BuildConfig(tracker="oracle", mask="simulator")
+    ds = FlowDataset.create(out, config.small_size)
+    names = [(task_info(t).name, int(s)) for t in tasks for s in seeds]
+    jobs = [(t, s, str(out), config, record_options, None if videos_dir is None else str(videos_dir))
+            for t, s in names if demo_name(t, s) not in ds]
+    bar = tqdm(total=len(names), initial=len(names) - len(jobs), unit="episode", desc="collect", disable=not progress)
+    if workers <= 1 or len(jobs) <= 1:
+        for job in jobs:
+            _collect_one(job)
+            bar.update()
+    else:
+        with mp.get_context("spawn").Pool(workers, maxtasksperchild=8) as pool:
+            for _ in pool.imap_unordered(_collect_one, jobs):
+                bar.update()
+    bar.close()
+    ds.write_card(command)
+    return ds
+

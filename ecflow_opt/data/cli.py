@@ -1,0 +1,108 @@
+"""``ecflow data``: build flow datasets.
+
+    ecflow data collect-metaworld --tasks paper --episodes 5 --out data/metaworld
+    ecflow data build VIDEOS --tracker lk --mask simulator --out DATASET
+    ecflow data info DATASET [--verify]
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+import time
+
+from ..errors import ECFlowError
+from .masks import MASK_SOURCES
+from .sampling import SPREADS
+from .store import DEFAULT_SMALL_SIZE
+from .trackers import TRACKERS
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, got {text!r}") from None
+    return w, h
+
+
+def _common(p: argparse.ArgumentParser, tracker: str, mask: str) -> None:
+    p.add_argument("--out", required=True, help="dataset folder (created, or resumed when it exists)")
+    p.add_argument("--tracker", choices=TRACKERS, default=tracker)
+    p.add_argument("--mask", choices=MASK_SOURCES, default=mask, help="embodiment mask source for frame 0")
+    p.add_argument("--points", type=int, default=1024, help="points tracked per episode")
+    p.add_argument("--spread", choices=SPREADS, default="links", help="spread points over links, or uniformly")
+    p.add_argument("--small-size", type=_size, default=DEFAULT_SMALL_SIZE, help="model copy size, e.g. 128x96")
+    p.add_argument("--seed", type=int, default=0, help="seeds the point sampling")
+    p.add_argument("--robot", help="robot for --mask kinematic (franka, sawyer or a URDF)")
+    p.add_argument("--mask-dir", help="for --mask image: folder of <video name>.png masks")
+    p.add_argument("--checkpoint", help="for --tracker cotracker: a local CoTracker checkpoint")
+    p.add_argument("--sam2-checkpoint", help="for --mask sam2: a local SAM 2 checkpoint")
+    p.add_argument("--sam2-config", help="for --mask sam2: the SAM 2 model config name")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="ecflow data", description="flow datasets from videos")
+    sub = parser.add_subparsers(dest="command", required=True)
+    mw = sub.add_parser("collect-metaworld", help="record Meta-World expert videos and build them into a dataset")
+    mw.add_argument("--tasks", default="paper", help="comma-separated tasks, or 'paper' for the paper's nine")
+    mw.add_argument("--episodes", type=int, default=5, help="episodes per task (seeds first-seed ...)")
+    mw.add_argument("--first-seed", type=int, default=100,
+                    help="seed of the first episode (default 100: training layouts apart from evaluation seeds 0-24)")
+    mw.add_argument("--camera", default="corner")
+    mw.add_argument("--width", type=int, default=320)
+    mw.add_argument("--height", type=int, default=240)
+    mw.add_argument("--workers", type=int, default=2)
+    mw.add_argument("--keep-videos", help="also save the recorded videos (.npz) in this folder")
+    _common(mw, tracker="oracle", mask="simulator")
+    b = sub.add_parser("build", help="build a dataset from a folder of videos (.npz, .mp4, ..., image folders)")
+    b.add_argument("videos", help="folder of videos")
+    b.add_argument("--instruction", help="instruction for videos that carry none")
+    b.add_argument("--fps", type=float, help="frame rate for image folders")
+    _common(b, tracker="lk", mask="simulator")
+    info = sub.add_parser("info", help="summarise (and with --verify, fully check) a dataset")
+    info.add_argument("dataset")
+    info.add_argument("--verify", action="store_true", help="read every chunk and check checksums and shapes")
+    return parser
+
+
+def _config(args):
+    from .build import BuildConfig
+
+    return BuildConfig(tracker=args.tracker, mask=args.mask, n_points=args.points, spread=args.spread, seed=args.seed,
+                       small_size=args.small_size, robot=args.robot, mask_dir=args.mask_dir,
+                       checkpoint=args.checkpoint, sam2_checkpoint=args.sam2_checkpoint, sam2_config=args.sam2_config)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    command = "ecflow data " + " ".join(shlex.quote(a) for a in (sys.argv[2:] if argv is None else argv))
+    t0 = time.perf_counter()
+    try:
+        if args.command == "collect-metaworld":
+            from ..eval.metaworld import parse_tasks
+            from .build import collect_metaworld
+
+            seeds = list(range(args.first_seed, args.first_seed + args.episodes))
+            ds = collect_metaworld(parse_tasks(args.tasks), seeds, args.out, _config(args), workers=args.workers,
+                                   videos_dir=args.keep_videos, command=command, camera=args.camera,
+                                   width=args.width, height=args.height)
+        elif args.command == "build":
+            from .build import build_dataset, list_videos
+
+            ds = build_dataset(list_videos(args.videos), args.out, _config(args), instruction=args.instruction,
+                               fps=args.fps, command=command)
+        else:
+            from .store import open_dataset
+
+            ds = open_dataset(args.dataset, verify=args.verify)
+            print((ds.path / "README.md").read_text() if (ds.path / "README.md").exists() else ds.path)
+            if args.verify:
+                print(f"verified {len(ds)} episodes: every chunk read, checksums and shapes agree")
+            return 0
+    except ECFlowError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"{len(ds)} episodes in {ds.path} ({ds.disk_bytes() / 1e6:.1f} MB) after {time.perf_counter() - t0:.0f} s")
+    return 0

@@ -1,0 +1,174 @@
+"""Embodiment masks: which pixels of frame 0 show the robot.
+
+Four sources, one result: a bool mask (H, W) and, where known, a label image (H, W) saying which link
+(or body) each robot pixel shows (-1 elsewhere), so that points can be spread over links.
+
+- :func:`simulator_mask`: the simulator's segmentation, stored in a simulated :class:`Video`.
+- :func:`kinematic_mask`: the robot's own geometry posed at the known joint state and projected through the
+  calibrated camera. Each link's triangle mesh is transformed by the link's pose, projected, and its
+  triangles are filled far to near (painter's algorithm on the triangle's mean depth), so the label of
+  the nearest link wins; faces turned away from the camera are culled. Objects in front of the robot are
+  unknown to it and are not cut out.
+- :func:`mask_from_image`: a mask drawn or computed elsewhere (any image; non-zero pixels are the robot).
+- :class:`Sam2Masker`: SAM 2 prompted with a box or points, when the user has SAM 2 and a local checkpoint.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..camera import Camera
+from ..errors import InvalidInputError, MissingDependencyError
+from ..kinematics import link_poses
+from ..robot import Robot, load_robot
+from .video import Video
+
+SUBPIXEL_BITS = 4  # cv2 fill coordinates in 1/16 px
+MASK_SOURCES = ("simulator", "kinematic", "image", "sam2")
+
+
+def simulator_mask(video: Video, frame: int = 0) -> tuple[np.ndarray, np.ndarray | None]:
+    """The simulator's robot mask of ``frame`` and its body labels (from :func:`ecflow_opt.sim.record_demo`)."""
+    if video.robot_mask is None:
+        raise InvalidInputError(f"video {video.name!r} carries no simulator mask (robot_mask); use another mask source")
+    labels = video.body_index[frame].astype(int) if video.body_index is not None else None
+    return video.robot_mask[frame].astype(bool), labels
+
+
+def kinematic_mask(robot: str | Robot, camera: Camera, q: np.ndarray, gripper: np.ndarray | None = None,
+                   near: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
+    """Render the robot's silhouette from its kinematics.
+
+    Args:
+        robot: the robot (its links' meshes are used).
+        camera: the calibrated camera of the video.
+        q: arm joint positions at the frame (rad or m), (n,).
+        gripper: gripper joint positions, default the robot's reference opening.
+        near: triangles with a vertex closer than this to the camera plane (m) are skipped.
+
+    Returns:
+        (mask, labels): (H, W) bool, and (H, W) int index into ``robot.links`` (-1 off the robot).
+    """
+    import cv2
+
+    robot = load_robot(robot)
+    poses = link_poses(robot, q, gripper)
+    tris, depth, label = [], [], []
+    for j, (link, T) in enumerate(zip(robot.links, poses, strict=True)):
+        if len(link.faces) == 0:
+            continue
+        uv, z = camera.project(link.vertices @ T[:3, :3].T + T[:3, 3])
+        tri_uv, tri_z = uv[link.faces], z[link.faces]
+        e1, e2 = tri_uv[:, 1] - tri_uv[:, 0], tri_uv[:, 2] - tri_uv[:, 0]
+        facing = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0] < 0  # outward faces wound counter-clockwise, v down
+        keep = np.all(tri_z > near, axis=1) & facing
+        tris.append(tri_uv[keep])
+        depth.append(tri_z[keep].mean(axis=1))
+        label.append(np.full(int(keep.sum()), j))
+    labels = np.full((camera.height, camera.width), -1, dtype=np.int32)
+    if tris:
+        tri_uv, order_z, lab = np.concatenate(tris), np.concatenate(depth), np.concatenate(label)
+        fixed = np.round(tri_uv * (1 << SUBPIXEL_BITS)).astype(np.int64)
+        lo, hi = fixed.min(axis=1), fixed.max(axis=1)
+        w, h = camera.width << SUBPIXEL_BITS, camera.height << SUBPIXEL_BITS
+        on_screen = (hi[:, 0] >= 0) & (hi[:, 1] >= 0) & (lo[:, 0] < w) & (lo[:, 1] < h)
+        for i in np.flatnonzero(on_screen)[np.argsort(-order_z[on_screen])]:
+            cv2.fillConvexPoly(labels, fixed[i].astype(np.int32), int(lab[i]), lineType=cv2.LINE_8,
+                               shift=SUBPIXEL_BITS)
+    return labels >= 0, labels
+
+
+def mask_from_image(path: str | Path, size: tuple[int, int]) -> np.ndarray:
+    """A mask image as bool (non-zero pixels are the robot); ``size`` = (width, height) it must have."""
+    import cv2
+
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise InvalidInputError(f"{path}: not a readable mask image")
+    if img.ndim == 3:
+        img = img.max(axis=2)
+    if (img.shape[1], img.shape[0]) != tuple(size):
+        raise InvalidInputError(f"{path}: the mask is {img.shape[1]}x{img.shape[0]}, the video {size[0]}x{size[1]}")
+    mask = img > 0
+    if not mask.any():
+        raise InvalidInputError(f"{path}: the mask is empty")
+    return mask
+
+
+def iou(a: np.ndarray, b: np.ndarray) -> float:
+    """Intersection over union of two bool masks."""
+    union = np.logical_or(a, b).sum()
+    return float(np.logical_and(a, b).sum() / union) if union else 1.0
+
+
+class Sam2Masker:
+    """SAM 2 image masks from a local checkpoint (the ``sam2`` package is not a dependency of ecflow_opt).
+
+    Args:
+        checkpoint: path of a SAM 2 checkpoint (``.pt``).
+        config: the model config name matching the checkpoint (e.g. ``"configs/sam2.1/sam2.1_hiera_t.yaml"``).
+        device: torch device.
+    """
+
+    INSTALL = "pip install 'git+https://github.com/facebookresearch/sam2' and download a checkpoint"
+
+    def __init__(self, checkpoint: str | Path, config: str, device: str = "cpu"):
+        checkpoint = Path(checkpoint)
+        if not checkpoint.is_file():
+            raise InvalidInputError(f"SAM 2 checkpoint not found: {checkpoint} (weights are never downloaded here)")
+        try:
+            from sam2.build_sam import build_sam2
+            from sam2.sam2_image_predictor import SAM2ImagePredictor
+        except ImportError as exc:
+            raise MissingDependencyError("sam2", install=self.INSTALL) from exc
+        self.predictor = SAM2ImagePredictor(build_sam2(config, str(checkpoint), device=device))
+
+    def __call__(self, rgb: np.ndarray, box: np.ndarray | None = None, points: np.ndarray | None = None) -> np.ndarray:
+        """The best mask (H, W) bool for a prompt: ``box`` [u0, v0, u1, v1] and/or positive ``points`` (k, 2)."""
+        if box is None and points is None:
+            raise InvalidInputError("SAM 2 needs a prompt: a box around the robot or points on it")
+        self.predictor.set_image(np.asarray(rgb))
+        labels = None if points is None else np.ones(len(points), dtype=int)
+        masks, scores, _ = self.predictor.predict(point_coords=points, point_labels=labels, box=box,
+                                                  multimask_output=False)
+        return np.asarray(masks[int(np.argmax(scores))]).astype(bool)
+
+
+def frame0_mask(video: Video, source: str, robot: str | Robot | None = None, mask_dir: str | Path | None = None,
+                sam2: Sam2Masker | None = None, box: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+    """The embodiment mask of ``video``'s frame 0 from ``source`` (one of :data:`MASK_SOURCES`).
+
+    Args:
+        robot: for ``"kinematic"`` (and to prompt SAM 2 with the kinematic mask's box): the robot.
+        mask_dir: for ``"image"``: a folder holding ``<video name>.png``.
+        sam2: for ``"sam2"``: a :class:`Sam2Masker`; ``box`` [u0, v0, u1, v1] prompts it (default: the
+            bounding box of the kinematic mask, when the camera and joint state are known).
+
+    Returns:
+        (mask, labels): (H, W) bool and (H, W) int link/body labels, or None where the source has none.
+    """
+    if source == "simulator":
+        return simulator_mask(video)
+    if source == "image":
+        if mask_dir is None:
+            raise InvalidInputError("the image mask needs a folder of <video name>.png masks (mask_dir)")
+        return mask_from_image(Path(mask_dir) / f"{video.name}.png", video.size), None
+    if source == "kinematic":
+        return _video_kinematic_mask(video, robot)
+    if source == "sam2":
+        if sam2 is None:
+            raise InvalidInputError("the sam2 mask needs a Sam2Masker (a local SAM 2 checkpoint)")
+        if box is None:  # prompt with the box around the robot's rendered silhouette
+            v, u = np.nonzero(_video_kinematic_mask(video, robot)[0])
+            box = np.array([u.min(), v.min(), u.max(), v.max()], dtype=float)
+        return sam2(video.frames[0], box=box), None
+    raise InvalidInputError(f"unknown mask source {source!r}; choose one of {MASK_SOURCES}")
+
+
+def _video_kinematic_mask(video: Video, robot: str | Robot | None) -> tuple[np.ndarray, np.ndarray]:
+    if robot is None or video.camera is None or video.q is None:
+        raise InvalidInputError(f"video {video.name!r}: a kinematic mask needs the robot, the camera and the "
+                                "frame-0 joint state")
+    return kinematic_mask(robot, video.camera, video.q[0], None if video.gripper is None else video.gripper[0])
