@@ -45,3 +45,12 @@ def door_env():
     env.reset(seed=0)
     yield env.unwrapped
     env.close()
+
+
+@pytest.fixture(scope="session")
+def demo_video():
+    """A recorded expert video with the simulator's truth: button-press, seed 100, every frame, 320x240."""
+    pytest.importorskip("metaworld")
+    from ecflow_opt.sim.demos import record_demo
+
+    return record_demo("button-press", 100)

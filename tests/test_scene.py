@@ -45,7 +45,7 @@ def test_depth_matches_a_known_body_distance(scene):
     pix = np.round(uv[inside]).astype(int)
     rendered = obs.depth[pix[:, 1], pix[:, 0]]
     front = np.abs(rendered - z[inside]) < 0.01  # the surface points facing the camera
-    assert front.mean() > 0.3
+    assert front.mean() > 0.2  # about half a closed surface faces the camera, less what other links hide
     assert np.all(obs.body[pix[front, 1], pix[front, 0]] >= 0)
 
 

@@ -95,7 +95,8 @@ def build_dataset(videos: Iterable[str | Path | Video], out: str | Path, config:
                   instruction: str | None = None, fps: float | None = None, progress: bool = True,
                   command: str | None = None) -> FlowDataset:
     """Build (or resume) the dataset ``out`` from ``videos`` (paths or :class:`Video` s); episodes whose name is
-    already in the dataset are skipped. ``instruction`` / ``fps`` apply to videos that carry none."""
+    already in the dataset are skipped. An episode read from a path is named after the file (or folder), without
+    its suffix. ``instruction`` / ``fps`` apply to videos that carry none."""
     from tqdm import tqdm
 
     config = config or BuildConfig()
@@ -106,7 +107,7 @@ def build_dataset(videos: Iterable[str | Path | Video], out: str | Path, config:
         name = item.name if isinstance(item, Video) else _name_of(Path(item))
         if name in ds:
             continue
-        video = item if isinstance(item, Video) else read_video(item, fps=fps)
+        video = item if isinstance(item, Video) else read_video(item, fps=fps).replace(name=name)
         if instruction is not None and not video.instruction:
             video = video.replace(instruction=instruction)
         if not video.instruction:

@@ -22,6 +22,10 @@ ROBOT_ROOT = "base"
 
 FINGER_PADS = ("rightpad", "leftpad")
 
+SHADOW_MAP_SIZE = 1024
+"""Shadow map side, px (Meta-World's XML asks 4096): on OSMesa the RGB render is 30 % faster (98 vs 139 ms at
+320x240) and the image differs by 0.05 grey levels on average."""
+
 
 def body_poses(data, bodies: np.ndarray) -> np.ndarray:
     """(N, 4, 4) world poses of MuJoCo bodies ``bodies`` (ids) in ``data``."""
@@ -77,6 +81,7 @@ class Scene:
         self.seed = int(seed)
         self.env = make_env(self.task.env_name, self.seed)
         self.model, self.data = self.env.model, self.env.data
+        self.model.vis.quality.shadowsize = SHADOW_MAP_SIZE
         self.robot: Robot = load_robot("sawyer")
         self.camera_name, self.width, self.height = camera, int(width), int(height)
         self.camera()  # validates the camera name

@@ -1,0 +1,81 @@
+"""From videos to datasets: one episode from a demo, resumable builds, and the ``ecflow data`` commands."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ecflow_opt.data.build import BuildConfig, build_dataset, collect_metaworld, episode_from_video
+from ecflow_opt.data.store import open_dataset
+from ecflow_opt.data.video import save_video
+from ecflow_opt.errors import InvalidInputError
+
+
+def test_episode_from_a_simulated_demo(demo_video):
+    ep = episode_from_video(demo_video, BuildConfig(tracker="oracle", mask="simulator", n_points=200,
+                                                    small_size=(64, 48)))
+    F = demo_video.n_frames
+    assert ep.tracks.shape == (200, F, 3) and ep.frames_small.shape == (F, 48, 64, 3)
+    px = ep.tracks[:, 0, :2].astype(int)
+    assert np.all(demo_video.robot_mask[0][px[:, 1], px[:, 0]])
+    np.testing.assert_array_equal(ep.q0, demo_video.q[0])
+    assert (ep.tracker, ep.mask, ep.spread) == ("oracle", "simulator", "links")
+    again = episode_from_video(demo_video, BuildConfig(tracker="oracle", mask="simulator", n_points=200,
+                                                       small_size=(64, 48)))
+    np.testing.assert_array_equal(again.tracks, ep.tracks)  # seeded by the config and the episode name
+    kin = episode_from_video(demo_video, BuildConfig(tracker="lk", mask="kinematic", robot="sawyer", n_points=50,
+                                                     small_size=(64, 48)))
+    assert kin.mask == "kinematic" and kin.tracks.shape == (50, F, 3)
+
+
+def test_build_resumes_and_the_cli_builds_and_verifies(tmp_path, demo_video, capsys):
+    from ecflow_opt.cli import main
+
+    videos = tmp_path / "videos"
+    short = demo_video.replace(frames=demo_video.frames[:20], depth=demo_video.depth[:20], q=demo_video.q[:20],
+                               gripper=demo_video.gripper[:20], robot_mask=demo_video.robot_mask[:20],
+                               body_index=demo_video.body_index[:20], body_pose=demo_video.body_pose[:20])
+    save_video(short, videos / "a.npz")
+    save_video(short.replace(name="b", instruction=""), videos / "b.npz")
+    with pytest.raises(InvalidInputError, match="has no instruction"):
+        build_dataset([videos / "b.npz"], tmp_path / "no_instruction", BuildConfig(n_points=10), progress=False)
+    rc = main(["data", "build", str(videos), "--tracker", "lk", "--points", "64", "--small-size", "64x48",
+               "--instruction", "press the button", "--out", str(tmp_path / "ds")])
+    assert rc == 0 and "2 episodes in" in capsys.readouterr().out
+    ds = open_dataset(tmp_path / "ds", verify=True)
+    assert ds.names == ["a", "b"] and ds.load("b").instruction == "press the button"
+    assert ds.load("a").instruction == "press the button" and ds.load("a").tracker == "lk"
+    stamp = (tmp_path / "ds" / "episodes" / "a" / "zarr.json").stat().st_mtime_ns
+    build_dataset([videos / "a.npz"], tmp_path / "ds", BuildConfig(n_points=64, small_size=(64, 48)), progress=False)
+    assert (tmp_path / "ds" / "episodes" / "a" / "zarr.json").stat().st_mtime_ns == stamp  # skipped, not rebuilt
+    assert main(["data", "info", str(tmp_path / "ds"), "--verify"]) == 0
+    assert "verified 2 episodes" in capsys.readouterr().out
+    assert main(["data", "build", str(tmp_path / "nothing"), "--out", str(tmp_path / "x")]) == 2
+    assert "not a folder of videos" in capsys.readouterr().err
+
+
+def test_collect_metaworld(tmp_path, capsys):
+    pytest.importorskip("metaworld")
+    from ecflow_opt.cli import main
+
+    rc = main(["data", "collect-metaworld", "--tasks", "handle-press", "--episodes", "1", "--workers", "1",
+               "--width", "80", "--height", "60", "--small-size", "40x30", "--points", "32", "--out",
+               str(tmp_path / "mw")])
+    assert rc == 0 and "1 episodes in" in capsys.readouterr().out
+    ds = open_dataset(tmp_path / "mw", verify=True)
+    ep = ds.load("handle-press_seed100")
+    assert ep.meta["success"] and ep.instruction == "press the handle down" and ep.tracker == "oracle"
+    assert ep.camera is not None and ep.q0.shape == (7,) and ep.gripper0.shape == (2,)
+    assert "ecflow data collect-metaworld" in (tmp_path / "mw" / "README.md").read_text()
+    again = collect_metaworld(["handle-press"], [100], tmp_path / "mw", BuildConfig(tracker="oracle",
+                              mask="simulator", n_points=32, small_size=(40, 30)), progress=False, width=80, height=60)
+    assert again.names == ["handle-press_seed100"]
+
+
+def test_config_errors():
+    with pytest.raises(InvalidInputError, match="tracker"):
+        BuildConfig(tracker="sift")
+    with pytest.raises(InvalidInputError, match="mask"):
+        BuildConfig(mask="magic")
+    with pytest.raises(InvalidInputError, match="sam2_checkpoint"):
+        BuildConfig(mask="sam2")

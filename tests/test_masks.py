@@ -1,0 +1,92 @@
+"""Embodiment masks: the kinematic silhouette against the robot's own surface and MuJoCo's segmentation;
+mask images; the SAM 2 hook."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from ecflow_opt.camera import Camera
+from ecflow_opt.data.masks import Sam2Masker, frame0_mask, iou, kinematic_mask, mask_from_image
+from ecflow_opt.data.video import Video
+from ecflow_opt.errors import InvalidInputError, MissingDependencyError
+from ecflow_opt.kinematics import frame_poses
+from ecflow_opt.synthetic import look_at
+
+
+@settings(max_examples=8, deadline=None)
+@given(seed=st.integers(0, 2**16))
+def test_kinematic_mask_is_the_silhouette_of_the_robot_surface(franka, seed):
+    """Every surface point projects into the mask, and every mask pixel is near a projected surface point."""
+    rng = np.random.default_rng(seed)
+    q = franka.random_configuration(rng, margin=0.1)
+    cam = Camera.from_fov(60, 160, 120, look_at(np.array([1.6, 0.4, 0.9]), np.array([0.0, 0.0, 0.45])))
+    mask, labels = kinematic_mask(franka, cam, q)
+    np.testing.assert_array_equal(mask, labels >= 0)
+    poses = frame_poses(franka, q)
+    X = np.concatenate([link.surface_points @ T[:3, :3].T + T[:3, 3] for link, T in zip(franka.links, poses,
+                                                                                           strict=True)])
+    uv, _ = cam.project(X)
+    uv = uv[cam.in_image(uv)]
+    px = np.rint(uv).astype(int)
+    assert mask[px[:, 1], px[:, 0]].mean() > 0.99
+    hit = np.zeros_like(mask, dtype=np.uint8)
+    hit[px[:, 1], px[:, 0]] = 1
+    far = cv2.distanceTransform((1 - hit).astype(np.uint8), cv2.DIST_L2, 3)
+    assert np.percentile(far[mask], 99) < 4.0  # the mask is no bigger than the robot
+
+
+def test_kinematic_mask_matches_mujoco_segmentation(sawyer, demo_video):
+    """On the corner camera: IoU with the simulator's robot mask (measured 0.955-0.962) and link labels."""
+    v = demo_video
+    names = np.array(v.body_names)
+    for f in (0, v.n_frames // 2, v.n_frames - 1):
+        mask, labels = kinematic_mask(sawyer, v.camera, v.q[f], v.gripper[f])
+        assert iou(mask, v.robot_mask[f]) > 0.93
+        both = mask & v.robot_mask[f]
+        link_names = np.array(sawyer.link_names)[labels[both]]
+        assert (link_names == names[v.body_index[f][both]]).mean() > 0.9
+
+
+def test_mask_images(tmp_path):
+    img = np.zeros((24, 32), dtype=np.uint8)
+    img[5:10, 8:20] = 255
+    cv2.imwrite(str(tmp_path / "clip.png"), img)
+    mask = mask_from_image(tmp_path / "clip.png", (32, 24))
+    assert mask.dtype == bool and mask.sum() == 60
+    with pytest.raises(InvalidInputError, match="the video 40x24"):
+        mask_from_image(tmp_path / "clip.png", (40, 24))
+    cv2.imwrite(str(tmp_path / "empty.png"), np.zeros((24, 32), dtype=np.uint8))
+    with pytest.raises(InvalidInputError, match="empty"):
+        mask_from_image(tmp_path / "empty.png", (32, 24))
+    video = Video(np.zeros((3, 24, 32, 3), dtype=np.uint8), 10, name="clip")
+    got, labels = frame0_mask(video, "image", mask_dir=tmp_path)
+    np.testing.assert_array_equal(got, mask)
+    assert labels is None
+
+
+def test_mask_sources_say_what_they_need(tmp_path):
+    video = Video(np.zeros((3, 24, 32, 3), dtype=np.uint8), 10, name="clip")
+    with pytest.raises(InvalidInputError, match="no simulator mask"):
+        frame0_mask(video, "simulator")
+    with pytest.raises(InvalidInputError, match="camera and the frame-0 joint state"):
+        frame0_mask(video, "kinematic", robot="franka")
+    with pytest.raises(InvalidInputError, match="unknown mask source"):
+        frame0_mask(video, "magic")
+
+
+def test_sam2_hook_skips_cleanly_without_weights_or_package(tmp_path):
+    with pytest.raises(InvalidInputError, match="checkpoint not found"):
+        Sam2Masker(tmp_path / "sam2.pt", "configs/sam2.1/sam2.1_hiera_t.yaml")
+    ckpt = tmp_path / "sam2.pt"
+    ckpt.write_bytes(b"weights")
+    try:
+        import sam2  # noqa: F401
+    except ImportError:
+        with pytest.raises(MissingDependencyError, match="sam2"):
+            Sam2Masker(ckpt, "configs/sam2.1/sam2.1_hiera_t.yaml")
+    else:
+        pytest.skip("sam2 is installed; its weights are not available here")

@@ -1,0 +1,105 @@
+"""Trackers: Lucas-Kanade on known sub-pixel motion and occlusion, the simulator oracle against the
+segmentation, LK against the oracle on a Meta-World video, and the CoTracker hook."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from ecflow_opt.data.build import BuildConfig, episode_from_video
+from ecflow_opt.data.trackers import CoTrackerTracker, LucasKanadeTracker, OracleTracker, make_tracker
+from ecflow_opt.data.video import Video
+from ecflow_opt.errors import InvalidInputError, MissingDependencyError
+
+
+def textured_shift_video(shifts: np.ndarray, W: int = 96, H: int = 72, seed: int = 0) -> Video:
+    """A smooth random texture translated by ``shifts`` (F, 2) pixels (sub-pixel, bilinear)."""
+    rng = np.random.default_rng(seed)
+    base = cv2.GaussianBlur(rng.uniform(0, 255, (H * 2, W * 2)).astype(np.float32), (0, 0), 2.0)
+    frames = []
+    for dx, dy in shifts:
+        M = np.float32([[1, 0, dx], [0, 1, dy]])
+        img = cv2.warpAffine(base, M, (W * 2, H * 2), flags=cv2.INTER_LINEAR)[H // 2 : H // 2 + H, W // 2 : W // 2 + W]
+        frames.append(np.repeat(np.clip(img, 0, 255).astype(np.uint8)[..., None], 3, axis=2))
+    return Video(np.stack(frames), 30.0, name="shift")
+
+
+def test_lk_follows_known_subpixel_motion():
+    shifts = np.cumsum(np.full((10, 2), [0.7, -0.4]), axis=0) - [0.7, -0.4]
+    video = textured_shift_video(shifts)
+    u, v = np.meshgrid(np.arange(24, 72, 6), np.arange(20, 52, 6))
+    q = np.column_stack([u.ravel(), v.ravel()]).astype(float)
+    tracks = LucasKanadeTracker().track(video, q)
+    assert tracks.shape == (len(q), 10, 3)
+    err = np.linalg.norm(tracks[..., :2] - (q[:, None] + shifts[None]), axis=-1)
+    assert np.median(err) < 0.1 and err.max() < 0.5
+    assert tracks[..., 2].mean() > 0.95
+
+
+def test_lk_marks_occluded_points_invisible():
+    shifts = np.zeros((6, 2))
+    video = textured_shift_video(shifts)
+    frames = video.frames.copy()
+    frames[3:, :, :48] = 128  # a flat occluder over the left half from frame 3 on
+    video = video.replace(frames=frames)
+    q = np.array([[20.0, 30.0], [30.0, 40.0], [70.0, 30.0], [80.0, 40.0]])
+    vis = LucasKanadeTracker().track(video, q)[..., 2]
+    assert np.all(vis[:, :3] == 1)
+    assert np.all(vis[:2, 3:] == 0) and np.all(vis[2:, 3:] == 1)
+
+
+def test_oracle_points_stay_on_their_body(demo_video):
+    """Where the oracle says a point is visible, the simulator's segmentation shows the point's own body."""
+    v = demo_video
+    ys, xs = np.nonzero(v.robot_mask[0])
+    pick = np.random.default_rng(0).choice(len(xs), 300, replace=False)
+    q = np.column_stack([xs[pick], ys[pick]]).astype(float)
+    tracks = OracleTracker().track(v, q)
+    np.testing.assert_array_equal(tracks[:, 0, :2], q)
+    body0 = v.body_index[0][ys[pick], xs[pick]]
+    vis = tracks[..., 2] > 0.5
+    n, f = np.nonzero(vis[:, 1:])
+    f = f + 1
+    px = np.rint(tracks[n, f, :2]).astype(int)
+    assert (v.body_index[f, px[:, 1], px[:, 0]] == body0[n]).mean() > 0.97
+    moved = np.linalg.norm(tracks[:, -1, :2] - q, axis=1)
+    assert np.percentile(moved, 90) > 5  # the arm really moves in this video
+
+
+def test_lk_against_the_oracle_on_a_metaworld_video(demo_video):
+    """The dataset's query points (1024, spread over links) on button-press seed 100, 320x240, every frame:
+    measured median error of oracle-visible points 1.59 px and visibility agreement 0.837 (see
+    benchmarks/flow_data.py for all tasks); the bounds leave a margin."""
+    ep = episode_from_video(demo_video, BuildConfig(tracker="oracle", mask="simulator", n_points=1024))
+    oracle = ep.tracks
+    lk = LucasKanadeTracker().track(demo_video, oracle[:, 0, :2])
+    seen = oracle[:, 1:, 2] > 0.5
+    err = np.linalg.norm(lk[:, 1:, :2] - oracle[:, 1:, :2], axis=-1)
+    print(f"LK vs oracle: median {np.median(err[seen]):.3f} px, agreement {((lk[:, 1:, 2] > 0.5) == seen).mean():.3f}")
+    assert np.median(err[seen]) < 2.0
+    assert ((lk[:, 1:, 2] > 0.5) == seen).mean() > 0.8
+
+
+def test_tracker_inputs_and_hooks(tmp_path, demo_video):
+    plain = Video(demo_video.frames[:3], 80.0, name="plain")
+    with pytest.raises(InvalidInputError, match="lacks camera, depth, body_index, body_pose"):
+        OracleTracker().track(plain, np.array([[10.0, 10.0]]))
+    with pytest.raises(InvalidInputError, match="not on the robot"):
+        OracleTracker().track(demo_video, np.array([[0.0, 0.0]]))
+    with pytest.raises(InvalidInputError, match="inside the 320x240 image"):
+        LucasKanadeTracker().track(plain, np.array([[400.0, 10.0]]))
+    with pytest.raises(InvalidInputError, match=r"\[N >= 1, 2\]"):
+        LucasKanadeTracker().track(plain, np.zeros((0, 2)))
+    with pytest.raises(InvalidInputError, match="unknown tracker"):
+        make_tracker("sift")
+    with pytest.raises(InvalidInputError, match="local checkpoint"):
+        make_tracker("cotracker")
+    with pytest.raises(InvalidInputError, match="checkpoint not found"):
+        CoTrackerTracker(tmp_path / "cotracker.pth")
+    (tmp_path / "cotracker.pth").write_bytes(b"weights")
+    try:
+        import cotracker  # noqa: F401
+    except ImportError:
+        with pytest.raises(MissingDependencyError, match="cotracker"):
+            CoTrackerTracker(tmp_path / "cotracker.pth")
