@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
@@ -53,3 +54,12 @@ def as_transform(value: object, name: str) -> np.ndarray:
     if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
         raise InvalidInputError(f"{name} must hold a proper rotation (orthonormal, det +1)")
     return T
+
+
+def local_weights(path: object, what: str) -> Path:
+    """The path of a local weights file for ``what`` (e.g. "SAM 2"), or :class:`InvalidInputError`: weights
+    are never downloaded by ecflow_opt."""
+    path = Path(str(path))
+    if not path.is_file():
+        raise InvalidInputError(f"{what} checkpoint not found: {path} (weights are never downloaded here)")
+    return path

@@ -23,6 +23,7 @@ from ..camera import Camera
 from ..errors import InvalidInputError, MissingDependencyError
 from ..kinematics import link_poses
 from ..robot import Robot, load_robot
+from ..validate import local_weights
 from .video import Video
 
 SUBPIXEL_BITS = 4  # cv2 fill coordinates in 1/16 px
@@ -115,9 +116,7 @@ class Sam2Masker:
     INSTALL = "pip install 'git+https://github.com/facebookresearch/sam2' and download a checkpoint"
 
     def __init__(self, checkpoint: str | Path, config: str, device: str = "cpu"):
-        checkpoint = Path(checkpoint)
-        if not checkpoint.is_file():
-            raise InvalidInputError(f"SAM 2 checkpoint not found: {checkpoint} (weights are never downloaded here)")
+        checkpoint = local_weights(checkpoint, "SAM 2")
         try:
             from sam2.build_sam import build_sam2
             from sam2.sam2_image_predictor import SAM2ImagePredictor

@@ -22,6 +22,7 @@ import numpy as np
 
 from ..camera import Camera
 from ..errors import InvalidInputError, MissingDependencyError
+from ..validate import local_weights
 from .video import Video
 
 TRACKERS = ("oracle", "lk", "cotracker")
@@ -147,9 +148,7 @@ class CoTrackerTracker:
     INSTALL = "pip install 'git+https://github.com/facebookresearch/co-tracker' and download a checkpoint"
 
     def __init__(self, checkpoint: str | Path, device: str = "cpu"):
-        checkpoint = Path(checkpoint)
-        if not checkpoint.is_file():
-            raise InvalidInputError(f"CoTracker checkpoint not found: {checkpoint} (weights are never downloaded here)")
+        checkpoint = local_weights(checkpoint, "CoTracker")
         try:
             import torch
             from cotracker.predictor import CoTrackerPredictor
