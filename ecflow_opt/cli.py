@@ -20,6 +20,11 @@ def main(argv: list[str] | None = None) -> int:
     demos.add_argument("--width", type=int, default=320)
     demos.add_argument("--height", type=int, default=240)
     demos.add_argument("--every", type=int, default=1, help="keep every k-th frame")
+    tr = sub.add_parser("train", help="train the flow model on a flow dataset (resumes an interrupted run)")
+    tr.add_argument("--data", required=True, help="flow dataset folder (ecflow data ...)")
+    tr.add_argument("--config", required=True, help="YAML config, e.g. models/metaworld.yaml")
+    tr.add_argument("--out", help="output folder (default: the config's path without .yaml)")
+    tr.add_argument("--steps", type=int, help="stop after this many steps in total (the config's by default)")
     sub.add_parser("metaworld", add_help=False,
                    help="evaluate on Meta-World (python -m ecflow_opt.eval.metaworld; 'ecflow metaworld --help')")
     sub.add_parser("data", add_help=False,
@@ -38,6 +43,20 @@ def main(argv: list[str] | None = None) -> int:
         from .demo import run_demo
 
         return run_demo(args.robot, args.seed)
+    if args.command == "train":
+        from pathlib import Path
+
+        from .errors import ECFlowError
+        from .learn import load_config, train
+
+        try:
+            out = Path(args.out) if args.out else Path(args.config).with_suffix("")
+            release = train(args.data, load_config(args.config), out, steps=args.steps)
+        except ECFlowError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        print(f"model written to {release}")
+        return 0
     if args.command == "collect-demos":
         from .eval.metaworld import parse_seeds, parse_tasks
         from .sim.demos import collect_demos

@@ -54,3 +54,49 @@ def demo_video():
     from ecflow_opt.sim.demos import record_demo
 
     return record_demo("button-press", 100)
+
+
+@pytest.fixture(scope="session")
+def toy_flow_dataset(tmp_path_factory):
+    """Two episodes a model must tell apart: a red square moving right ("push right") and a blue one moving
+    down ("push down"); 64 points on the square, 12 frames, 64x48 images (model copy 32x32 is not used:
+    the model copy is the frames themselves, 64x48)."""
+    from ecflow_opt.data.store import Episode, FlowDataset
+
+    ds = FlowDataset.create(tmp_path_factory.mktemp("toy") / "toy", small_size=(64, 48))
+    rng = np.random.default_rng(0)
+    for name, colour, step, text in (("right", (220, 30, 30), (1.5, 0.0), "push right"),
+                                     ("down", (30, 30, 220), (0.0, 1.2), "push down")):
+        F = 12
+        frames = np.full((F, 48, 64, 3), 40, dtype=np.uint8)
+        uv0 = rng.uniform([14, 10], [26, 22], (64, 2))
+        tracks = np.zeros((64, F, 3), dtype=np.float32)
+        for f in range(F):
+            x, y = 12 + step[0] * f, 8 + step[1] * f
+            frames[f, int(y) : int(y) + 16, int(x) : int(x) + 16] = colour
+            tracks[:, f, :2] = uv0 + np.array(step) * f
+            tracks[:, f, 2] = 1.0
+        ds.add(Episode(name, frames, frames.copy(), tracks, np.ones((48, 64), bool), text, 10.0))
+    return ds
+
+
+def tiny_config(steps: int = 300, goal_branch: bool = True):
+    """A model small enough to train in seconds on the toy dataset."""
+    from ecflow_opt.learn.config import Config, ModelConfig, TrainConfig
+
+    return Config(ModelConfig(horizon=4, image_size=(64, 48), width=48, depth=2, heads=4, goal_branch=goal_branch,
+                              goal_size=(32, 24), goal_patch=8, goal_width=32, goal_depth=1, text_encoder="hash",
+                              diffusion_steps=100),
+                  TrainConfig(steps=steps, batch_size=8, n_points=32, lr=2e-3, goal_lr=2e-3, warmup=20,
+                              ema_decay=0.95, start="first", samples_per_episode=4, log_every=10,
+                              checkpoint_every=50, threads=2))
+
+
+@pytest.fixture(scope="session")
+def tiny_model(toy_flow_dataset, tmp_path_factory):
+    """(path of model.pt, output folder) of a tiny model trained on the toy dataset."""
+    pytest.importorskip("torch")
+    from ecflow_opt.learn.train import train
+
+    out = tmp_path_factory.mktemp("tiny")
+    return train(toy_flow_dataset.path, tiny_config(), out, progress=False), out

@@ -214,11 +214,13 @@ class FlowDataset:
         _check_episode(ep, self.small_size, where)
         return ep
 
-    def load(self, name: str) -> Episode:
-        """Episode ``name`` read fully into memory; every chunk's checksum is checked."""
+    def load(self, name: str, frames: bool = True) -> Episode:
+        """Episode ``name`` read into memory (with ``frames=False`` the full-size frames stay on disk, read
+        lazily); every chunk read has its checksum checked."""
         ep = self[name]
         where = self.path / "episodes" / name
-        arrays = {k: _read(getattr(ep, k), where) for k in ("frames", "frames_small", "tracks", "mask0")}
+        keys = ("frames", "frames_small", "tracks", "mask0") if frames else ("frames_small", "tracks", "mask0")
+        arrays = {"frames": ep.frames} | {k: _read(getattr(ep, k), where) for k in keys}
         tracks = arrays["tracks"]
         if not np.all(np.isfinite(tracks[..., 2])) or np.any((tracks[..., 2] < 0) | (tracks[..., 2] > 1)):
             raise DatasetError(f"{where}: visibility must lie in [0, 1]")

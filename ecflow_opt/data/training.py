@@ -1,6 +1,7 @@
 """The training view of a flow dataset: a PyTorch ``Dataset`` of (first frame, instruction, tracks, goal frame).
 
-A sample starts at frame s of an episode (s = 0, or uniform over the frames that leave T more; ``start``)
+A sample starts at frame s of an episode (``start``: s = 0, uniform over the frames that leave T more, or
+either with probability ½)
 and takes T+1 uniformly spaced frames from s to the episode's last frame, k_j = round(s + j (F−1−s)/T).
 It holds the tracks of ``n_points`` points drawn at random among those visible at frame s (with
 repetition only when fewer are visible), the model's copy of frame s as the image, and the last frame as
@@ -20,7 +21,7 @@ import numpy as np
 
 from ..errors import InvalidInputError, MissingDependencyError
 
-STARTS = ("first", "random")
+STARTS = ("first", "random", "mixed")
 
 try:
     import torch
@@ -48,13 +49,14 @@ def image_tensor(rgb: np.ndarray):
 
 
 class FlowTrainingSet(Dataset):
-    """Samples of a flow dataset for training (see the module docstring); everything is held in memory.
+    """Samples of a flow dataset for training (see the module docstring); the model copies of the frames and
+    the tracks are held in memory.
 
     Args:
         dataset: a :class:`~ecflow_opt.data.FlowDataset` or its path.
         horizon: T, future frames per sample.
         n_points: points per sample.
-        start: ``"first"`` (every sample starts at frame 0) or ``"random"``.
+        start: ``"first"`` (every sample starts at frame 0), ``"random"`` or ``"mixed"``.
         samples_per_episode: the epoch length is this times the number of episodes.
         episodes: names of the episodes to use (default all), e.g. a training split.
         seed: with :meth:`set_epoch`, makes every sample reproducible.
@@ -81,7 +83,7 @@ class FlowTrainingSet(Dataset):
             raise InvalidInputError(f"episodes not in {ds.path}: {unknown}" if unknown else "no episodes to train on")
         self.horizon, self.n_points, self.start = int(horizon), int(n_points), start
         self.samples_per_episode, self.seed, self.epoch = int(samples_per_episode), int(seed), 0
-        self.episodes = [ds.load(n) for n in names]
+        self.episodes = [ds.load(n, frames=False) for n in names]  # the model copy and tracks only
         short = [ep.name for ep in self.episodes if ep.n_frames < self.horizon + 1]
         if short:
             raise InvalidInputError(f"episodes shorter than horizon + 1 = {self.horizon + 1} frames: {short}")
@@ -106,7 +108,8 @@ class FlowTrainingSet(Dataset):
         ep = self.episodes[i % len(self.episodes)]
         rng = np.random.default_rng([self.seed, self.epoch, i])
         F = ep.n_frames
-        s = 0 if self.start == "first" else int(rng.integers(0, F - self.horizon))
+        first = self.start == "first" or (self.start == "mixed" and rng.random() < 0.5)
+        s = 0 if first else int(rng.integers(0, F - self.horizon))
         frames = self.frame_indices(F, s)
         visible = np.flatnonzero(ep.tracks[:, s, 2] > 0.5)
         pool = visible if len(visible) else np.arange(len(ep.tracks))

@@ -1,0 +1,109 @@
+"""Inference: ``FlowPredictor.from_checkpoint(path).predict(rgb, instruction, query_points) -> Flow``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..camera import Camera
+from ..data.training import image_tensor, normalise_uv, pixels_from_normalised
+from ..errors import InvalidInputError
+from ..flow import Flow
+from .config import Config
+from .model import FlowModel
+from .schedule import CosineSchedule
+from .text import check_instruction, make_text_encoder
+from .train import MODEL_FORMAT, MODEL_VERSION
+
+DEFAULT_STEPS = 10
+
+
+class FlowPredictor:
+    """A trained flow model ready to sample.
+
+    Args:
+        model: the network (EMA weights). config: its configuration. text_encoder: its instruction encoder.
+        steps: default DDIM steps. trained: facts about the training run (from the checkpoint).
+    """
+
+    def __init__(self, model: FlowModel, config: Config, text_encoder, steps: int = DEFAULT_STEPS,
+                 trained: dict | None = None):
+        self.model = model.eval()
+        self.config = config
+        self.text_encoder = text_encoder
+        self.schedule = CosineSchedule(config.model.diffusion_steps)
+        self.steps = int(steps)
+        self.trained = trained or {}
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, steps: int = DEFAULT_STEPS) -> FlowPredictor:
+        """Load a released ``model.pt`` (written by ``ecflow train``)."""
+        path = Path(path)
+        if path.is_dir():
+            path = path / "model.pt"
+        if not path.is_file():
+            raise InvalidInputError(f"no flow model at {path}; train one with `ecflow train`")
+        try:
+            ckpt = torch.load(path, weights_only=True, map_location="cpu")
+        except Exception as exc:  # pickle, zip and torch errors alike
+            raise InvalidInputError(f"{path}: not a readable flow model ({exc})") from None
+        if not isinstance(ckpt, dict) or ckpt.get("format") != MODEL_FORMAT:
+            raise InvalidInputError(f"{path}: not an ecflow_opt flow model")
+        if ckpt.get("version") != MODEL_VERSION:
+            raise InvalidInputError(f"{path}: flow model version {ckpt.get('version')} is not supported")
+        config = Config.from_dict(ckpt["config"])
+        encoder = make_text_encoder(ckpt["text_encoder"])
+        model = FlowModel(config.model, ckpt["text_dim"])
+        model.load_state_dict(ckpt["state_dict"])
+        return cls(model, config, encoder, steps, ckpt.get("trained"))
+
+    @property
+    def horizon(self) -> int:
+        return self.config.model.horizon
+
+    def predict(self, rgb: np.ndarray, instruction: str, query_points: np.ndarray, camera: Camera | None = None,
+                q0: np.ndarray | None = None, depth: np.ndarray | None = None, steps: int | None = None,
+                seed: int = 0, return_goal: bool = False):
+        """Sample the EC-Flow of ``query_points`` over the model's T future frames.
+
+        Args:
+            rgb: (H, W, 3) uint8 current image; any size with the training images' aspect ratio.
+            instruction: the language instruction.
+            query_points: (N, 2) pixels (u, v) on the robot in ``rgb``.
+            camera, q0, depth: carried into the returned :class:`Flow` for :func:`solve_horizon`.
+            steps: DDIM steps (default the predictor's). seed: seeds the sampling noise.
+            return_goal: also return the predicted goal image, (h, w, 3) uint8.
+
+        Returns:
+            The :class:`Flow` (N, T+1) in pixels of ``rgb`` (frame 0 = the queries), or (flow, goal image).
+        """
+        rgb = np.asarray(rgb)
+        if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+            raise InvalidInputError(f"rgb must be a uint8 image [H, W, 3], got {rgb.dtype} {list(rgb.shape)}")
+        H, W = rgb.shape[:2]
+        w, h = self.config.model.image_size
+        if abs(W / H - w / h) > 0.01:
+            raise InvalidInputError(f"the image is {W}x{H}; the model was trained on {w}x{h} images (aspect {w / h:.3f})")
+        text = self.text_encoder([check_instruction(instruction)])
+        q = np.asarray(query_points, dtype=float)
+        if q.ndim != 2 or q.shape[1] != 2 or len(q) == 0 or not np.all(np.isfinite(q)):
+            raise InvalidInputError(f"query_points must be finite pixels [N >= 1, 2], got {list(q.shape)}")
+        if np.any((q < -0.5) | (q > np.array([W, H]) - 0.5)):
+            raise InvalidInputError(f"query_points must lie inside the {W}x{H} image")
+        import cv2
+
+        small = rgb if (W, H) == (w, h) else cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA)
+        start = torch.from_numpy(normalise_uv(q, (W, H))).float()[None]
+        gen = torch.Generator().manual_seed(int(seed))
+        tracks, goal = self.model.sample(image_tensor(small)[None], torch.from_numpy(text), start, self.schedule,
+                                         steps or self.steps, gen, with_goal=return_goal)
+        tr = tracks[0].double().numpy()
+        uv = pixels_from_normalised(tr[..., :2], (W, H))
+        uv[:, 0] = q
+        flow = Flow(uv, tr[..., 2], camera, q0, depth, instruction=instruction)
+        if not return_goal:
+            return flow
+        img = None if goal is None else ((goal[0].permute(1, 2, 0).numpy() + 1) * 127.5).round().astype(np.uint8)
+        return flow, img

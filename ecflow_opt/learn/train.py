@@ -1,0 +1,228 @@
+"""Training: AdamW with warm-up and cosine decay, an EMA of the weights, seeded, resumable.
+
+Everything random is seeded: the epoch's sample order (``rng([seed, epoch])``), each sample's points and start
+(:class:`~ecflow_opt.data.FlowTrainingSet`), and the diffusion timesteps and noise (a torch generator whose
+state is checkpointed). A run interrupted and resumed from its last checkpoint therefore continues the same
+loss curve. The output folder holds::
+
+    train_state.pt   model, EMA, optimiser, generator, step, elapsed time (written atomically)
+    loss.csv         step, loss, flow, image, lr, seconds, peak_rss_mb (mean over each logging interval)
+    loss.png         the curves
+    model.pt         the release: EMA weights, config, text encoder, displacement scale, training facts
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import math
+import os
+import resource
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..data.store import open_dataset
+from ..data.training import FlowTrainingSet
+from ..errors import InvalidInputError
+from .config import Config
+from .model import FlowModel
+from .schedule import CosineSchedule
+from .text import make_text_encoder
+
+MODEL_FORMAT = "ecflow-flow-model"
+MODEL_VERSION = 1
+_COLUMNS = ("step", "loss", "flow", "image", "lr", "seconds", "peak_rss_mb")
+
+
+def atomic_save(obj: object, path: Path) -> None:
+    """``torch.save`` to a temporary file beside ``path``, then rename: a crash never leaves half a file."""
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def displacement_scale(training_set: FlowTrainingSet) -> float:
+    """RMS displacement of the normalised tracks from their first frame over the training episodes."""
+    sq, n = 0.0, 0
+    for ep in training_set.episodes:
+        uv = ep.tracks[..., :2] / np.asarray(training_set.size, dtype=float) * 2.0
+        d = uv - uv[:, :1]
+        sq, n = sq + float((d**2).sum()), n + d.size
+    return max(math.sqrt(sq / n), 1e-3)
+
+
+def _lr_factor(step: int, cfg) -> float:
+    if step < cfg.warmup:
+        return (step + 1) / cfg.warmup
+    progress = (step - cfg.warmup) / max(1, cfg.steps - cfg.warmup)
+    return 0.1 + 0.9 * 0.5 * (1.0 + math.cos(math.pi * min(progress, 1.0)))
+
+
+def _batch(ds: FlowTrainingSet, idx: np.ndarray, text: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    items = [ds[int(i)] for i in idx]
+    return {"image": torch.stack([it["image"] for it in items]), "goal": torch.stack([it["goal"] for it in items]),
+            "tracks": torch.stack([it["tracks"] for it in items]),
+            "text": torch.stack([text[it["instruction"]] for it in items])}
+
+
+def _peak_rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def train(data: str | Path, config: Config, out: str | Path, steps: int | None = None, progress: bool = True,
+          episodes: list[str] | None = None) -> Path:
+    """Train (or resume) into ``out``; returns the path of the released ``model.pt``.
+
+    Args:
+        data: a flow dataset (``ecflow data ...``).
+        config: model and training configuration.
+        out: output folder; a ``train_state.pt`` there is resumed when its config agrees.
+        steps: stop after this many steps in total (default ``config.train.steps``), e.g. to interrupt a run.
+        episodes: the dataset episodes to train on (default all).
+    """
+    from tqdm import tqdm
+
+    cfg, mcfg = config.train, config.model
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
+    dataset = open_dataset(data)
+    if dataset.small_size != mcfg.image_size:
+        raise InvalidInputError(f"the dataset's model copy is {dataset.small_size}, the config wants "
+                                f"image_size {mcfg.image_size}")
+    ds = FlowTrainingSet(dataset, mcfg.horizon, cfg.n_points, cfg.start, cfg.samples_per_episode, episodes, cfg.seed)
+    encoder = make_text_encoder(mcfg.text_encoder)
+    instructions = sorted({ep.instruction for ep in ds.episodes})
+    text = dict(zip(instructions, torch.from_numpy(encoder(instructions)), strict=True))
+    model = FlowModel(mcfg, encoder.dim, displacement_scale(ds))
+    ema = copy.deepcopy(model).requires_grad_(False)
+    goal_params = list(model.goal.parameters()) if mcfg.goal_branch else []
+    ids = {id(p) for p in goal_params}
+    groups = [{"params": [p for p in model.parameters() if id(p) not in ids], "lr": cfg.lr, "base_lr": cfg.lr}]
+    if goal_params:
+        groups.append({"params": goal_params, "lr": cfg.goal_lr, "base_lr": cfg.goal_lr})
+    opt = torch.optim.AdamW(groups, weight_decay=cfg.weight_decay)
+    gen = torch.Generator().manual_seed(cfg.seed)
+    schedule = CosineSchedule(mcfg.diffusion_steps)
+    step, elapsed = 0, 0.0
+    state_path, log_path = out / "train_state.pt", out / "loss.csv"
+    if state_path.exists():
+        state = torch.load(state_path, weights_only=False)
+        if state["config"] != config.to_dict():
+            raise InvalidInputError(f"{state_path} was written with another config; use another --out or remove it")
+        model.load_state_dict(state["model"])
+        ema.load_state_dict(state["ema"])
+        opt.load_state_dict(state["optimizer"])
+        gen.set_state(state["generator"])
+        step, elapsed = state["step"], state["seconds"]
+    _truncate_log(log_path, step)
+    total = cfg.steps if steps is None else min(int(steps), cfg.steps)
+    per_epoch = max(1, len(ds) // cfg.batch_size)
+    sums, count = dict.fromkeys(("loss", "flow", "image"), 0.0), 0
+    bar = tqdm(total=total, initial=step, unit="step", desc="train", disable=not progress)
+    t_last = time.perf_counter()
+    while step < total:
+        epoch, k = divmod(step, per_epoch)
+        ds.set_epoch(epoch)
+        order = np.random.default_rng([cfg.seed, epoch]).permutation(len(ds))
+        batch = _batch(ds, order[k * cfg.batch_size : (k + 1) * cfg.batch_size], text)
+        for g in opt.param_groups:
+            g["lr"] = g["base_lr"] * _lr_factor(step, cfg)
+        losses = model.losses(batch["image"], batch["text"], batch["tracks"], batch["goal"], schedule, gen,
+                              cfg.goal_loss_weight)
+        opt.zero_grad(set_to_none=True)
+        losses["loss"].backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+        opt.step()
+        decay = min(cfg.ema_decay, (1.0 + step) / (10.0 + step))
+        with torch.no_grad():
+            for pe, pm in zip(ema.parameters(), model.parameters(), strict=True):
+                pe.lerp_(pm, 1.0 - decay)
+        step += 1
+        for key in sums:
+            sums[key] += losses[key].item() if key in losses else 0.0
+        count += 1
+        bar.update()
+        if step % cfg.log_every == 0 or step == total:
+            now = time.perf_counter()
+            elapsed, t_last = elapsed + now - t_last, now
+            _append_log(log_path, [step, *(sums[k] / count for k in sums), opt.param_groups[0]["lr"], elapsed,
+                                   _peak_rss_mb()])
+            bar.set_postfix(loss=f"{sums['loss'] / count:.4f}")
+            sums, count = dict.fromkeys(sums, 0.0), 0
+        if step % cfg.checkpoint_every == 0 or step == total:
+            elapsed, t_last = elapsed + time.perf_counter() - t_last, time.perf_counter()
+            atomic_save({"config": config.to_dict(), "model": model.state_dict(), "ema": ema.state_dict(),
+                         "optimizer": opt.state_dict(), "generator": gen.get_state(), "step": step,
+                         "seconds": elapsed}, state_path)
+            plot_losses(log_path, out / "loss.png")
+    bar.close()
+    release = out / "model.pt"
+    atomic_save({"format": MODEL_FORMAT, "version": MODEL_VERSION, "config": config.to_dict(),
+                 "text_encoder": encoder.name, "text_dim": encoder.dim, "state_dict": ema.state_dict(),
+                 "trained": {"steps": step, "seconds": elapsed, "dataset": str(dataset.path),
+                             "episodes": [ep.name for ep in ds.episodes], "peak_rss_mb": _peak_rss_mb()}},
+                release)
+    return release
+
+
+def _append_log(path: Path, row: list) -> None:
+    new = not path.exists()
+    with open(path, "a", newline="") as f:
+        w = csv.writer(f)
+        if new:
+            w.writerow(_COLUMNS)
+        w.writerow([row[0], *(f"{x:.6g}" for x in row[1:])])
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def _truncate_log(path: Path, step: int) -> None:
+    """Drop log rows after ``step`` (written after the checkpoint a resumed run restarts from)."""
+    if not path.exists():
+        return
+    rows = read_log(path)
+    keep = [r for r in rows if r["step"] <= step]
+    if len(keep) != len(rows):
+        tmp = path.with_suffix(".csv.tmp")
+        with open(tmp, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(_COLUMNS)
+            for r in keep:
+                w.writerow([int(r["step"]), *(f"{r[c]:.6g}" for c in _COLUMNS[1:])])
+        os.replace(tmp, path)
+
+
+def read_log(path: str | Path) -> list[dict]:
+    with open(path, newline="") as f:
+        return [{k: (int(v) if k == "step" else float(v)) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def plot_losses(log: Path, png: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = read_log(log)
+    if not rows:
+        return
+    steps = [r["step"] for r in rows]
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    for key, label in (("loss", "L = L_flow + λ L_image"), ("flow", "L_flow"), ("image", "L_image")):
+        if any(r[key] for r in rows):
+            ax.plot(steps, [r[key] for r in rows], label=label)
+    ax.set_yscale("log")
+    ax.set_xlabel("step")
+    ax.set_ylabel("loss (v-prediction MSE)")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    tmp = png.with_name(png.stem + ".tmp.png")
+    fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+    os.replace(tmp, png)

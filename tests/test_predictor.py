@@ -1,0 +1,61 @@
+"""Inference: checkpoint round trips, seeded samples, frame 0 held fixed, clear errors for bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from ecflow_opt.errors import InvalidInputError  # noqa: E402
+from ecflow_opt.learn.predictor import FlowPredictor  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def inputs(toy_flow_dataset):
+    ep = toy_flow_dataset.load("right")
+    return ep.frames[0], ep.instruction, ep.tracks[:20, 0, :2].astype(float)
+
+
+def test_checkpoint_round_trip_gives_identical_samples(tiny_model, inputs):
+    path, _ = tiny_model
+    a, b = FlowPredictor.from_checkpoint(path), FlowPredictor.from_checkpoint(path.parent)
+    fa = a.predict(*inputs, seed=3)
+    np.testing.assert_array_equal(fa.uv, b.predict(*inputs, seed=3).uv)
+    np.testing.assert_array_equal(fa.visible, a.predict(*inputs, seed=3).visible)
+    assert not np.array_equal(fa.uv, a.predict(*inputs, seed=4).uv)
+    np.testing.assert_array_equal(fa.uv[:, 0], inputs[2])  # the start points are given, never sampled
+    assert fa.uv.shape == (20, 5, 2) and np.all((fa.visible >= 0) & (fa.visible <= 1))
+    assert fa.instruction == inputs[1] and a.trained["steps"] == 300
+
+
+def test_more_query_points_than_trained_and_a_goal_image(tiny_model, inputs):
+    pred = FlowPredictor.from_checkpoint(tiny_model[0])
+    rgb, text, _ = inputs
+    q = np.random.default_rng(0).uniform([14, 10], [26, 22], (200, 2))
+    flow, goal = pred.predict(rgb, text, q, steps=5, return_goal=True)
+    assert flow.uv.shape == (200, 5, 2) and goal.shape == (24, 32, 3) and goal.dtype == np.uint8
+    big = np.repeat(np.repeat(rgb, 2, axis=0), 2, axis=1)  # the same scene at 128x96: pixels scale with it
+    assert pred.predict(big, text, q * 2 + 0.5, steps=5).uv.shape == (200, 5, 2)
+
+
+def test_bad_inputs_raise_clear_errors(tiny_model, inputs, tmp_path):
+    pred = FlowPredictor.from_checkpoint(tiny_model[0])
+    rgb, text, q = inputs
+    with pytest.raises(InvalidInputError, match="uint8 image"):
+        pred.predict(rgb[..., 0], text, q)
+    with pytest.raises(InvalidInputError, match="uint8 image"):
+        pred.predict(rgb.astype(float), text, q)
+    with pytest.raises(InvalidInputError, match="trained on 64x48"):
+        pred.predict(rgb[:, :40], text, q)
+    with pytest.raises(InvalidInputError, match="non-empty string"):
+        pred.predict(rgb, "", q)
+    with pytest.raises(InvalidInputError, match="inside the 64x48 image"):
+        pred.predict(rgb, text, q + 100)
+    with pytest.raises(InvalidInputError, match=r"\[N >= 1, 2\]"):
+        pred.predict(rgb, text, q[:, :1])
+    with pytest.raises(InvalidInputError, match="no flow model"):
+        FlowPredictor.from_checkpoint(tmp_path / "missing.pt")
+    (tmp_path / "junk.pt").write_bytes(b"junk")
+    with pytest.raises(InvalidInputError, match="not a readable flow model"):
+        FlowPredictor.from_checkpoint(tmp_path / "junk.pt")

@@ -1,0 +1,73 @@
+"""Training: a tiny model overfits two episodes; an interrupted run resumes on the same loss curve."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from conftest import tiny_config  # noqa: E402
+
+from ecflow_opt.errors import InvalidInputError  # noqa: E402
+from ecflow_opt.learn.predictor import FlowPredictor  # noqa: E402
+from ecflow_opt.learn.train import read_log, train  # noqa: E402
+
+
+def test_a_tiny_model_overfits_two_episodes(tiny_model, toy_flow_dataset):
+    path, out = tiny_model
+    log = read_log(out / "loss.csv")
+    assert log[-1]["step"] == 300 and log[-1]["loss"] < log[0]["loss"] / 4
+    assert (out / "loss.png").stat().st_size > 1000 and not list(out.glob("*.tmp*"))
+    pred = FlowPredictor.from_checkpoint(path)
+    for name in ("right", "down"):
+        ep = toy_flow_dataset.load(name)
+        frames = np.round(np.linspace(0, ep.n_frames - 1, 5)).astype(int)
+        truth = ep.tracks[:, frames, :2]
+        flow = pred.predict(ep.frames[0], ep.instruction, truth[:, 0], steps=20)
+        err = np.linalg.norm(flow.uv[:, 1:] - truth[:, 1:], axis=-1).mean()
+        zero = np.linalg.norm(truth[:, :1] - truth[:, 1:], axis=-1).mean()  # the zero-motion baseline
+        assert err < 0.25 * zero, (name, err, zero)
+
+
+def test_resume_continues_the_same_loss_curve(toy_flow_dataset, tmp_path):
+    cfg = tiny_config(steps=40)
+    train(toy_flow_dataset.path, cfg, tmp_path / "straight", progress=False)
+    train(toy_flow_dataset.path, cfg, tmp_path / "resumed", steps=30, progress=False)  # "interrupted" after 30
+    rows = read_log(tmp_path / "resumed" / "loss.csv")
+    assert rows[-1]["step"] == 30
+    train(toy_flow_dataset.path, cfg, tmp_path / "resumed", progress=False)
+    a, b = read_log(tmp_path / "straight" / "loss.csv"), read_log(tmp_path / "resumed" / "loss.csv")
+    assert [r["step"] for r in a] == [r["step"] for r in b] == list(range(10, 41, 10))
+    for key in ("loss", "flow", "image"):
+        np.testing.assert_allclose([r[key] for r in b], [r[key] for r in a], rtol=1e-4)
+    sa = torch.load(tmp_path / "straight" / "model.pt", weights_only=True)["state_dict"]
+    sb = torch.load(tmp_path / "resumed" / "model.pt", weights_only=True)["state_dict"]
+    for k in sa:
+        torch.testing.assert_close(sa[k], sb[k], rtol=1e-4, atol=1e-6)
+
+
+def test_resume_refuses_another_config(toy_flow_dataset, tmp_path):
+    train(toy_flow_dataset.path, tiny_config(steps=10), tmp_path, progress=False)
+    with pytest.raises(InvalidInputError, match="another config"):
+        train(toy_flow_dataset.path, tiny_config(steps=20), tmp_path, progress=False)
+
+
+def test_the_goal_branch_can_be_switched_off(toy_flow_dataset, tmp_path):
+    path = train(toy_flow_dataset.path, tiny_config(steps=10, goal_branch=False), tmp_path, progress=False)
+    log = read_log(tmp_path / "loss.csv")
+    assert all(r["image"] == 0 for r in log) and all(r["loss"] == r["flow"] for r in log)
+    state = torch.load(path, weights_only=True)["state_dict"]
+    assert not any(k.startswith("goal.") for k in state)
+
+
+def test_the_cli_trains(toy_flow_dataset, tmp_path, capsys):
+    import yaml
+
+    from ecflow_opt.cli import main
+
+    cfg = tiny_config(steps=5)
+    (tmp_path / "tiny.yaml").write_text(yaml.safe_dump(cfg.to_dict()))
+    assert main(["train", "--data", str(toy_flow_dataset.path), "--config", str(tmp_path / "tiny.yaml")]) == 0
+    assert (tmp_path / "tiny" / "model.pt").exists() and "model written to" in capsys.readouterr().out
+    assert main(["train", "--data", str(tmp_path / "nothing"), "--config", str(tmp_path / "tiny.yaml")]) == 2
