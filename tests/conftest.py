@@ -100,3 +100,14 @@ def tiny_model(toy_flow_dataset, tmp_path_factory):
 
     out = tmp_path_factory.mktemp("tiny")
     return train(toy_flow_dataset.path, tiny_config(), out, progress=False), out
+
+
+@pytest.fixture(scope="session")
+def handle_press_dataset(tmp_path_factory):
+    """A one-episode Meta-World dataset (handle-press, seed 100, 80x60, oracle tracks)."""
+    pytest.importorskip("metaworld")
+    from ecflow_opt.data.build import BuildConfig, collect_metaworld
+
+    return collect_metaworld(["handle-press"], [100], tmp_path_factory.mktemp("hp") / "hp",
+                             BuildConfig(tracker="oracle", mask="simulator", n_points=256, small_size=(40, 30)),
+                             progress=False, width=80, height=60)

@@ -48,8 +48,19 @@ def test_resume_skips_finished_episodes(tmp_path, capsys):
 def test_an_exception_is_a_recorded_failure():
     settings = {k: v for k, v in vars(ev.build_parser().parse_args([])).items() if k in ev.SETTINGS}
     record = ev.run_episode(("door-open", 0, {**settings, "flow": "model"}, None))
-    assert record["success"] is False and "error" in record and "flow predictor" in record["status"]
+    assert record["success"] is False and "error" in record and "needs --checkpoint" in record["status"]
     json.dumps(record)  # serialisable
+
+
+def test_learned_and_replayed_flows_run_end_to_end(tmp_path, capsys, tiny_model, handle_press_dataset):
+    """--flow model (a tiny model: its flows are poor, the pipeline must still run) and --flow nearest."""
+    out = tmp_path / "r.jsonl"
+    base = ["--tasks", "handle-press", "--seeds", "0", "--max-steps", "40", "--out", str(out), "--json"]
+    assert ev.main([*base, "--flow", "model", "--checkpoint", str(tiny_model[0]), "--ddim-steps", "3"]) == 0
+    assert ev.main([*base, "--flow", "nearest", "--train-data", str(handle_press_dataset.path)]) == 0
+    model, nearest = ev.read_results(out)
+    assert "error" not in model and model["checkpoint"] == str(tiny_model[0]) and model["ddim_steps"] == 3
+    assert "error" not in nearest and nearest["plans"] >= 1 and nearest["solve_status"][0] == "solved"
 
 
 def test_table_has_ours_beside_the_paper():

@@ -71,3 +71,24 @@ def test_the_cli_trains(toy_flow_dataset, tmp_path, capsys):
     assert main(["train", "--data", str(toy_flow_dataset.path), "--config", str(tmp_path / "tiny.yaml")]) == 0
     assert (tmp_path / "tiny" / "model.pt").exists() and "model written to" in capsys.readouterr().out
     assert main(["train", "--data", str(tmp_path / "nothing"), "--config", str(tmp_path / "tiny.yaml")]) == 2
+
+
+def test_local_pretrained_image_weights(toy_flow_dataset, tiny_model, tmp_path):
+    import dataclasses
+
+    from ecflow_opt.learn.model import FlowModel
+
+    state = torch.load(tiny_model[0], weights_only=True)["state_dict"]
+    encoder = {k.removeprefix("encoder."): v for k, v in state.items() if k.startswith("encoder.")}
+    torch.save(encoder, tmp_path / "encoder.pt")
+    cfg = tiny_config(steps=1)
+    cfg = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, image_weights=str(tmp_path / "encoder.pt")),
+                              train=dataclasses.replace(cfg.train, lr=1e-12, goal_lr=1e-12, warmup=1))
+    path = train(toy_flow_dataset.path, cfg, tmp_path / "run", progress=False)
+    model = FlowModel(cfg.model, 64)
+    model.load_state_dict(torch.load(path, weights_only=True)["state_dict"])
+    for k, v in encoder.items():  # one step at a negligible learning rate: still the given weights
+        torch.testing.assert_close(model.encoder.state_dict()[k], v, atol=1e-6, rtol=1e-5)
+    missing = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, image_weights=str(tmp_path / "no.pt")))
+    with pytest.raises(InvalidInputError, match="image encoder checkpoint not found"):
+        train(toy_flow_dataset.path, missing, tmp_path / "run2", progress=False)

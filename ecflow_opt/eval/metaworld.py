@@ -26,11 +26,12 @@ import numpy as np
 from ..errors import InvalidInputError
 from ..sim.tasks import PAPER_RESULTS, PAPER_TASKS
 
-FLOW_SOURCES = ("oracle", "model")
+FLOW_SOURCES = ("oracle", "model", "nearest")
 EPISODES_PER_WORKER = 8
-SETTINGS = ("flow", "mode", "gripper", "camera", "width", "height", "horizon", "points", "max_steps", "sampling")
+SETTINGS = ("flow", "mode", "gripper", "camera", "width", "height", "horizon", "points", "max_steps", "sampling",
+            "checkpoint", "train_data", "ddim_steps")
 # settings added after results were first written: what records without them ran with
-_SETTING_DEFAULTS = {"sampling": "links"}
+_SETTING_DEFAULTS = {"sampling": "links", "checkpoint": None, "train_data": None, "ddim_steps": 5}
 _OLD_NAMES = {"balanced": "links", "area": "uniform"}  # the sampling names of records before 0.2
 
 
@@ -85,7 +86,30 @@ def _flow_source(settings: dict, scene, seed: int):
 
         return OracleFlow(scene, horizon=settings["horizon"], n_points=settings["points"], seed=seed,
                           spread=settings["sampling"])
-    raise InvalidInputError("--flow model needs a trained flow predictor (ecflow_opt.learn), not yet available")
+    from ..sim.predicted_flow import PredictedFlow
+
+    return PredictedFlow(_predictor(settings), n_points=settings["points"], spread=settings["sampling"], seed=seed)
+
+
+_PREDICTORS: dict[tuple, object] = {}  # per worker process: a model loads once, not per episode
+
+
+def _predictor(settings: dict):
+    key = (settings["flow"], settings["checkpoint"], settings["train_data"], settings["ddim_steps"])
+    if key not in _PREDICTORS:
+        if settings["flow"] == "model":
+            if not settings["checkpoint"]:
+                raise InvalidInputError("--flow model needs --checkpoint PATH (a model.pt from `ecflow train`)")
+            from ..learn.predictor import FlowPredictor
+
+            _PREDICTORS[key] = FlowPredictor.from_checkpoint(settings["checkpoint"], steps=settings["ddim_steps"])
+        else:
+            if not settings["train_data"]:
+                raise InvalidInputError("--flow nearest needs --train-data DATASET (the demos to copy from)")
+            from ..learn.nearest import NearestDemoFlow
+
+            _PREDICTORS[key] = NearestDemoFlow(settings["train_data"], settings["horizon"])
+    return _PREDICTORS[key]
 
 
 def run_episode(job: tuple[str, int, dict, str | None]) -> dict:
@@ -187,6 +211,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--width", type=int, default=320)
     p.add_argument("--height", type=int, default=240)
     p.add_argument("--flow", choices=FLOW_SOURCES, default="oracle")
+    p.add_argument("--checkpoint", help="--flow model: a model.pt from `ecflow train`")
+    p.add_argument("--train-data", dest="train_data", help="--flow nearest: the training dataset to copy from")
+    p.add_argument("--ddim-steps", dest="ddim_steps", type=int, default=5, help="--flow model: DDIM steps")
     p.add_argument("--mode", choices=("full", "eef", "per_step"), default="full")
     p.add_argument("--gripper", choices=("flow", "paper"), default="flow")
     p.add_argument("--horizon", type=int, default=8, help="T, future frames per flow")

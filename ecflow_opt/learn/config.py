@@ -27,6 +27,8 @@ class ModelConfig:
         text_encoder: ``"minilm"`` (the offline sentence encoder of the ``learn`` extra) or ``"hash"``
             (character-trigram hashing, no weights: for tests and machines without the extra).
         diffusion_steps: discrete steps of the cosine schedule.
+        image_weights: optional path of local weights (a ``state_dict``) for the image encoder, loaded before
+            training instead of training it from scratch.
     """
 
     horizon: int = 8
@@ -42,6 +44,7 @@ class ModelConfig:
     goal_depth: int = 2
     text_encoder: str = "minilm"
     diffusion_steps: int = 1000
+    image_weights: str | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "image_size", tuple(int(x) for x in self.image_size))
@@ -53,7 +56,8 @@ class ModelConfig:
         if self.width % self.heads or self.goal_width % self.heads:
             raise InvalidInputError("model.width and model.goal_width must be multiples of model.heads")
         if any(s % self.goal_patch for s in self.goal_size):
-            raise InvalidInputError(f"model.goal_size {self.goal_size} must be multiples of goal_patch {self.goal_patch}")
+            raise InvalidInputError(f"model.goal_size {self.goal_size} must be multiples of goal_patch "
+                                    f"{self.goal_patch}")
         if self.text_encoder not in TEXT_ENCODERS:
             raise InvalidInputError(f"model.text_encoder must be one of {TEXT_ENCODERS}, got {self.text_encoder!r}")
 
@@ -74,7 +78,7 @@ class TrainConfig:
         log_every, checkpoint_every: steps between loss-log lines and between checkpoints.
     """
 
-    steps: int = 6000
+    steps: int = 4000
     batch_size: int = 16
     n_points: int = 128
     lr: float = 3e-4
@@ -115,7 +119,8 @@ class Config:
         unknown = set(d) - {"model", "train"}
         if unknown:
             raise InvalidInputError(f"config: unknown sections {sorted(unknown)}; expected model and train")
-        return cls(_build(ModelConfig, d.get("model") or {}, "model"), _build(TrainConfig, d.get("train") or {}, "train"))
+        return cls(_build(ModelConfig, d.get("model") or {}, "model"),
+                   _build(TrainConfig, d.get("train") or {}, "train"))
 
 
 def _build(kind, values: dict, section: str):

@@ -17,7 +17,7 @@ from .schedule import CosineSchedule
 from .text import check_instruction, make_text_encoder
 from .train import MODEL_FORMAT, MODEL_VERSION
 
-DEFAULT_STEPS = 10
+DEFAULT_STEPS = 5  # measured: held-out EPE 2.20 px at 5 steps, 2.28 at 10, 2.39 at 50 (benchmarks/flow_model.py)
 
 
 class FlowPredictor:
@@ -65,7 +65,7 @@ class FlowPredictor:
 
     def predict(self, rgb: np.ndarray, instruction: str, query_points: np.ndarray, camera: Camera | None = None,
                 q0: np.ndarray | None = None, depth: np.ndarray | None = None, steps: int | None = None,
-                seed: int = 0, return_goal: bool = False):
+                seed: int = 0, samples: int = 1, return_goal: bool = False):
         """Sample the EC-Flow of ``query_points`` over the model's T future frames.
 
         Args:
@@ -74,6 +74,7 @@ class FlowPredictor:
             query_points: (N, 2) pixels (u, v) on the robot in ``rgb``.
             camera, q0, depth: carried into the returned :class:`Flow` for :func:`solve_horizon`.
             steps: DDIM steps (default the predictor's). seed: seeds the sampling noise.
+            samples: draw this many flows in one batch and return their mean (less variance, more time).
             return_goal: also return the predicted goal image, (h, w, 3) uint8.
 
         Returns:
@@ -85,7 +86,8 @@ class FlowPredictor:
         H, W = rgb.shape[:2]
         w, h = self.config.model.image_size
         if abs(W / H - w / h) > 0.01:
-            raise InvalidInputError(f"the image is {W}x{H}; the model was trained on {w}x{h} images (aspect {w / h:.3f})")
+            raise InvalidInputError(f"the image is {W}x{H}; the model was trained on {w}x{h} images "
+                                    f"(aspect {w / h:.3f})")
         text = self.text_encoder([check_instruction(instruction)])
         q = np.asarray(query_points, dtype=float)
         if q.ndim != 2 or q.shape[1] != 2 or len(q) == 0 or not np.all(np.isfinite(q)):
@@ -97,9 +99,13 @@ class FlowPredictor:
         small = rgb if (W, H) == (w, h) else cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA)
         start = torch.from_numpy(normalise_uv(q, (W, H))).float()[None]
         gen = torch.Generator().manual_seed(int(seed))
-        tracks, goal = self.model.sample(image_tensor(small)[None], torch.from_numpy(text), start, self.schedule,
-                                         steps or self.steps, gen, with_goal=return_goal)
-        tr = tracks[0].double().numpy()
+        if int(samples) != samples or samples < 1:
+            raise InvalidInputError(f"samples must be a positive integer, got {samples!r}")
+        k = int(samples)
+        tracks, goal = self.model.sample(image_tensor(small)[None].expand(k, -1, -1, -1),
+                                         torch.from_numpy(text).expand(k, -1), start.expand(k, -1, -1),
+                                         self.schedule, steps or self.steps, gen, with_goal=return_goal)
+        tr = tracks.double().mean(dim=0).numpy()
         uv = pixels_from_normalised(tr[..., :2], (W, H))
         uv[:, 0] = q
         flow = Flow(uv, tr[..., 2], camera, q0, depth, instruction=instruction)

@@ -27,6 +27,7 @@ import torch
 from ..data.store import open_dataset
 from ..data.training import FlowTrainingSet
 from ..errors import InvalidInputError
+from ..validate import local_weights
 from .config import Config
 from .model import FlowModel
 from .schedule import CosineSchedule
@@ -99,6 +100,12 @@ def train(data: str | Path, config: Config, out: str | Path, steps: int | None =
     instructions = sorted({ep.instruction for ep in ds.episodes})
     text = dict(zip(instructions, torch.from_numpy(encoder(instructions)), strict=True))
     model = FlowModel(mcfg, encoder.dim, displacement_scale(ds))
+    if mcfg.image_weights:
+        weights = torch.load(local_weights(mcfg.image_weights, "image encoder"), weights_only=True, map_location="cpu")
+        try:
+            model.encoder.load_state_dict(weights)
+        except (RuntimeError, TypeError) as exc:
+            raise InvalidInputError(f"{mcfg.image_weights}: not weights of this image encoder ({exc})") from None
     ema = copy.deepcopy(model).requires_grad_(False)
     goal_params = list(model.goal.parameters()) if mcfg.goal_branch else []
     ids = {id(p) for p in goal_params}
