@@ -15,7 +15,7 @@ model:
   text_encoder: minilm
   diffusion_steps: 1000
 train:
-  steps: 4000
+  steps: 6000
   batch_size: 16
   n_points: 128
   lr: 3.0e-4

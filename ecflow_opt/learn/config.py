@@ -78,7 +78,7 @@ class TrainConfig:
         log_every, checkpoint_every: steps between loss-log lines and between checkpoints.
     """
 
-    steps: int = 4000
+    steps: int = 6000
     batch_size: int = 16
     n_points: int = 128
     lr: float = 3e-4

@@ -17,7 +17,7 @@ from .schedule import CosineSchedule
 from .text import check_instruction, make_text_encoder
 from .train import MODEL_FORMAT, MODEL_VERSION
 
-DEFAULT_STEPS = 5  # measured: held-out EPE 2.20 px at 5 steps, 2.28 at 10, 2.39 at 50 (benchmarks/flow_model.py)
+DEFAULT_STEPS = 5  # measured: held-out EPE 1.79 px at 5 steps, 1.86 at 10, 1.94 at 50 (benchmarks/flow_model.py)
 
 
 class FlowPredictor:
