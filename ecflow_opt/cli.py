@@ -9,9 +9,19 @@ import sys
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="ecflow", description="EC-Flow to robot motion")
     sub = parser.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="solve a synthetic EC-Flow scene in every mode and print the result")
-    demo.add_argument("--robot", default="franka", help="franka, sawyer or a URDF path (default franka)")
-    demo.add_argument("--seed", type=int, default=0)
+    demo = sub.add_parser("demo", help="one Meta-World episode with the released flow model: video + flow overlay")
+    demo.add_argument("--task", default="door-open", help="Meta-World task (default door-open)")
+    demo.add_argument("--seed", type=int, default=0, help="layout seed (0-24 were held out of training)")
+    demo.add_argument("--flow", choices=("model", "oracle"), default="model",
+                      help="model: the checkpoint's predicted flow; oracle: the scripted expert's")
+    demo.add_argument("--checkpoint", help="a model.pt (default: the released models/metaworld/model.pt)")
+    demo.add_argument("--mode", choices=("full", "eef", "per_step"), default="full")
+    demo.add_argument("--out", default="demo", help="output folder (default demo/)")
+    demo.add_argument("--format", dest="video_format", choices=("mp4", "gif"), default="mp4")
+    demo.add_argument("--max-steps", dest="max_steps", type=int, default=500, help="episode step limit")
+    demo.add_argument("--synthetic", action="store_true",
+                      help="instead: solve a synthetic scene in every mode (no MuJoCo, no torch)")
+    demo.add_argument("--robot", default="franka", help="--synthetic: franka, sawyer or a URDF path")
     demos = sub.add_parser("collect-demos", help="record Meta-World scripted-expert videos (no actions) as .npz")
     demos.add_argument("--tasks", default="paper", help="comma-separated tasks, or 'paper' for the paper's nine")
     demos.add_argument("--seeds", default="0-4", help="e.g. 0-4 or 0,3,5-7")
@@ -40,9 +50,22 @@ def main(argv: list[str] | None = None) -> int:
         return data_main(argv[1:])
     args = parser.parse_args(argv)
     if args.command == "demo":
-        from .demo import run_demo
+        from .demo import run_metaworld_demo, run_synthetic_demo
+        from .errors import ECFlowError
 
-        return run_demo(args.robot, args.seed)
+        if args.synthetic:
+            return run_synthetic_demo(args.robot, args.seed)
+        try:
+            record = run_metaworld_demo(args.task, args.seed, args.flow, args.checkpoint, args.mode, args.out,
+                                        args.video_format, args.max_steps)
+        except ECFlowError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        print(f"{record['task']} seed {record['seed']}: {'success' if record['success'] else 'failure'} "
+              f"after {record['steps']} steps, {record['plans']} plan(s) ({record['status']})")
+        for kind, path in record["files"].items():
+            print(f"  {kind}: {path}")
+        return 0
     if args.command == "train":
         from pathlib import Path
 

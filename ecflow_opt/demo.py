@@ -1,17 +1,84 @@
-"""``ecflow demo``: solve a synthetic EC-Flow scene in every mode, print what each recovers, and time the
-full-mode plan with TOPP-RA.
+"""``ecflow demo``: one Meta-World episode driven by the released flow model, saved as a video and a flow overlay.
 
-Until the Meta-World pipeline lands, the demo builds a scene from the robot's own geometry (points on the
-collision meshes, a smooth random joint trajectory, a camera that sees the arm, 0.5 px noise, 20%
-occluded points and 10% outlier tracks) and compares the solved end-effector path with the truth.
+``run_metaworld_demo`` builds the scene (task, seed), predicts EC-Flow from the first image, the instruction
+and points sampled on the robot's mask with the checkpoint, solves the joint plan over the whole horizon,
+time-parameterises it and executes it in closed loop (replanning when the hand stalls), with a progress bar
+over the control steps. It writes ``<out>/<task>_seed<seed>.mp4`` (the rollout), ``..._flow.png`` (the first
+predicted flow over its image) and ``..._result.json``.
+
+``run_synthetic_demo`` (``ecflow demo --synthetic``) needs neither MuJoCo nor torch: it solves a synthetic
+scene built from the robot's own geometry in every mode and compares the solved end-effector path with the
+truth.
 """
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 
+from .errors import InvalidInputError
 
-def run_demo(robot: str = "franka", seed: int = 0) -> int:
+RELEASED_CHECKPOINT = Path(__file__).resolve().parent.parent / "models" / "metaworld" / "model.pt"
+DEMO_FLOWS = ("model", "oracle")
+
+
+def released_checkpoint() -> Path:
+    """The released Meta-World flow model of the source tree (``models/metaworld/model.pt``)."""
+    if not RELEASED_CHECKPOINT.is_file():
+        raise InvalidInputError(f"the released checkpoint is not at {RELEASED_CHECKPOINT} (it ships with the source "
+                                "tree: install with `pip install -e .` from a clone, or pass --checkpoint PATH)")
+    return RELEASED_CHECKPOINT
+
+
+def run_metaworld_demo(task: str = "door-open", seed: int = 0, flow: str = "model", checkpoint: str | None = None,
+                       mode: str = "full", out: str | Path = "demo", video_format: str = "mp4",
+                       max_steps: int = 500, progress: bool = True) -> dict:
+    """Run one episode and save its media (see the module docstring); returns the episode record with the
+    paths of what was written under ``"files"``."""
+    from tqdm import tqdm
+
+    from .sim.executor import Executor, ExecutorConfig
+    from .sim.recorder import Recorder
+    from .sim.scene import Scene
+
+    if flow not in DEMO_FLOWS:
+        raise InvalidInputError(f"flow must be one of {DEMO_FLOWS}, got {flow!r}")
+    config = ExecutorConfig(mode=mode, max_steps=max_steps)
+    with Scene(task, seed) as scene:
+        if flow == "model":
+            from .learn.predictor import FlowPredictor
+            from .sim.predicted_flow import PredictedFlow
+
+            predictor = FlowPredictor.from_checkpoint(checkpoint or released_checkpoint())
+            source = PredictedFlow(predictor, seed=seed)
+        else:
+            from .sim.oracle import OracleFlow
+
+            source = OracleFlow(scene, seed=seed)
+        bar = tqdm(total=config.max_steps, unit="step", desc=f"{scene.task.name} seed {seed}", disable=not progress)
+
+        recorder = Recorder(scene, then=lambda scene, plan, i: bar.update(scene.steps - bar.n))
+        executor = Executor(scene, source, config, on_step=recorder)
+        try:
+            result = executor.run()
+        finally:
+            bar.close()
+            twin = getattr(source, "twin", None)
+            if twin is not None:
+                twin.close()
+        name = f"{scene.task.name}_seed{seed}"
+        files = recorder.save(out, name, executor, video_format=video_format)
+    record = {**result.to_dict(), "flow": flow, "mode": mode,
+              "checkpoint": str(checkpoint or RELEASED_CHECKPOINT) if flow == "model" else None}
+    files["result"] = Path(out) / f"{name}_result.json"
+    files["result"].write_text(json.dumps(record, indent=1) + "\n")
+    record["files"] = {k: str(v) for k, v in files.items()}
+    return record
+
+
+def run_synthetic_demo(robot: str = "franka", seed: int = 0) -> int:
     from .solve import MODES, solve_horizon
     from .synthetic import synthetic_scene
     from .timing import time_parameterize

@@ -43,6 +43,15 @@ def test_resume_skips_finished_episodes(tmp_path, capsys):
     # other settings are other episodes
     assert ev.main([*argv[:-1], "--mode", "eef", "--json"]) == 0
     assert len(ev.read_results(out)) == 4
+    assert ev.main([*argv[:-1], "--point-filter", "off", "--json"]) == 0
+    records = ev.read_results(out)
+    assert len(records) == 6 and [r["point_filter"] for r in records[-2:]] == ["off", "off"]
+
+
+def test_point_filter_off_reaches_the_solver():
+    assert ev.solve_options({"point_filter": "on"}) == {}
+    assert ev.solve_options({"point_filter": "off"})["point_filter"].enabled is False
+    assert ev.solve_options({}) == {}  # records written before the setting existed ran with the filter
 
 
 def test_an_exception_is_a_recorded_failure():

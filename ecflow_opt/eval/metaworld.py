@@ -24,15 +24,13 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InvalidInputError
-from ..sim.tasks import PAPER_RESULTS, PAPER_TASKS
+from ..sim.tasks import PAPER_TASKS
+from .report import format_text, measured_row, paper_rows
+from .results import SETTINGS, read_results, setting_of, summarize
 
 FLOW_SOURCES = ("oracle", "model", "nearest")
 EPISODES_PER_WORKER = 8
-SETTINGS = ("flow", "mode", "gripper", "camera", "width", "height", "horizon", "points", "max_steps", "sampling",
-            "checkpoint", "train_data", "ddim_steps")
-# settings added after results were first written: what records without them ran with
-_SETTING_DEFAULTS = {"sampling": "links", "checkpoint": None, "train_data": None, "ddim_steps": 5}
-_OLD_NAMES = {"balanced": "links", "area": "uniform"}  # the sampling names of records before 0.2
+
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -67,19 +65,6 @@ def settings_of(args: argparse.Namespace) -> dict:
     return {k: getattr(args, k) for k in SETTINGS}
 
 
-def read_results(path: Path) -> list[dict]:
-    """Records of a JSONL results file (a torn last line from an interrupted run is ignored)."""
-    if not path.exists():
-        return []
-    out = []
-    for line in path.read_text().splitlines():
-        try:
-            out.append(json.loads(line))
-        except json.JSONDecodeError:
-            continue
-    return out
-
-
 def _flow_source(settings: dict, scene, seed: int):
     if settings["flow"] == "oracle":
         from ..sim.oracle import OracleFlow
@@ -112,6 +97,15 @@ def _predictor(settings: dict):
     return _PREDICTORS[key]
 
 
+def solve_options(settings: dict) -> dict:
+    """``solve_horizon`` options an evaluation setting asks for (``point_filter: off`` = the ablation)."""
+    if settings.get("point_filter", "on") == "off":
+        from ..points import PointFilter
+
+        return {"point_filter": PointFilter.off()}
+    return {}
+
+
 def run_episode(job: tuple[str, int, dict, str | None]) -> dict:
     """Worker: one episode; never raises (a failure is a record with ``error``)."""
     task, seed, settings, media_dir = job
@@ -120,17 +114,19 @@ def run_episode(job: tuple[str, int, dict, str | None]) -> dict:
     scene = source = None
     try:
         from ..sim.executor import Executor, ExecutorConfig
+        from ..sim.recorder import Recorder
         from ..sim.scene import Scene
 
         scene = Scene(task, seed, settings["camera"], settings["width"], settings["height"])
         source = _flow_source(settings, scene, seed)
-        config = ExecutorConfig(mode=settings["mode"], gripper=settings["gripper"], max_steps=settings["max_steps"])
-        recorder = _Recorder(scene) if media_dir else None
+        config = ExecutorConfig(mode=settings["mode"], gripper=settings["gripper"], max_steps=settings["max_steps"],
+                                solve_options=solve_options(settings))
+        recorder = Recorder(scene) if media_dir else None
         executor = Executor(scene, source, config, on_step=recorder)
         result = executor.run()
         record.update(result.to_dict())
         if recorder is not None:
-            recorder.save(Path(media_dir), f"{task}_seed{seed}", executor)
+            recorder.save(media_dir, f"{task}_seed{seed}", executor, video_format="gif")
     except Exception as exc:  # recorded, never a success
         record.update(success=False, status=f"error: {type(exc).__name__}: {exc}",
                       error=traceback.format_exc(limit=5))
@@ -143,64 +139,9 @@ def run_episode(job: tuple[str, int, dict, str | None]) -> dict:
     return record
 
 
-class _Recorder:
-    """Keeps every fourth RGB frame of an episode and the first plan's flow, for a GIF and an overlay."""
-
-    def __init__(self, scene, every: int = 4):
-        self.frames: list[np.ndarray] = [scene.render_rgb()]
-        self.every = every
-        self.first_rgb = self.frames[0]
-
-    def __call__(self, scene, plan, i) -> None:
-        if scene.steps % self.every == 0:
-            self.frames.append(scene.render_rgb())
-
-    def save(self, folder: Path, name: str, executor) -> None:
-        import imageio.v3 as iio
-
-        folder.mkdir(parents=True, exist_ok=True)
-        iio.imwrite(folder / f"{name}.gif", np.stack(self.frames), duration=50, loop=0)
-        flow = executor.first_flow
-        if flow is not None:
-            from ..plots import plot_flow
-
-            plot_flow(self.first_rgb, flow, folder / f"{name}_flow.png", title=name)
-
-
-def summarize(records: list[dict], tasks: list[str]) -> dict:
-    """Per-task success rate and counts, the average over tasks, episode wall time and peak memory."""
-    per_task = {}
-    for task in tasks:
-        rs = [r for r in records if r["task"] == task]
-        per_task[task] = {"n": len(rs), "success": float(np.mean([r["success"] for r in rs])) if rs else float("nan")}
-    rates = [v["success"] for v in per_task.values() if v["n"]]
-    return {
-        "per_task": per_task,
-        "average": float(np.mean(rates)) if rates else float("nan"),
-        "episodes": len(records),
-        "errors": sum(1 for r in records if "error" in r),
-        "wall_s_per_episode": float(np.mean([r["wall_s"] for r in records])) if records else float("nan"),
-        "peak_rss_mb": float(max((r.get("peak_rss_mb", 0.0) for r in records), default=0.0)),
-    }
-
-
 def format_table(summary: dict, label: str, tasks: list[str]) -> str:
-    """The paper's layout: one row per method, Avg then the tasks; ours first, then the published rows."""
-    short = {"button-press-topdown": "btn-top", "button-press": "btn", "faucet-close": "fct-close",
-             "faucet-open": "fct-open", "handle-press": "handle", "shelf-place": "shelf"}
-    head = ["method", "avg", *[short.get(t, t) for t in tasks]]
-    rows = [[label, summary["average"], *[summary["per_task"][t]["success"] for t in tasks]]]
-    if set(tasks) <= set(PAPER_TASKS):
-        for name, vals in PAPER_RESULTS.items():
-            by_task = dict(zip(PAPER_TASKS, vals[:-1], strict=True))
-            avg = vals[-1] if list(tasks) == list(PAPER_TASKS) else float(np.mean([by_task[t] for t in tasks]))
-            rows.append([name, avg, *[by_task[t] for t in tasks]])
-    width = max(len(r[0]) for r in rows) + 2
-    cols = [max(len(h), 5) + 2 for h in head[1:]]
-    lines = [head[0].ljust(width) + "".join(h.rjust(c) for h, c in zip(head[1:], cols, strict=True))]
-    for r in rows:
-        lines.append(r[0].ljust(width) + "".join(f"{v:.3f}".rjust(c) for v, c in zip(r[1:], cols, strict=True)))
-    return "\n".join(lines)
+    """The paper's layout: one row per method, avg then the tasks; ours first, then the published rows."""
+    return format_text([measured_row(label, summary, tasks), *paper_rows(tasks)], tasks)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -220,6 +161,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--points", type=int, default=400, help="N, points per flow")
     p.add_argument("--sampling", choices=("links", "uniform"), default="links",
                    help="oracle point sampling on the robot mask: sqrt-area share per body, or uniform")
+    p.add_argument("--point-filter", dest="point_filter", choices=("on", "off"), default="on",
+                   help="off: keep every point with valid depth (the ablation without point filtering)")
     p.add_argument("--max-steps", dest="max_steps", type=int, default=500)
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--out", type=Path, default=Path("results.jsonl"))
@@ -227,12 +170,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--media-dir", type=Path, default=Path("media"))
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of the table")
     return p
-
-
-def _setting(record: dict, key: str):
-    """A record's value of setting ``key``, with the defaults and names of older records."""
-    value = record.get(key, _SETTING_DEFAULTS.get(key))
-    return _OLD_NAMES.get(value, value) if key == "sampling" else value
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -245,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     settings = settings_of(args)
-    mine = [r for r in read_results(args.out) if all(_setting(r, k) == v for k, v in settings.items())]
+    mine = [r for r in read_results(args.out) if all(setting_of(r, k) == v for k, v in settings.items())]
     done = {(r["task"], r["seed"]) for r in mine}
     todo = [(t, s) for t in tasks for s in seeds if (t, s) not in done]
     jobs = [(t, s, settings, str(args.media_dir) if i < args.media else None) for i, (t, s) in enumerate(todo)]

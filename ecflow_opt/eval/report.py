@@ -1,0 +1,142 @@
+"""The Meta-World results table: our rows from JSONL results files beside the paper's Table 1.
+
+    python -m ecflow_opt.eval.report --out results/metaworld.md \\
+        "EC-Flow, ours (learned flow)=results/model_full_flow.jsonl" \\
+        "nearest demo=results/nearest_full_flow.jsonl" ...
+
+Each ``LABEL=FILE`` is one row: the success rate per task over the episodes of that file (one setting per
+file; a file holding several settings is refused) and the average over the tasks. The paper's rows follow.
+The generated Markdown names the command that produced it and every row's episode count, so nothing
+in the table is a figure that was not measured.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InvalidInputError
+from ..sim.tasks import PAPER_RESULTS, PAPER_TASKS
+from .results import SETTINGS, read_results, setting_of, summarize
+
+SHORT_NAMES = {"button-press-topdown": "btn-top", "button-press": "btn", "faucet-close": "fct-close",
+               "faucet-open": "fct-open", "handle-press": "handle", "shelf-place": "shelf"}
+
+
+@dataclass(frozen=True)
+class Row:
+    """One method: average success over the tasks and per task; ``episodes`` is None for published rows."""
+
+    label: str
+    average: float
+    per_task: dict[str, float]
+    episodes: int | None = None
+    seconds_per_episode: float | None = None
+
+
+def measured_row(label: str, summary: dict, tasks: list[str]) -> Row:
+    return Row(label, summary["average"], {t: summary["per_task"][t]["success"] for t in tasks},
+               summary["episodes"], summary["wall_s_per_episode"])
+
+
+def paper_rows(tasks: list[str]) -> list[Row]:
+    """The paper's Table 1 rows over ``tasks`` (the published average when all nine are asked for)."""
+    if not set(tasks) <= set(PAPER_TASKS):
+        return []
+    rows = []
+    for name, values in PAPER_RESULTS.items():
+        by_task = dict(zip(PAPER_TASKS, values[:-1], strict=True))
+        average = values[-1] if list(tasks) == list(PAPER_TASKS) else float(np.mean([by_task[t] for t in tasks]))
+        rows.append(Row(name, average, {t: by_task[t] for t in tasks}))
+    return rows
+
+
+def format_text(rows: list[Row], tasks: list[str]) -> str:
+    """Fixed-width table: method, avg, then the tasks."""
+    head = ["method", "avg", *[SHORT_NAMES.get(t, t) for t in tasks]]
+    width = max(len(r.label) for r in rows) + 2
+    cols = [max(len(h), 5) + 2 for h in head[1:]]
+    lines = [head[0].ljust(width) + "".join(h.rjust(c) for h, c in zip(head[1:], cols, strict=True))]
+    for r in rows:
+        values = [r.average, *[r.per_task[t] for t in tasks]]
+        lines.append(r.label.ljust(width) + "".join(f"{v:.3f}".rjust(c) for v, c in zip(values, cols, strict=True)))
+    return "\n".join(lines)
+
+
+def format_markdown(rows: list[Row], tasks: list[str]) -> str:
+    """Markdown table in the paper's layout, the best average in bold, plus episodes and s/episode."""
+    head = ["method", "avg", *[SHORT_NAMES.get(t, t) for t in tasks], "episodes", "s / episode"]
+    best = max(r.average for r in rows)
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        avg = f"**{r.average:.3f}**" if r.average == best else f"{r.average:.3f}"
+        label = r.label if r.episodes is not None else f"*{r.label}*"
+        cells = [label, avg, *[f"{r.per_task[t]:.2f}" for t in tasks],
+                 str(r.episodes) if r.episodes is not None else "",
+                 f"{r.seconds_per_episode:.1f}" if r.seconds_per_episode is not None else ""]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def load_row(spec: str, tasks: list[str]) -> tuple[Row, dict]:
+    """``"LABEL=FILE"`` -> the row and the file's settings (the same in every record, else refused)."""
+    label, sep, path = spec.rpartition("=")
+    if not sep or not label or not path:
+        raise InvalidInputError(f"a row is LABEL=FILE.jsonl, got {spec!r}")
+    records = [r for r in read_results(Path(path)) if r["task"] in tasks]
+    if not records:
+        raise InvalidInputError(f"{path}: no results for the tasks {', '.join(tasks)}")
+    settings = {k: setting_of(records[0], k) for k in SETTINGS}
+    mixed = [k for k in SETTINGS if any(setting_of(r, k) != settings[k] for r in records)]
+    if mixed:
+        raise InvalidInputError(f"{path} mixes settings ({', '.join(mixed)} differ): one setting per row")
+    return measured_row(label, summarize(records, tasks), tasks), settings
+
+
+def build_report(specs: list[str], tasks: list[str], command: str) -> str:
+    """The Markdown report: the table, then each row's file and settings."""
+    loaded = [load_row(s, tasks) for s in specs]
+    rows = [row for row, _ in loaded] + paper_rows(tasks)
+    parts = ["# Meta-World results", "",
+             f"Generated by `{command}`. Success within 500 steps; our rows are measured on this machine, "
+             "the *italic* rows are the EC-Flow paper's Table 1.", "", format_markdown(rows, tasks), "",
+             "| row | file | settings |", "|---|---|---|"]
+    for spec, (_, settings) in zip(specs, loaded, strict=True):
+        label, _, path = spec.rpartition("=")
+        shown = ", ".join(f"{k}={v}" for k, v in settings.items() if v is not None)
+        parts.append(f"| {label} | `{path}` | {shown} |")
+    return "\n".join(parts) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m ecflow_opt.eval.report", description=__doc__.split("\n\n")[0])
+    p.add_argument("rows", nargs="+", help="LABEL=FILE.jsonl, one per row, in order")
+    p.add_argument("--tasks", default="paper")
+    p.add_argument("--out", type=Path, help="write the Markdown here (default: print it)")
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = p.parse_args(argv)
+    from .metaworld import parse_tasks
+
+    try:
+        tasks = parse_tasks(args.tasks)
+        report = build_report(args.rows, tasks, "python -m ecflow_opt.eval.report " + shlex.join(argv))
+    except InvalidInputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = args.out.with_suffix(args.out.suffix + ".tmp")
+        tmp.write_text(report)
+        tmp.replace(args.out)
+    else:
+        print(report, end="")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

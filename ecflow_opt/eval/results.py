@@ -1,0 +1,51 @@
+"""Results files of the Meta-World evaluation: one JSON line per episode, with the settings it ran with."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+SETTINGS = ("flow", "mode", "gripper", "camera", "width", "height", "horizon", "points", "max_steps", "sampling",
+            "checkpoint", "train_data", "ddim_steps", "point_filter")
+# settings added after results were first written: what records without them ran with
+_SETTING_DEFAULTS = {"sampling": "links", "checkpoint": None, "train_data": None, "ddim_steps": 5,
+                     "point_filter": "on"}
+_OLD_NAMES = {"balanced": "links", "area": "uniform"}  # the sampling names of records before 0.2
+
+
+def read_results(path: Path) -> list[dict]:
+    """Records of a JSONL results file (a torn last line from an interrupted run is ignored)."""
+    if not path.exists():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue
+    return out
+
+
+def setting_of(record: dict, key: str):
+    """A record's value of setting ``key``, with the defaults and names of older records."""
+    value = record.get(key, _SETTING_DEFAULTS.get(key))
+    return _OLD_NAMES.get(value, value) if key == "sampling" else value
+
+
+def summarize(records: list[dict], tasks: list[str]) -> dict:
+    """Per-task success rate and counts, the average over tasks, episode wall time and peak memory."""
+    per_task = {}
+    for task in tasks:
+        rs = [r for r in records if r["task"] == task]
+        per_task[task] = {"n": len(rs), "success": float(np.mean([r["success"] for r in rs])) if rs else float("nan")}
+    rates = [v["success"] for v in per_task.values() if v["n"]]
+    return {
+        "per_task": per_task,
+        "average": float(np.mean(rates)) if rates else float("nan"),
+        "episodes": len(records),
+        "errors": sum(1 for r in records if "error" in r),
+        "wall_s_per_episode": float(np.mean([r["wall_s"] for r in records])) if records else float("nan"),
+        "peak_rss_mb": float(max((r.get("peak_rss_mb", 0.0) for r in records), default=0.0)),
+    }

@@ -1,0 +1,56 @@
+"""``ecflow demo``: the released model drives a Meta-World episode to success and the media it writes are real."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from ecflow_opt.cli import main as cli
+from ecflow_opt.errors import InvalidInputError
+
+
+def test_synthetic_demo_runs(capsys):
+    assert cli(["demo", "--synthetic", "--robot", "franka"]) == 0
+    out = capsys.readouterr().out
+    assert "full" in out and "TOPP-RA" in out
+
+
+def test_released_model_opens_the_door(tmp_path, capsys):
+    """The README's run command: the released checkpoint, door-open seed 0 (held out of training), full mode.
+    The rollout's first frame is the scene's own render; the overlay is an image; the record says success."""
+    pytest.importorskip("metaworld")
+    pytest.importorskip("torch")
+    cv2 = pytest.importorskip("cv2")
+    from ecflow_opt.sim.scene import Scene
+
+    assert cli(["demo", "--task", "door-open", "--seed", "0", "--out", str(tmp_path)]) == 0
+    printed = capsys.readouterr().out
+    assert "door-open seed 0: success" in printed
+    record = json.loads((tmp_path / "door-open_seed0_result.json").read_text())
+    assert record["success"] and record["flow"] == "model" and record["checkpoint"].endswith("model.pt")
+    video = cv2.VideoCapture(str(tmp_path / "door-open_seed0.mp4"))
+    frames = []
+    while True:
+        ok, frame = video.read()
+        if not ok:
+            break
+        frames.append(frame[..., ::-1])
+    assert len(frames) == 1 + record["steps"] // 4  # every fourth control step, plus the first
+    with Scene("door-open", 0) as scene:
+        first = scene.render_rgb()
+    assert np.abs(frames[0].astype(float) - first).mean() < 4.0  # mp4 is lossy; another scene differs by > 20
+    overlay = cv2.imread(str(tmp_path / "door-open_seed0_flow.png"))
+    assert overlay is not None and overlay.shape[0] > 100
+
+
+def test_demo_refuses_a_missing_checkpoint(tmp_path, capsys):
+    pytest.importorskip("metaworld")
+    pytest.importorskip("torch")
+    assert cli(["demo", "--checkpoint", str(tmp_path / "none.pt"), "--out", str(tmp_path)]) == 2
+    assert "error:" in capsys.readouterr().err
+    from ecflow_opt.demo import run_metaworld_demo
+
+    with pytest.raises(InvalidInputError, match="flow must be one of"):
+        run_metaworld_demo(flow="nearest", out=tmp_path)
