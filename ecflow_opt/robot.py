@@ -194,10 +194,11 @@ class Robot:
             )
         bad = (arr < self.lower - tol) | (arr > self.upper + tol)
         if np.any(bad):
-            j = int(np.argwhere(bad)[0][-1])
+            index = tuple(np.argwhere(bad)[0])
+            j = int(index[-1])
             raise InvalidInputError(
-                f"{name} violates the limits of joint {self.joint_names[j]!r}: "
-                f"allowed [{self.lower[j]:.4f}, {self.upper[j]:.4f}]"
+                f"{name} violates the limits of joint {self.joint_names[j]!r}: {float(arr[index]):.4f} is outside "
+                f"the allowed [{self.lower[j]:.4f}, {self.upper[j]:.4f}]"
             )
         return arr
 

@@ -36,6 +36,23 @@ def test_grasp_episode_closes_the_gripper_and_succeeds():
     assert grip[0] == -1.0 and grip[-1] == 1.0  # open on approach, closed on the hammer
 
 
+def test_a_measured_state_past_a_soft_limit_is_planned_from_the_limit():
+    """Meta-World's joint limits are soft (measured: right_j1 past its limit in button-press-topdown); such a
+    state is planned from the nearest state within the limits instead of ending the episode."""
+    with Scene("button-press", 5) as scene:
+        oracle = OracleFlow(scene, seed=5)
+
+        def past_the_limit(scene):
+            flow = oracle(scene)
+            q0 = flow.q0.copy()
+            q0[1] = scene.robot.upper[1] + 0.05
+            return flow.replace(q0=q0)
+
+        result = Executor(scene, past_the_limit, ExecutorConfig(max_steps=20)).run()
+        oracle.twin.close()
+    assert result.status == "step limit reached" and result.solve_status == ["solved"]
+
+
 def test_failed_solves_hold_still_and_end_after_the_replans():
     with Scene("door-open", 0) as scene:
         oracle = OracleFlow(scene, n_points=3, seed=0)  # too few points: every solve reports not ok

@@ -14,10 +14,11 @@ from ecflow_opt.sim.scene import Scene  # noqa: E402
 class Recorder:
     """A stand-in predictor that keeps what it was asked and predicts no motion."""
 
-    def predict(self, rgb, instruction, query_points, camera=None, q0=None, depth=None, seed=0):
+    def predict(self, rgb, instruction, query_points, camera=None, q0=None, depth=None, seed=0, samples=1):
         from ecflow_opt.learn.nearest import zero_motion_flow
 
         self.asked = (rgb, instruction, query_points, seed)
+        self.samples = samples
         return zero_motion_flow(query_points, 8, camera, q0, depth)
 
 
@@ -34,3 +35,6 @@ def test_queries_lie_on_the_robot_and_the_flow_carries_the_observation():
         assert flow.camera is not None and flow.depth is not None and flow.q0.shape == (7,)
         source(scene)
         assert rec.asked[3] == 3  # a replan draws new noise
+        assert rec.samples == 1
+        PredictedFlow(rec, n_points=10, samples=4)(scene)
+        assert rec.samples == 4

@@ -173,7 +173,7 @@ def test_check_configuration(franka):
     q = np.zeros(7)
     q[3] = -1.0
     franka.check_configuration(q)
-    with pytest.raises(InvalidInputError, match="panda_joint4"):
+    with pytest.raises(InvalidInputError, match=r"panda_joint4'?: 0.0000 is outside"):
         franka.check_configuration(np.zeros(7))  # joint 4 must be negative
     with pytest.raises(InvalidInputError, match=r"\[7\]"):
         franka.check_configuration(np.zeros(6))

@@ -73,7 +73,8 @@ def _flow_source(settings: dict, scene, seed: int):
                           spread=settings["sampling"])
     from ..sim.predicted_flow import PredictedFlow
 
-    return PredictedFlow(_predictor(settings), n_points=settings["points"], spread=settings["sampling"], seed=seed)
+    return PredictedFlow(_predictor(settings), n_points=settings["points"], spread=settings["sampling"], seed=seed,
+                         samples=settings.get("samples", 1))
 
 
 _PREDICTORS: dict[tuple, object] = {}  # per worker process: a model loads once, not per episode
@@ -155,6 +156,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--checkpoint", help="--flow model: a model.pt from `ecflow train`")
     p.add_argument("--train-data", dest="train_data", help="--flow nearest: the training dataset to copy from")
     p.add_argument("--ddim-steps", dest="ddim_steps", type=int, default=5, help="--flow model: DDIM steps")
+    p.add_argument("--samples", type=int, default=1, help="--flow model: plan on the mean of this many sampled flows")
     p.add_argument("--mode", choices=("full", "eef", "per_step"), default="full")
     p.add_argument("--gripper", choices=("flow", "paper"), default="flow")
     p.add_argument("--horizon", type=int, default=8, help="T, future frames per flow")
@@ -178,6 +180,8 @@ def main(argv: list[str] | None = None) -> int:
         tasks, seeds = parse_tasks(args.tasks), parse_seeds(args.seeds)
         if args.workers < 1:
             raise InvalidInputError("--workers must be >= 1")
+        if args.samples < 1 or (args.samples > 1 and args.flow != "model"):
+            raise InvalidInputError("--samples must be >= 1, and above 1 only with --flow model")
     except InvalidInputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 
 SETTINGS = ("flow", "mode", "gripper", "camera", "width", "height", "horizon", "points", "max_steps", "sampling",
-            "checkpoint", "train_data", "ddim_steps", "point_filter")
+            "checkpoint", "train_data", "ddim_steps", "point_filter", "samples")
 # settings added after results were first written: what records without them ran with
 _SETTING_DEFAULTS = {"sampling": "links", "checkpoint": None, "train_data": None, "ddim_steps": 5,
-                     "point_filter": "on"}
+                     "point_filter": "on", "samples": 1}
 _OLD_NAMES = {"balanced": "links", "area": "uniform"}  # the sampling names of records before 0.2
 
 

@@ -157,8 +157,11 @@ class Executor:
         options = {"link_balance": self.config.link_balance, **self.config.solve_options}
         if self.config.gripper == "flow":  # fingers move on their own: keep them out of the arm's fit
             options.setdefault("exclude_links", self.fingers)
+        # Meta-World's joint limits are soft: pushing on an object can carry a joint past its limit by more than
+        # solve_horizon's tolerance for a measured state. Plan from the nearest state within the limits.
+        q0 = None if flow.q0 is None else np.clip(flow.q0, self.robot.lower, self.robot.upper)
         t0 = time.perf_counter()
-        sol = solve_horizon(flow, self.robot, mode=self.config.mode, **options)
+        sol = solve_horizon(flow, self.robot, q0=q0, mode=self.config.mode, **options)
         self._solve_s += time.perf_counter() - t0
         self._solve_status.append(sol.status)
         return sol

@@ -23,11 +23,12 @@ class PredictedFlow:
     Args:
         predictor: anything with ``predict(rgb, instruction, query_points, camera=, q0=, depth=, seed=)``.
         n_points: N. spread: ``"links"`` or ``"uniform"``. seed: seeds the points and the sampling noise
-            (incremented at every call, so a replan draws afresh).
+            (incremented at every call, so a replan draws afresh). samples: the predictor's ``samples``
+            (the mean of this many draws).
     """
 
-    def __init__(self, predictor, n_points: int = 400, spread: str = "links", seed: int = 0):
-        self.predictor, self.n_points, self.spread = predictor, int(n_points), spread
+    def __init__(self, predictor, n_points: int = 400, spread: str = "links", seed: int = 0, samples: int = 1):
+        self.predictor, self.n_points, self.spread, self.samples = predictor, int(n_points), spread, int(samples)
         self.rng = np.random.default_rng(seed)
         self.seed = int(seed)
         self.calls = 0
@@ -39,6 +40,6 @@ class PredictedFlow:
             raise InvalidInputError(f"the robot is not visible from camera {scene.camera_name!r}")
         q = sample_points(mask, self.n_points, self.rng, obs.body, self.spread)
         flow = self.predictor.predict(obs.rgb, scene.task.instruction, q, camera=obs.camera, q0=obs.q,
-                                      depth=obs.depth, seed=self.seed + self.calls)
+                                      depth=obs.depth, seed=self.seed + self.calls, samples=self.samples)
         self.calls += 1
         return flow
