@@ -113,3 +113,19 @@ def test_paper_rule_grasps_at_the_object_mask():
         plan = Executor(scene, oracle, ExecutorConfig(gripper="paper")).plan()
         assert np.all(plan.grip == 1.0)
         oracle.twin.close()
+
+
+def test_a_grasp_point_near_the_object_is_moved_onto_it():
+    """The flow rule's grasp point snaps onto the grasp object (its pixels lifted with depth) when within
+    snap_grasp_m horizontally; a point far from it, or a push task, is left alone."""
+    with Scene("hammer", 3) as scene:
+        executor = Executor(scene, lambda s: None, ExecutorConfig(snap_grasp_m=0.08))
+        _, points = executor._object_pixels()
+        handle = scene.data.body("hammer").xpos
+        assert len(points) > 50 and np.median(np.linalg.norm(points[:, :2] - handle[:2], axis=1)) < 0.1
+        off = points[np.argmin(np.linalg.norm(points[:, :2] - handle[:2], axis=1))] + np.array([0.0, -0.045, 0.02])
+        snapped = executor._snap_to_object(off)
+        assert snapped[2] == off[2]  # the height stays the flow's
+        assert np.min(np.linalg.norm(points[:, :2] - snapped[:2], axis=1)) < 0.01 < np.linalg.norm(snapped - off)
+        far = off + np.array([0.0, -0.2, 0.0])
+        np.testing.assert_array_equal(executor._snap_to_object(far), far)

@@ -121,7 +121,7 @@ def run_episode(job: tuple[str, int, dict, str | None]) -> dict:
         scene = Scene(task, seed, settings["camera"], settings["width"], settings["height"])
         source = _flow_source(settings, scene, seed)
         config = ExecutorConfig(mode=settings["mode"], gripper=settings["gripper"], max_steps=settings["max_steps"],
-                                solve_options=solve_options(settings))
+                                snap_grasp_m=settings.get("snap_grasp", 0.0), solve_options=solve_options(settings))
         recorder = Recorder(scene) if media_dir else None
         executor = Executor(scene, source, config, on_step=recorder)
         result = executor.run()
@@ -165,6 +165,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="oracle point sampling on the robot mask: sqrt-area share per body, or uniform")
     p.add_argument("--point-filter", dest="point_filter", choices=("on", "off"), default="on",
                    help="off: keep every point with valid depth (the ablation without point filtering)")
+    p.add_argument("--snap-grasp", dest="snap_grasp", type=float, default=0.08,
+                   help="flow gripper rule: move a grasp point within this many metres of the object onto it (0: off)")
     p.add_argument("--max-steps", dest="max_steps", type=int, default=500)
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--out", type=Path, default=Path("results.jsonl"))

@@ -57,6 +57,11 @@ class ExecutorConfig:
             frames rarely catch the lowest point of the approach).
         grasp_speed_m: grasp phase: hand speed, m per control step.
         hold_steps: grasp phase: steps the closed gripper holds still.
+        snap_grasp_m: ``flow`` rule on grasp tasks: a grasp point the flow gives within this horizontal
+            distance of the object (its segmented pixels lifted with depth) moves onto it, to the centre of the
+            object's points within 1.5 cm of the nearest one; 0 turns this off. (Measured with the released
+            model's flow on hammer: the first grasp point is 2 cm from the expert's in the median, over 4 cm on
+            every failed seed; the handle is narrower than that.)
         link_balance: ``solve_horizon``'s ``link_balance``: 1 lets the hand's few points count as much as
             a whole upper arm (measured on oracle flows: median end-effector error 2.1 mm against 3.3 mm).
         solve_options: extra keyword arguments of ``solve_horizon``.
@@ -76,6 +81,7 @@ class ExecutorConfig:
     grasp_depth_m: float = 0.015
     grasp_speed_m: float = 0.006
     hold_steps: int = 15
+    snap_grasp_m: float = 0.08
     link_balance: float = 1.0
     solve_options: dict = field(default_factory=dict)
 
@@ -199,23 +205,42 @@ class Executor:
             last_open = max(1, int(np.flatnonzero(seen[:w])[-1]))
             point = tcps[last_open].copy()
             point[2] = tcps[last_open : w + 1, 2].min()
+            if cfg.snap_grasp_m > 0 and scene.task.strategy == "grasp":
+                point = self._snap_to_object(point)
             return point, w
         if scene.task.strategy != "grasp" or closed[0]:
             return None
         # the paper's rule (from AVDC): the medoid of the object's mask, lifted with depth; the plan resumes
         # after the waypoint nearest to it
-        obs = scene.observe(rgb=False)
-        mask = scene.body_mask(scene.task.grasp_bodies, obs.body) & np.isfinite(obs.depth)
-        if not mask.any():
+        pix, points = self._object_pixels()
+        if len(pix) == 0:
             return None
-        v, u = np.nonzero(mask)
-        pix = np.column_stack([u, v]).astype(float)
         if len(pix) > 2000:
-            pix = pix[np.random.default_rng(0).choice(len(pix), 2000, replace=False)]
-        medoid = pix[np.argmin(np.linalg.norm(pix[:, None] - pix[None], axis=-1).sum(axis=1))]
-        point = obs.camera.unproject(medoid, obs.depth[int(medoid[1]), int(medoid[0])])
+            keep = np.random.default_rng(0).choice(len(pix), 2000, replace=False)
+            pix, points = pix[keep], points[keep]
+        point = points[np.argmin(np.linalg.norm(pix[:, None] - pix[None], axis=-1).sum(axis=1))]
         w = int(np.argmin(np.linalg.norm(tcps - point, axis=1)))
         return point, max(w, 1)
+
+    def _object_pixels(self) -> tuple[np.ndarray, np.ndarray]:
+        """Pixels (M, 2) of the task's grasp object with valid depth, and their world points (M, 3)."""
+        scene = self.scene
+        obs = scene.observe(rgb=False)
+        mask = scene.body_mask(scene.task.grasp_bodies, obs.body) & np.isfinite(obs.depth) & (obs.depth > 0)
+        v, u = np.nonzero(mask)
+        pix = np.column_stack([u, v]).astype(float)
+        return pix, obs.camera.unproject(pix, obs.depth[v, u]) if len(pix) else np.zeros((0, 3))
+
+    def _snap_to_object(self, point: np.ndarray) -> np.ndarray:
+        """``point`` moved horizontally onto the grasp object when it is within ``snap_grasp_m`` of it."""
+        _, points = self._object_pixels()
+        if len(points) == 0:
+            return point
+        d = np.linalg.norm(points[:, :2] - point[:2], axis=1)
+        if d.min() > self.config.snap_grasp_m:
+            return point
+        near = points[np.linalg.norm(points[:, :2] - points[np.argmin(d), :2], axis=1) < 0.015]
+        return np.array([*near[:, :2].mean(axis=0), point[2]])
 
     def _follow(self, waypoints: np.ndarray, closed: np.ndarray, moving: bool) -> Plan:
         """Hand targets along the time-optimal trajectory through ``waypoints``."""
