@@ -57,9 +57,10 @@ class ExecutorConfig:
             frames rarely catch the lowest point of the approach).
         grasp_speed_m: grasp phase: hand speed, m per control step.
         hold_steps: grasp phase: steps the closed gripper holds still.
-        snap_grasp_m: ``flow`` rule on grasp tasks: a grasp point the flow gives within this horizontal
-            distance of the object (its segmented pixels lifted with depth) moves onto it, to the centre of the
-            object's points within 1.5 cm of the nearest one; 0 turns this off. (Measured with the released
+        snap_grasp_m: ``flow`` rule on grasp tasks: a grasp point the flow gives beside the object (no object
+            point within 1 cm horizontally, but one within this distance; the object's segmented pixels lifted
+            with depth) moves onto it, to the centre of the object's points within 1.5 cm of the nearest one;
+            0 turns this off. (Measured with the released
             model's flow on hammer: the first grasp point is 2 cm from the expert's in the median, over 4 cm on
             every failed seed; the handle is narrower than that.)
         link_balance: ``solve_horizon``'s ``link_balance``: 1 lets the hand's few points count as much as
@@ -237,7 +238,7 @@ class Executor:
         if len(points) == 0:
             return point
         d = np.linalg.norm(points[:, :2] - point[:2], axis=1)
-        if d.min() > self.config.snap_grasp_m:
+        if d.min() < 0.01 or d.min() > self.config.snap_grasp_m:  # already over the object, or nowhere near it
             return point
         near = points[np.linalg.norm(points[:, :2] - points[np.argmin(d), :2], axis=1) < 0.015]
         return np.array([*near[:, :2].mean(axis=0), point[2]])
