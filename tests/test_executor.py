@@ -117,7 +117,7 @@ def test_paper_rule_grasps_at_the_object_mask():
 
 def test_a_grasp_point_near_the_object_is_moved_onto_it():
     """The flow rule's grasp point snaps onto the grasp object (its pixels lifted with depth) when within
-    snap_grasp_m horizontally; a point far from it, or a push task, is left alone."""
+    snap_grasp_m horizontally; a point already over it, or far from it, is left alone."""
     with Scene("hammer", 3) as scene:
         executor = Executor(scene, lambda s: None, ExecutorConfig(snap_grasp_m=0.08))
         _, points = executor._object_pixels()
@@ -129,3 +129,5 @@ def test_a_grasp_point_near_the_object_is_moved_onto_it():
         assert np.min(np.linalg.norm(points[:, :2] - snapped[:2], axis=1)) < 0.01 < np.linalg.norm(snapped - off)
         far = off + np.array([0.0, -0.2, 0.0])
         np.testing.assert_array_equal(executor._snap_to_object(far), far)
+        over = points[len(points) // 2] + np.array([0.002, 0.0, 0.03])
+        np.testing.assert_array_equal(executor._snap_to_object(over), over)
