@@ -6,7 +6,8 @@ and compared with the plan solved from the oracle flow (the scripted expert's) o
   - end-effector error: the distance between the solved hand positions at the same waypoint, mean over
     waypoints 1..T and at the last one;
   - grasp point (grasp tasks): the distance between the flow rule's grasp points (snapped onto the object as
-    in the evaluation), and how often a predicted flow closes the gripper when the oracle's does.
+    in the evaluation), and how often a predicted flow closes the gripper when the oracle's does;
+  - the fraction of points the point filter removes (not visible, static, invalid depth).
 The oracle's flow is itself an estimate of the expert's motion (solve error ~2 mm, see the README), so these
 are errors of the prediction as executed, not of the pixels.
 
@@ -39,7 +40,10 @@ def first_plan(scene: Scene, source) -> dict:
     sol = executor._solve(flow)
     closed, seen = executor._gripper_closed(flow, sol, False)
     grasp = executor._grasp_point(sol, closed, seen) if sol.ok else None
-    return {"ok": sol.ok, "hands": sol.eef_poses[:, :3, 3], "grasp": None if grasp is None else grasp[0]}
+    removed = sol.stats["removed"]
+    filtered = sum(removed.get(k, 0) for k in ("not_visible", "static", "invalid_depth"))
+    return {"ok": sol.ok, "hands": sol.eef_poses[:, :3, 3], "grasp": None if grasp is None else grasp[0],
+            "filtered": filtered / flow.n_points}
 
 
 def main() -> None:
@@ -65,6 +69,7 @@ def main() -> None:
             for name in SOURCES:
                 plan = plans[name]
                 rows[task][f"{name}_ok"].append(plan["ok"])
+                rows[task][f"{name}_filtered"].append(plan["filtered"])
                 if not (plan["ok"] and truth["ok"]):
                     continue
                 err = np.linalg.norm(plan["hands"] - truth["hands"], axis=1)
@@ -77,12 +82,13 @@ def main() -> None:
             print(task, seed, {k: round(float(v[-1]), 1) for k, v in rows[task].items() if v}, flush=True)
     summary = {t: {k: float(np.median(v)) if k.endswith("_mm") else float(np.mean(v)) for k, v in r.items() if v}
                for t, r in rows.items()}
-    print("\n| task | model: EEF error (mm) | nearest | model: last waypoint | nearest | model: grasp point | nearest |")
+    print("\n| task | model: EEF error (mm) | nearest | model: last waypoint | nearest | model: grasp | nearest |")
     print("|---|---|---|---|---|---|---|")
     for t, v in summary.items():
         cells = [v.get(f"{s}_{k}") for k in ("eef_mm", "last_mm", "grasp_mm") for s in SOURCES]
         print(f"| {t} | " + " | ".join("" if c is None else f"{c:.1f}" for c in cells) + " |")
     for s in SOURCES:
+        print(f"{s}: point filter removes {np.mean([v[f'{s}_filtered'] for v in summary.values()]):.3f} of the points")
         print(f"{s}: median over tasks of the per-task median EEF error "
               f"{np.median([v[f'{s}_eef_mm'] for v in summary.values()]):.1f} mm")
     if args.json:
