@@ -86,8 +86,11 @@ def _predictor(settings: dict):
         if settings["flow"] == "model":
             if not settings["checkpoint"]:
                 raise InvalidInputError("--flow model needs --checkpoint PATH (a model.pt from `ecflow train`)")
+            import torch
+
             from ..learn.predictor import FlowPredictor
 
+            torch.set_num_threads(1)  # the workers are the parallelism: more threads only contend for the cores
             _PREDICTORS[key] = FlowPredictor.from_checkpoint(settings["checkpoint"], steps=settings["ddim_steps"])
         else:
             if not settings["train_data"]:
