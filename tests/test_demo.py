@@ -23,6 +23,7 @@ def test_released_model_opens_the_door(tmp_path, capsys):
     pytest.importorskip("metaworld")
     pytest.importorskip("torch")
     cv2 = pytest.importorskip("cv2")
+    from ecflow_opt.data.video import read_video
     from ecflow_opt.sim.scene import Scene
 
     assert cli(["demo", "--task", "door-open", "--seed", "0", "--out", str(tmp_path)]) == 0
@@ -30,13 +31,7 @@ def test_released_model_opens_the_door(tmp_path, capsys):
     assert "door-open seed 0: success" in printed
     record = json.loads((tmp_path / "door-open_seed0_result.json").read_text())
     assert record["success"] and record["flow"] == "model" and record["checkpoint"].endswith("model.pt")
-    video = cv2.VideoCapture(str(tmp_path / "door-open_seed0.mp4"))
-    frames = []
-    while True:
-        ok, frame = video.read()
-        if not ok:
-            break
-        frames.append(frame[..., ::-1])
+    frames = read_video(tmp_path / "door-open_seed0.mp4").frames
     assert len(frames) == 1 + record["steps"] // 4  # every fourth control step, plus the first
     with Scene("door-open", 0) as scene:
         first = scene.render_rgb()

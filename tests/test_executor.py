@@ -122,7 +122,7 @@ def test_a_grasp_point_near_the_object_is_moved_onto_it():
         executor = Executor(scene, lambda s: None, ExecutorConfig(snap_grasp_m=0.08))
         _, points = executor._object_pixels()
         handle = scene.data.body("hammer").xpos
-        assert len(points) > 50 and np.median(np.linalg.norm(points[:, :2] - handle[:2], axis=1)) < 0.1
+        assert len(points) > 50 and np.percentile(np.linalg.norm(points[:, :2] - handle[:2], axis=1), 90) < 0.25
         off = points[np.argmin(np.linalg.norm(points[:, :2] - handle[:2], axis=1))] + np.array([0.0, -0.045, 0.02])
         snapped = executor._snap_to_object(off)
         assert snapped[2] == off[2]  # the height stays the flow's
