@@ -7,6 +7,11 @@ import sys
 
 import numpy as np
 import pytest
+from hypothesis import settings
+
+# property-based tests draw the same examples on every run (CI must not pass or fail by chance)
+settings.register_profile("deterministic", derandomize=True)
+settings.load_profile("deterministic")
 
 if "MUJOCO_GL" not in os.environ and sys.platform.startswith("linux"):
     os.environ["MUJOCO_GL"] = "osmesa"

@@ -36,7 +36,8 @@ def _check_trajectory(robot, traj: JointTrajectory, W: np.ndarray, vscale=1.0, a
 
 
 @pytest.mark.parametrize("name", ["franka", "sawyer"])
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=25, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(seed=st.integers(0, 10_000), m=st.integers(2, 12), step=st.floats(0.01, 0.5),
        vscale=st.sampled_from([1.0, 0.5]), ascale=st.sampled_from([1.0, 0.3]))
 def test_limits_rest_and_waypoints(name, seed, m, step, vscale, ascale, request):
@@ -44,6 +45,13 @@ def test_limits_rest_and_waypoints(name, seed, m, step, vscale, ascale, request)
     W = _random_waypoints(robot, seed, m, step)
     traj = time_parameterize(W, robot, velocity_scale=vscale, acceleration_scale=ascale)
     _check_trajectory(robot, traj, W, vscale, ascale)
+
+
+@pytest.mark.xfail(strict=True, reason="known bug: the spline path through waypoints near a joint limit "
+                   "overshoots the limit between them (found by an unseeded hypothesis run; open)")
+def test_the_path_between_waypoints_near_a_limit_stays_inside(franka):
+    W = _random_waypoints(franka, 9, 8, 0.375)
+    _check_trajectory(franka, time_parameterize(W, franka), W)
 
 
 def test_duplicate_and_zero_length_paths(franka, rng):
