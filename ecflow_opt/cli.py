@@ -35,6 +35,8 @@ def main(argv: list[str] | None = None) -> int:
     tr.add_argument("--config", required=True, help="YAML config, e.g. models/metaworld.yaml")
     tr.add_argument("--out", help="output folder (default: the config's path without .yaml)")
     tr.add_argument("--steps", type=int, help="stop after this many steps in total (the config's by default)")
+    tr.add_argument("--init", help="start a new run from this released model.pt's weights (warm restart, "
+                                   "fine-tuning); the schedule starts afresh")
     sub.add_parser("metaworld", add_help=False,
                    help="evaluate on Meta-World (python -m ecflow_opt.eval.metaworld; 'ecflow metaworld --help')")
     sub.add_parser("data", add_help=False,
@@ -74,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
 
         try:
             out = Path(args.out) if args.out else Path(args.config).with_suffix("")
-            release = train(args.data, load_config(args.config), out, steps=args.steps)
+            release = train(args.data, load_config(args.config), out, steps=args.steps, init=args.init)
         except ECFlowError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2

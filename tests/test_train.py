@@ -92,3 +92,21 @@ def test_local_pretrained_image_weights(toy_flow_dataset, tiny_model, tmp_path):
     missing = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, image_weights=str(tmp_path / "no.pt")))
     with pytest.raises(InvalidInputError, match="image encoder checkpoint not found"):
         train(toy_flow_dataset.path, missing, tmp_path / "run2", progress=False)
+
+
+def test_a_run_can_start_from_a_release(tiny_model, toy_flow_dataset, tmp_path):
+    path, out = tiny_model
+    trained = read_log(out / "loss.csv")
+    cfg = tiny_config(steps=20)
+    warm = train(toy_flow_dataset.path, cfg, tmp_path / "warm", progress=False, init=path)
+    cold = read_log(train(toy_flow_dataset.path, cfg, tmp_path / "cold", progress=False).parent / "loss.csv")
+    first = read_log(tmp_path / "warm" / "loss.csv")[0]["loss"]
+    assert first < cold[0]["loss"] / 2 and first < 2 * trained[-1]["loss"]
+    facts = torch.load(warm, weights_only=True)["trained"]
+    assert facts["steps"] == 20 and facts["init"] == {"path": str(path), "steps": 300,
+                                                      "seconds": pytest.approx(facts["init"]["seconds"])}
+    with pytest.raises(InvalidInputError, match="another model config"):
+        train(toy_flow_dataset.path, tiny_config(steps=5, goal_branch=False), tmp_path / "other", progress=False,
+              init=path)
+    with pytest.raises(InvalidInputError, match="no flow model"):
+        train(toy_flow_dataset.path, cfg, tmp_path / "none", progress=False, init=tmp_path / "missing.pt")

@@ -15,7 +15,7 @@ from .config import Config
 from .model import FlowModel
 from .schedule import CosineSchedule
 from .text import check_instruction, make_text_encoder
-from .train import MODEL_FORMAT, MODEL_VERSION
+from .train import read_release
 
 DEFAULT_STEPS = 5  # measured: held-out EPE 1.79 px at 5 steps, 1.86 at 10, 1.94 at 50 (benchmarks/flow_model.py)
 
@@ -40,19 +40,7 @@ class FlowPredictor:
     @classmethod
     def from_checkpoint(cls, path: str | Path, steps: int = DEFAULT_STEPS) -> FlowPredictor:
         """Load a released ``model.pt`` (written by ``ecflow train``)."""
-        path = Path(path)
-        if path.is_dir():
-            path = path / "model.pt"
-        if not path.is_file():
-            raise InvalidInputError(f"no flow model at {path}; train one with `ecflow train`")
-        try:
-            ckpt = torch.load(path, weights_only=True, map_location="cpu")
-        except Exception as exc:  # pickle, zip and torch errors alike
-            raise InvalidInputError(f"{path}: not a readable flow model ({exc})") from None
-        if not isinstance(ckpt, dict) or ckpt.get("format") != MODEL_FORMAT:
-            raise InvalidInputError(f"{path}: not an ecflow_opt flow model")
-        if ckpt.get("version") != MODEL_VERSION:
-            raise InvalidInputError(f"{path}: flow model version {ckpt.get('version')} is not supported")
+        ckpt = read_release(path)
         config = Config.from_dict(ckpt["config"])
         encoder = make_text_encoder(ckpt["text_encoder"])
         model = FlowModel(config.model, ckpt["text_dim"])

@@ -9,6 +9,9 @@ loss curve. The output folder holds::
     loss.csv         step, loss, flow, image, lr, seconds, peak_rss_mb (mean over each logging interval)
     loss.png         the curves
     model.pt         the release: EMA weights, config, text encoder, displacement scale, training facts
+
+``init`` starts a new run from a release's weights (a warm restart, or fine-tuning on other data): the model
+and its EMA take the release's EMA weights; the optimiser, the schedule and the step count start afresh.
 """
 
 from __future__ import annotations
@@ -45,6 +48,24 @@ def atomic_save(obj: object, path: Path) -> None:
     os.replace(tmp, path)
 
 
+def read_release(path: str | Path) -> dict:
+    """The checkpoint dict of a released ``model.pt`` (or a folder holding one), checked for format and version."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "model.pt"
+    if not path.is_file():
+        raise InvalidInputError(f"no flow model at {path}; train one with `ecflow train`")
+    try:
+        ckpt = torch.load(path, weights_only=True, map_location="cpu")
+    except Exception as exc:  # pickle, zip and torch errors alike
+        raise InvalidInputError(f"{path}: not a readable flow model ({exc})") from None
+    if not isinstance(ckpt, dict) or ckpt.get("format") != MODEL_FORMAT:
+        raise InvalidInputError(f"{path}: not an ecflow_opt flow model")
+    if ckpt.get("version") != MODEL_VERSION:
+        raise InvalidInputError(f"{path}: flow model version {ckpt.get('version')} is not supported")
+    return ckpt
+
+
 def displacement_scale(training_set: FlowTrainingSet) -> float:
     """RMS displacement of the normalised tracks from their first frame over the training episodes."""
     sq, n = 0.0, 0
@@ -74,7 +95,7 @@ def _peak_rss_mb() -> float:
 
 
 def train(data: str | Path, config: Config, out: str | Path, steps: int | None = None, progress: bool = True,
-          episodes: list[str] | None = None) -> Path:
+          episodes: list[str] | None = None, init: str | Path | None = None) -> Path:
     """Train (or resume) into ``out``; returns the path of the released ``model.pt``.
 
     Args:
@@ -83,6 +104,8 @@ def train(data: str | Path, config: Config, out: str | Path, steps: int | None =
         out: output folder; a ``train_state.pt`` there is resumed when its config agrees.
         steps: stop after this many steps in total (default ``config.train.steps``), e.g. to interrupt a run.
         episodes: the dataset episodes to train on (default all).
+        init: a released ``model.pt`` whose weights a new run starts from (its model config must be this
+            config's); ignored when ``out`` holds a run to resume.
     """
     from tqdm import tqdm
 
@@ -106,6 +129,14 @@ def train(data: str | Path, config: Config, out: str | Path, steps: int | None =
             model.encoder.load_state_dict(weights)
         except (RuntimeError, TypeError) as exc:
             raise InvalidInputError(f"{mcfg.image_weights}: not weights of this image encoder ({exc})") from None
+    state_path, log_path = out / "train_state.pt", out / "loss.csv"
+    init_facts = None
+    if init is not None and not state_path.exists():
+        release = read_release(init)
+        if release["config"]["model"] != config.to_dict()["model"]:
+            raise InvalidInputError(f"{init} was trained with another model config; init needs the same model")
+        model.load_state_dict(release["state_dict"])
+        init_facts = {"path": str(init), **{k: release.get("trained", {}).get(k) for k in ("steps", "seconds")}}
     ema = copy.deepcopy(model).requires_grad_(False)
     goal_params = list(model.goal.parameters()) if mcfg.goal_branch else []
     ids = {id(p) for p in goal_params}
@@ -116,7 +147,6 @@ def train(data: str | Path, config: Config, out: str | Path, steps: int | None =
     gen = torch.Generator().manual_seed(cfg.seed)
     schedule = CosineSchedule(mcfg.diffusion_steps)
     step, elapsed = 0, 0.0
-    state_path, log_path = out / "train_state.pt", out / "loss.csv"
     if state_path.exists():
         state = torch.load(state_path, weights_only=False)
         if state["config"] != config.to_dict():
@@ -126,6 +156,7 @@ def train(data: str | Path, config: Config, out: str | Path, steps: int | None =
         opt.load_state_dict(state["optimizer"])
         gen.set_state(state["generator"])
         step, elapsed = state["step"], state["seconds"]
+        init_facts = state.get("init")
     _truncate_log(log_path, step)
     total = cfg.steps if steps is None else min(int(steps), cfg.steps)
     per_epoch = max(1, len(ds) // cfg.batch_size)
@@ -165,13 +196,13 @@ def train(data: str | Path, config: Config, out: str | Path, steps: int | None =
             elapsed, t_last = elapsed + time.perf_counter() - t_last, time.perf_counter()
             atomic_save({"config": config.to_dict(), "model": model.state_dict(), "ema": ema.state_dict(),
                          "optimizer": opt.state_dict(), "generator": gen.get_state(), "step": step,
-                         "seconds": elapsed}, state_path)
+                         "seconds": elapsed, "init": init_facts}, state_path)
             plot_losses(log_path, out / "loss.png")
     bar.close()
     release = out / "model.pt"
     atomic_save({"format": MODEL_FORMAT, "version": MODEL_VERSION, "config": config.to_dict(),
                  "text_encoder": encoder.name, "text_dim": encoder.dim, "state_dict": ema.state_dict(),
-                 "trained": {"steps": step, "seconds": elapsed, "dataset": str(dataset.path),
+                 "trained": {"steps": step, "seconds": elapsed, "init": init_facts, "dataset": str(dataset.path),
                              "episodes": [ep.name for ep in ds.episodes], "peak_rss_mb": _peak_rss_mb()}},
                 release)
     return release
