@@ -116,8 +116,9 @@ def test_paper_rule_grasps_at_the_object_mask():
 
 
 def test_a_grasp_point_near_the_object_is_moved_onto_it():
-    """The flow rule's grasp point snaps onto the grasp object (its pixels lifted with depth) when within
-    snap_grasp_m horizontally; a point already over it, or far from it, is left alone."""
+    """The flow rule's grasp point moves onto the grasp object's top (its pixels lifted with depth) when within
+    snap_grasp_m horizontally, keeping the flow's height; on the hammer's long handle (lying along x) it moves
+    across the handle onto its axis and keeps the flow's place along it; a point far away is left alone."""
     with Scene("hammer", 3) as scene:
         executor = Executor(scene, lambda s: None, ExecutorConfig(snap_grasp_m=0.08))
         _, points = executor._object_pixels()
@@ -127,7 +128,22 @@ def test_a_grasp_point_near_the_object_is_moved_onto_it():
         snapped = executor._snap_to_object(off)
         assert snapped[2] == off[2]  # the height stays the flow's
         assert np.min(np.linalg.norm(points[:, :2] - snapped[:2], axis=1)) < 0.01 < np.linalg.norm(snapped - off)
+        assert abs(snapped[0] - off[0]) < 0.005 and abs(snapped[1] - handle[1]) < 0.006
         far = off + np.array([0.0, -0.2, 0.0])
         np.testing.assert_array_equal(executor._snap_to_object(far), far)
-        over = points[len(points) // 2] + np.array([0.002, 0.0, 0.03])
-        np.testing.assert_array_equal(executor._snap_to_object(over), over)
+
+
+@pytest.mark.parametrize("seed", [0, 7])
+def test_a_grasp_point_beside_or_over_the_block_moves_to_its_centre(seed):
+    """Shelf-place's 4 cm block: from points up to 6 cm beside it or over its edge, the grasp point lands on
+    the block's true centre (the simulator's body position) within 4 mm, although the camera sees a side face
+    too (the mean of all the block's lifted points lies about 8 mm toward the camera)."""
+    with Scene("shelf-place", seed) as scene:
+        executor = Executor(scene, lambda s: None, ExecutorConfig(snap_grasp_m=0.08))
+        centre = scene.data.body("obj").xpos
+        for angle in np.linspace(0.0, 2 * np.pi, 8, endpoint=False):
+            for r in (0.015, 0.06):
+                start = centre + np.array([r * np.cos(angle), r * np.sin(angle), 0.03])
+                snapped = executor._snap_to_object(start)
+                assert snapped[2] == start[2]
+                assert np.linalg.norm(snapped[:2] - centre[:2]) < 0.004, (angle, r, snapped, centre)

@@ -57,12 +57,12 @@ class ExecutorConfig:
             frames rarely catch the lowest point of the approach).
         grasp_speed_m: grasp phase: hand speed, m per control step.
         hold_steps: grasp phase: steps the closed gripper holds still.
-        snap_grasp_m: ``flow`` rule on grasp tasks: a grasp point the flow gives beside the object (no object
-            point within 1 cm horizontally, but one within this distance; the object's segmented pixels lifted
-            with depth) moves onto it, to the centre of the object's points within 1.5 cm of the nearest one;
-            0 turns this off. (Measured with the released
-            model's flow on hammer: the first grasp point is 2 cm from the expert's in the median, over 4 cm on
-            every failed seed; the handle is narrower than that.)
+        snap_grasp_m: ``flow`` rule on grasp tasks: a grasp point the flow gives within this distance of the
+            object (horizontally; the object's segmented pixels lifted with depth) moves onto the middle of the
+            object's top there (across a long handle only; see ``_snap_to_object``); 0 turns this off.
+            (Measured on validation seeds 25-49, first plan: the learned flow's grasp point on shelf-place is
+            49 mm from the block's centre in the median, the nearest demo's 55 mm, the oracle's 12.5 mm; the
+            block is 40 mm wide.)
         link_balance: ``solve_horizon``'s ``link_balance``: 1 lets the hand's few points count as much as
             a whole upper arm (measured on oracle flows: median end-effector error 2.1 mm against 3.3 mm).
         solve_options: extra keyword arguments of ``solve_horizon``.
@@ -233,15 +233,36 @@ class Executor:
         return pix, obs.camera.unproject(pix, obs.depth[v, u]) if len(pix) else np.zeros((0, 3))
 
     def _snap_to_object(self, point: np.ndarray) -> np.ndarray:
-        """``point`` moved horizontally onto the grasp object when it is within ``snap_grasp_m`` of it."""
+        """``point`` moved horizontally onto the middle of the grasp object's top, when it is within
+        ``snap_grasp_m`` of the object. The top is the object's points within 3 mm of the height of the highest
+        one within 1.5 cm of the object point nearest to ``point`` (so a taller part nearby, a hammer's head,
+        is not it); its middle is where a mean shift over them in a 3 cm window, started at that nearest point,
+        settles. On an elongated top (the window's principal spread over 4 times the other) only the move
+        across it is kept: along a handle, where to hold is the flow's choice."""
         _, points = self._object_pixels()
         if len(points) == 0:
             return point
         d = np.linalg.norm(points[:, :2] - point[:2], axis=1)
-        if d.min() < 0.01 or d.min() > self.config.snap_grasp_m:  # already over the object, or nowhere near it
+        if d.min() > self.config.snap_grasp_m:
             return point
-        near = points[np.linalg.norm(points[:, :2] - points[np.argmin(d), :2], axis=1) < 0.015]
-        return np.array([*near[:, :2].mean(axis=0), point[2]])
+        start = centre = points[np.argmin(d), :2]
+        height = points[np.linalg.norm(points[:, :2] - centre, axis=1) < 0.015, 2].max()
+        top = points[np.abs(points[:, 2] - height) < 0.003, :2]
+        near = top[:0]
+        for _ in range(50):
+            window = top[np.linalg.norm(top - centre, axis=1) < 0.03]
+            if len(window) == 0:  # the window's mean fell in a gap of the object
+                break
+            near, centre, step = window, window.mean(axis=0), np.linalg.norm(window.mean(axis=0) - centre)
+            if step < 1e-4:
+                break
+        move = centre - start
+        if len(near) >= 3:
+            spread, axes = np.linalg.eigh(np.cov(near.T))
+            if spread[1] > 4.0 * max(spread[0], 1e-12):
+                across = axes[:, 0]
+                move = across * (move @ across)
+        return np.array([*(start + move), point[2]])
 
     def _follow(self, waypoints: np.ndarray, closed: np.ndarray, moving: bool) -> Plan:
         """Hand targets along the time-optimal trajectory through ``waypoints``."""
