@@ -17,7 +17,7 @@ from .schedule import CosineSchedule
 from .text import check_instruction, make_text_encoder
 from .train import read_release
 
-DEFAULT_STEPS = 5  # measured: held-out EPE 1.79 px at 5 steps, 1.86 at 10, 1.94 at 50 (benchmarks/flow_model.py)
+DEFAULT_STEPS = 5  # measured: held-out EPE 1.45 px at 5 steps, 1.48 at 10, 1.53 at 50 (benchmarks/flow_model.py)
 
 
 class FlowPredictor:
