@@ -253,7 +253,8 @@ class Executor:
             window = top[np.linalg.norm(top - centre, axis=1) < 0.03]
             if len(window) == 0:  # the window's mean fell in a gap of the object
                 break
-            near, centre, step = window, window.mean(axis=0), np.linalg.norm(window.mean(axis=0) - centre)
+            mean = window.mean(axis=0)
+            near, step, centre = window, np.linalg.norm(mean - centre), mean
             if step < 1e-4:
                 break
         move = centre - start
