@@ -2,10 +2,10 @@
 
 Path. The waypoints q_0..q_M are joined per joint by a natural cubic spline (C², exact at the waypoints)
 parameterised by the cumulative joint-space chord length s (rad). A cubic spline can overshoot between
-waypoints; where it would leave the joint limits, the shape-preserving piecewise cubic (PCHIP) is used
-instead: it never overshoots its data, so it stays inside the limits whenever the waypoints do, at the price
-of being only C¹ (its q'' may jump at waypoints, so grid points sit on both sides of each waypoint) and
-somewhat slower (benchmarks/timing.py).
+waypoints; where it would leave the joint limits (checked exactly, at every stationary point of every piece),
+the shape-preserving piecewise cubic (PCHIP) is used instead: it never overshoots its data, so it stays inside
+the limits whenever the waypoints do, at the price of being only C¹ (its q'' may jump at waypoints, so grid
+points sit on both sides of each waypoint) and somewhat slower (benchmarks/timing.py).
 
 Timing. TOPP-RA (reachability analysis) finds the fastest path velocity ṡ(s) under |q'(s) ṡ| ≤ v_max and
 |q'(s) s̈ + q''(s) ṡ²| ≤ a_max (both times ``scale``), starting and ending at rest. Between grid points s̈ is
@@ -58,6 +58,25 @@ class _SplinePath(ta.interpolator.AbstractGeometricPath):
 
     def __call__(self, path_positions, order: int = 0):
         return (self._f, self._df, self._ddf)[order](np.clip(path_positions, self._ss[0], self._ss[-1]))
+
+    def extent(self) -> tuple[np.ndarray, np.ndarray]:
+        """Exact per-joint (min, max) of q(s) over the path: the values at the waypoints and at every
+        stationary point of each cubic piece q = c₀x³ + c₁x² + c₂x + c₃, x = s − s_i ∈ [0, h_i], i.e. at the
+        roots of 3c₀x² + 2c₁x + c₂ inside the piece."""
+        c = self._f.c  # (4, pieces, dof)
+        h = np.diff(self._ss)[:, None]
+        a, b, k = 3.0 * c[0], 2.0 * c[1], c[2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            root = np.sqrt(b * b - 4.0 * a * k)  # NaN where there are no real roots
+            quadratic = np.abs(a) > 1e-12 * (np.abs(b) + np.abs(k))
+            x = np.stack([np.where(quadratic, (-b + root) / (2.0 * a), -k / b),
+                          np.where(quadratic, (-b - root) / (2.0 * a), np.nan)])
+        inside = np.isfinite(x) & (x > 0.0) & (x < h)
+        x = np.where(inside, x, 0.0)
+        q = ((c[0] * x + c[1]) * x + c[2]) * x + c[3]
+        lo = np.where(inside, q, np.inf).min(axis=(0, 1))
+        hi = np.where(inside, q, -np.inf).max(axis=(0, 1))
+        return np.minimum(lo, self._q.min(axis=0)), np.maximum(hi, self._q.max(axis=0))
 
     @property
     def dof(self) -> int:
@@ -232,9 +251,8 @@ def time_parameterize(
         return JointTrajectory(robot.joint_names, (_HoldSegment(q_unique[0]),), np.zeros(len(q)))
     ss = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(q_unique, axis=0), axis=1))])
     path = _SplinePath(ss, q_unique)
-    s_dense = np.linspace(0.0, ss[-1], 50 * len(ss))
-    q_dense = path(s_dense)
-    if np.any(q_dense < robot.lower) or np.any(q_dense > robot.upper):
+    low, high = path.extent()
+    if np.any(low < robot.lower) or np.any(high > robot.upper):
         path = _SplinePath(ss, q_unique, shape_preserving=True)
     # grid: uniform within each segment, plus points just before each inner waypoint, where q'' may jump;
     # TOPP-RA can find those tiny intervals infeasible when q'' jumps a lot, so the plain grid is the fallback

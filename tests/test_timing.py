@@ -10,7 +10,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from ecflow_opt import InvalidInputError, frame_poses
-from ecflow_opt.timing import JointTrajectory, time_parameterize, transition
+from ecflow_opt.timing import JointTrajectory, _SplinePath, time_parameterize, transition
 
 TOL = 1e-6  # relative
 
@@ -47,11 +47,35 @@ def test_limits_rest_and_waypoints(name, seed, m, step, vscale, ascale, request)
     _check_trajectory(robot, traj, W, vscale, ascale)
 
 
-@pytest.mark.xfail(strict=True, reason="known bug: the spline path through waypoints near a joint limit "
-                   "overshoots the limit between them (found by an unseeded hypothesis run; open)")
 def test_the_path_between_waypoints_near_a_limit_stays_inside(franka):
+    # found by an unseeded hypothesis run: a waypoint on joint 1's upper limit, the cubic spline overshot it by
+    # 1.2e-5 rad between samples of the old dense check
     W = _random_waypoints(franka, 9, 8, 0.375)
     _check_trajectory(franka, time_parameterize(W, franka), W)
+
+
+@pytest.mark.parametrize("name", ["franka", "sawyer"])
+@settings(max_examples=25, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 10_000), m=st.integers(3, 10), step=st.floats(0.3, 1.0))
+def test_waypoints_on_the_limits_never_leave_them(name, seed, m, step, request):
+    robot = request.getfixturevalue(name)
+    W = _random_waypoints(robot, seed, m, step)  # large steps: many waypoints clipped onto a limit
+    _check_trajectory(robot, time_parameterize(W, robot), W)
+
+
+@settings(max_examples=50, deadline=None, derandomize=True)
+@given(seed=st.integers(0, 10_000), m=st.integers(2, 10), shape_preserving=st.booleans())
+def test_the_path_extent_is_exact(seed, m, shape_preserving):
+    rng = np.random.default_rng(seed)
+    W = rng.uniform(-1.0, 1.0, (m, 3))
+    ss = np.concatenate([[0.0], np.cumsum(rng.uniform(0.05, 1.0, m - 1))])
+    path = _SplinePath(ss, W, shape_preserving)
+    q = path(np.linspace(0.0, ss[-1], 200_001))
+    low, high = path.extent()
+    assert np.all(low <= q.min(axis=0) + 1e-12) and np.all(high >= q.max(axis=0) - 1e-12)
+    np.testing.assert_allclose(low, q.min(axis=0), atol=1e-8)
+    np.testing.assert_allclose(high, q.max(axis=0), atol=1e-8)
 
 
 def test_duplicate_and_zero_length_paths(franka, rng):
