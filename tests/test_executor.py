@@ -117,18 +117,25 @@ def test_paper_rule_grasps_at_the_object_mask():
 
 def test_a_grasp_point_near_the_object_is_moved_onto_it():
     """The flow rule's grasp point moves onto the grasp object's top (its pixels lifted with depth) when within
-    snap_grasp_m horizontally, keeping the flow's height; on the hammer's long handle (lying along x) it moves
-    across the handle onto its axis and keeps the flow's place along it; a point far away is left alone."""
+    snap_grasp_m horizontally; on the hammer's long handle (lying along x) it moves across the handle onto its
+    axis and keeps the flow's place along it. A point above the handle comes down until the grasp closes at
+    the handle's mid height (the handle lies on the table, its top 2 cm up); a lower one keeps its height; a
+    point far away is left alone."""
     with Scene("hammer", 3) as scene:
-        executor = Executor(scene, lambda s: None, ExecutorConfig(snap_grasp_m=0.08))
+        config = ExecutorConfig(snap_grasp_m=0.08)
+        executor = Executor(scene, lambda s: None, config)
         _, points = executor._object_pixels()
         handle = scene.data.body("hammer").xpos
         assert len(points) > 50 and np.percentile(np.linalg.norm(points[:, :2] - handle[:2], axis=1), 90) < 0.25
         off = points[np.argmin(np.linalg.norm(points[:, :2] - handle[:2], axis=1))] + np.array([0.0, -0.045, 0.02])
         snapped = executor._snap_to_object(off)
-        assert snapped[2] == off[2]  # the height stays the flow's
         assert np.min(np.linalg.norm(points[:, :2] - snapped[:2], axis=1)) < 0.01 < np.linalg.norm(snapped - off)
         assert abs(snapped[0] - off[0]) < 0.005 and abs(snapped[1] - handle[1]) < 0.006
+        top = points[np.linalg.norm(points[:, :2] - snapped[:2], axis=1) < 0.015, 2].max()
+        assert abs(top - 0.02) < 0.002
+        assert abs(snapped[2] - config.grasp_depth_m - 0.5 * top) < 0.002  # closes at the handle's mid height
+        low = off - np.array([0.0, 0.0, off[2] - 0.005])
+        assert executor._snap_to_object(low)[2] == low[2]
         far = off + np.array([0.0, -0.2, 0.0])
         np.testing.assert_array_equal(executor._snap_to_object(far), far)
 
@@ -145,5 +152,6 @@ def test_a_grasp_point_beside_or_over_the_block_moves_to_its_centre(seed):
             for r in (0.015, 0.06):
                 start = centre + np.array([r * np.cos(angle), r * np.sin(angle), 0.03])
                 snapped = executor._snap_to_object(start)
-                assert snapped[2] == start[2]
                 assert np.linalg.norm(snapped[:2] - centre[:2]) < 0.004, (angle, r, snapped, centre)
+                # 3 cm over the block's centre, hence 1 cm over its top: the grasp closes at the centre's height
+                assert abs(snapped[2] - executor.config.grasp_depth_m - centre[2]) < 0.003, (snapped, centre)

@@ -59,7 +59,8 @@ class ExecutorConfig:
         hold_steps: grasp phase: steps the closed gripper holds still.
         snap_grasp_m: ``flow`` rule on grasp tasks: a grasp point the flow gives within this distance of the
             object (horizontally; the object's segmented pixels lifted with depth) moves onto the middle of the
-            object's top there (across a long handle only; see ``_snap_to_object``); 0 turns this off.
+            object's top there (across a long handle only), and down to where the fingers close at the
+            object's mid height if it was higher (see ``_snap_to_object``); 0 turns this off.
             (Measured on validation seeds 25-49, first plan: the learned flow's grasp point on shelf-place is
             49 mm from the block's centre in the median, the nearest demo's 55 mm, the oracle's 12.5 mm; the
             block is 40 mm wide.)
@@ -233,12 +234,17 @@ class Executor:
         return pix, obs.camera.unproject(pix, obs.depth[v, u]) if len(pix) else np.zeros((0, 3))
 
     def _snap_to_object(self, point: np.ndarray) -> np.ndarray:
-        """``point`` moved horizontally onto the middle of the grasp object's top, when it is within
-        ``snap_grasp_m`` of the object. The top is the object's points within 3 mm of the height of the highest
-        one within 1.5 cm of the object point nearest to ``point`` (so a taller part nearby, a hammer's head,
-        is not it); its middle is where a mean shift over them in a 3 cm window, started at that nearest point,
-        settles. On an elongated top (the window's principal spread over 4 times the other) only the move
-        across it is kept: along a handle, where to hold is the flow's choice."""
+        """``point`` moved onto the grasp object, when it is within ``snap_grasp_m`` of the object horizontally.
+
+        Horizontally it moves onto the middle of the object's top. The top is the object's points within 3 mm
+        of the height of the highest one within 1.5 cm of the object point nearest to ``point`` (so a taller
+        part nearby, a hammer's head, is not it); its middle is where a mean shift over them in a 3 cm window,
+        started at that nearest point, settles. On an elongated top (the window's principal spread over 4 times
+        the other) only the move across it is kept: along a handle, where to hold is the flow's choice.
+        Vertically it comes down, if need be, until the grasp (``grasp_depth_m`` below it) closes at the
+        object's mid height there, halfway between that top and the lowest object point within 3 cm: the
+        flow's sparse frames can put the closing fingers over a block, where they close on nothing (measured
+        with the oracle flow on shelf-place, validation seeds 25-49: 0.72 before, 0.96 after)."""
         _, points = self._object_pixels()
         if len(points) == 0:
             return point
@@ -263,7 +269,10 @@ class Executor:
             if spread[1] > 4.0 * max(spread[0], 1e-12):
                 across = axes[:, 0]
                 move = across * (move @ across)
-        return np.array([*(start + move), point[2]])
+        xy = start + move
+        below = points[np.linalg.norm(points[:, :2] - xy, axis=1) < 0.03, 2]
+        middle = 0.5 * (height + (below.min() if len(below) else height))
+        return np.array([*xy, min(point[2], middle + self.config.grasp_depth_m)])
 
     def _follow(self, waypoints: np.ndarray, closed: np.ndarray, moving: bool) -> Plan:
         """Hand targets along the time-optimal trajectory through ``waypoints``."""
