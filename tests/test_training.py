@@ -73,6 +73,26 @@ def test_samples_are_seeded_by_epoch(dataset):
     assert not torch.equal(a[0]["tracks"], b[0]["tracks"])
 
 
+def test_shifted_samples_move_image_goal_and_tracks_together(dataset):
+    plain = FlowTrainingSet(dataset, n_points=16, samples_per_episode=30, seed=2)
+    moved = FlowTrainingSet(dataset, n_points=16, samples_per_episode=30, seed=2, shift=3)
+    offsets = set()
+    for i in range(len(plain)):
+        a, b = plain[i], moved[i]
+        d = (b["tracks"][..., :2] - a["tracks"][..., :2]).numpy() * np.array([32, 24]) / 2.0  # model-copy pixels
+        dx, dy = np.round(d[0, 0]).astype(int)
+        np.testing.assert_allclose(d, np.broadcast_to([dx, dy], d.shape), atol=1e-4)  # one offset for all
+        assert max(abs(dx), abs(dy)) <= 3
+        torch.testing.assert_close(b["tracks"][..., 2], a["tracks"][..., 2])
+        for key in ("image", "goal"):  # pixel (u, v) of the shifted copy is pixel (u - dx, v - dy) of the plain one
+            inner = b[key][:, 3 + dy : 21 + dy, 3 + dx : 29 + dx]
+            torch.testing.assert_close(inner, a[key][:, 3:21, 3:29])
+        offsets.add((dx, dy))
+    assert len(offsets) > 10 and (0, 0) != min(offsets)
+    with pytest.raises(InvalidInputError, match="shift"):
+        FlowTrainingSet(dataset, shift=-1)
+
+
 def test_bad_requests(dataset):
     with pytest.raises(InvalidInputError, match="shorter than horizon"):
         FlowTrainingSet(dataset, horizon=25)

@@ -5,7 +5,10 @@ either with probability ½)
 and takes T+1 uniformly spaced frames from s to the episode's last frame, k_j = round(s + j (F−1−s)/T).
 It holds the tracks of ``n_points`` points drawn at random among those visible at frame s (with
 repetition only when fewer are visible), the model's copy of frame s as the image, and the last frame as
-the goal. Coordinates are normalised as the model sees them (the library's API stays in pixels):
+the goal. With ``shift`` > 0 the image, the goal and the tracks move together by a random whole number of
+pixels of the model copy, up to ``shift`` each way (edge pixels repeat): an augmentation that asks the model
+to find things in the image rather than remember where they were.
+Coordinates are normalised as the model sees them (the library's API stays in pixels):
 
     ũ = 2 (u + ½) / W − 1,   ṽ = 2 (v + ½) / H − 1,
 
@@ -42,6 +45,14 @@ def pixels_from_normalised(x: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     return (np.asarray(x, dtype=float) + 1.0) * wh / 2.0 - 0.5
 
 
+def translate(image: np.ndarray, dx: int, dy: int) -> np.ndarray:
+    """``image`` (H, W, ...) with its content moved ``dx`` pixels right and ``dy`` down; edge pixels repeat."""
+    h, w = image.shape[:2]
+    rows = np.clip(np.arange(h) - dy, 0, h - 1)
+    cols = np.clip(np.arange(w) - dx, 0, w - 1)
+    return image[rows[:, None], cols[None, :]]
+
+
 def image_tensor(rgb: np.ndarray):
     """(..., H, W, 3) uint8 to a float tensor (..., 3, H, W) in [-1, 1]."""
     t = torch.as_tensor(np.ascontiguousarray(rgb)).float().div(127.5).sub(1.0)
@@ -60,6 +71,7 @@ class FlowTrainingSet(Dataset):
         samples_per_episode: the epoch length is this times the number of episodes.
         episodes: names of the episodes to use (default all), e.g. a training split.
         seed: with :meth:`set_epoch`, makes every sample reproducible.
+        shift: largest random translation, in pixels of the model copy (0: none).
 
     Each item is a dict: ``image`` (3, h, w) and ``goal`` (3, h, w) float in [-1, 1]; ``tracks``
     (n_points, T+1, 3) float (ũ, ṽ, visibility); ``instruction`` str; ``frames`` (T+1,) int frame indices;
@@ -67,7 +79,8 @@ class FlowTrainingSet(Dataset):
     """
 
     def __init__(self, dataset, horizon: int = 8, n_points: int = 128, start: str = "first",
-                 samples_per_episode: int = 1, episodes: list[str] | None = None, seed: int = 0):
+                 samples_per_episode: int = 1, episodes: list[str] | None = None, seed: int = 0,
+                 shift: int = 0):
         if torch is None:
             raise MissingDependencyError("torch", "learn")
         from .store import FlowDataset, open_dataset
@@ -77,12 +90,15 @@ class FlowTrainingSet(Dataset):
             raise InvalidInputError(f"start must be one of {STARTS}, got {start!r}")
         if int(horizon) != horizon or horizon < 1 or int(n_points) != n_points or n_points < 1:
             raise InvalidInputError("horizon and n_points must be positive integers")
+        if int(shift) != shift or shift < 0:
+            raise InvalidInputError(f"shift must be a non-negative integer (pixels), got {shift!r}")
         names = ds.names if episodes is None else list(episodes)
         unknown = [n for n in names if n not in ds]
         if unknown or not names:
             raise InvalidInputError(f"episodes not in {ds.path}: {unknown}" if unknown else "no episodes to train on")
         self.horizon, self.n_points, self.start = int(horizon), int(n_points), start
         self.samples_per_episode, self.seed, self.epoch = int(samples_per_episode), int(seed), 0
+        self.shift = int(shift)
         self.episodes = [ds.load(n, frames=False) for n in names]  # the model copy and tracks only
         short = [ep.name for ep in self.episodes if ep.n_frames < self.horizon + 1]
         if short:
@@ -116,6 +132,13 @@ class FlowTrainingSet(Dataset):
         pick = rng.choice(pool, self.n_points, replace=len(pool) < self.n_points)
         tr = ep.tracks[pick][:, frames].astype(np.float64)
         tr[..., :2] = normalise_uv(tr[..., :2], self.size)
-        return {"image": image_tensor(ep.frames_small[s]), "goal": image_tensor(ep.frames_small[-1]),
+        image, goal = ep.frames_small[s], ep.frames_small[-1]
+        if self.shift:
+            dx, dy = (int(d) for d in rng.integers(-self.shift, self.shift + 1, 2))
+            image, goal = translate(image, dx, dy), translate(goal, dx, dy)
+            h, w = image.shape[:2]
+            tr[..., 0] += 2.0 * dx / w
+            tr[..., 1] += 2.0 * dy / h
+        return {"image": image_tensor(image), "goal": image_tensor(goal),
                 "tracks": torch.from_numpy(tr.astype(np.float32)), "instruction": ep.instruction,
                 "frames": torch.from_numpy(frames), "episode": ep.name}

@@ -74,6 +74,8 @@ class TrainConfig:
         goal_loss_weight: λ in L = L_flow + λ L_image.
         start: where samples start: ``"first"`` frame, ``"random"``, or ``"mixed"`` (half each).
         samples_per_episode: epoch length in samples per episode.
+        shift_px: random translation augmentation: image, goal and tracks move together by up to this many
+            pixels of the model image each way (0: none; see :class:`~ecflow_opt.data.FlowTrainingSet`).
         seed: seeds everything. threads: torch CPU threads.
         log_every, checkpoint_every: steps between loss-log lines and between checkpoints.
     """
@@ -90,6 +92,7 @@ class TrainConfig:
     goal_loss_weight: float = 0.4
     start: str = "mixed"
     samples_per_episode: int = 8
+    shift_px: int = 0
     seed: int = 0
     threads: int = 2
     log_every: int = 25
@@ -100,6 +103,8 @@ class TrainConfig:
                      "checkpoint_every"):
             if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) < 1:
                 raise InvalidInputError(f"train.{name} must be a positive integer, got {getattr(self, name)!r}")
+        if int(self.shift_px) != self.shift_px or self.shift_px < 0:
+            raise InvalidInputError(f"train.shift_px must be a non-negative integer, got {self.shift_px!r}")
         if self.start not in STARTS:
             raise InvalidInputError(f"train.start must be one of {STARTS}, got {self.start!r}")
         if not 0.0 <= self.ema_decay < 1.0 or self.lr <= 0 or self.goal_lr <= 0:

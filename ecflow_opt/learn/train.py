@@ -118,7 +118,8 @@ def train(data: str | Path, config: Config, out: str | Path, steps: int | None =
     if dataset.small_size != mcfg.image_size:
         raise InvalidInputError(f"the dataset's model copy is {dataset.small_size}, the config wants "
                                 f"image_size {mcfg.image_size}")
-    ds = FlowTrainingSet(dataset, mcfg.horizon, cfg.n_points, cfg.start, cfg.samples_per_episode, episodes, cfg.seed)
+    ds = FlowTrainingSet(dataset, mcfg.horizon, cfg.n_points, cfg.start, cfg.samples_per_episode, episodes, cfg.seed,
+                         cfg.shift_px)
     encoder = make_text_encoder(mcfg.text_encoder)
     instructions = sorted({ep.instruction for ep in ds.episodes})
     text = dict(zip(instructions, torch.from_numpy(encoder(instructions)), strict=True))
