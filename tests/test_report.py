@@ -60,6 +60,31 @@ def test_bad_rows_are_refused(tmp_path):
         report.build_report([f"x={tmp_path / 'mixed.jsonl'}"], list(PAPER_TASKS), "cmd")
 
 
+def test_the_exact_mcnemar_p_matches_the_binomial_sums():
+    assert report.mcnemar_exact(9, 1) == pytest.approx(2 * (1 + 10) / 2**10)
+    assert report.mcnemar_exact(1, 9) == report.mcnemar_exact(9, 1)
+    assert report.mcnemar_exact(5, 5) == 1.0 and report.mcnemar_exact(0, 0) == 1.0
+    assert report.mcnemar_exact(6, 0) == pytest.approx(2 / 64)
+
+
+def test_rows_pool_seed_sets_and_pair_with_a_reference(tmp_path):
+    _write(tmp_path / "a.jsonl", lambda t, s: s < 3)
+    _write(tmp_path / "b.jsonl", lambda t, s: s < 2 or (t == "hammer" and s == 3), flow="nearest")
+    later = tmp_path / "a_later.jsonl"  # the same setting on seeds 4-7, all solved
+    records = [json.loads(line) for line in (tmp_path / "a.jsonl").read_text().splitlines()]
+    later.write_text("".join(json.dumps({**r, "seed": r["seed"] + 4, "success": True}) + "\n" for r in records))
+    text = report.build_report([f"ours={tmp_path / 'a.jsonl'},{later}", f"nearest={tmp_path / 'b.jsonl'}"],
+                               list(PAPER_TASKS), "cmd", paired_with="nearest")
+    assert "| ours | **0.875** |" in text and "| 72 |" in text  # 8 seeds per task pooled
+    # seeds 0-3 are paired: both solve 0-1, ours alone seed 2 (9 tasks), nearest alone hammer's seed 3
+    p = report.mcnemar_exact(9, 1)
+    assert f"| ours | 36 | 18 | 9 | 1 | 8 | {p:.3g} |" in text
+    with pytest.raises(InvalidInputError, match="not one of the rows"):
+        report.build_report([f"ours={tmp_path / 'a.jsonl'}"], list(PAPER_TASKS), "cmd", paired_with="x")
+    with pytest.raises(InvalidInputError, match="more than once"):
+        report.build_report([f"ours={tmp_path / 'a.jsonl'},{tmp_path / 'a.jsonl'}"], list(PAPER_TASKS), "cmd")
+
+
 def test_cli_writes_the_file(tmp_path, capsys):
     _write(tmp_path / "a.jsonl", lambda t, s: s == 0)
     out = tmp_path / "table.md"

@@ -5,7 +5,11 @@
         "nearest demo=results/nearest_full_flow.jsonl" ...
 
 Each ``LABEL=FILE`` is one row: the success rate per task over the episodes of that file (one setting per
-file; a file holding several settings is refused) and the average over the tasks. The paper's rows follow.
+file; a file holding several settings is refused) and the average over the tasks; ``LABEL=A.jsonl,B.jsonl``
+pools files of one setting on disjoint seeds. The paper's rows follow. With ``--paired-with LABEL`` every
+other row is also compared with that one episode by episode (matched by task and seed): the episodes only
+one of the two solves, and the exact McNemar test's two-sided p (the binomial test of those discordant pairs
+at ½), which asks whether the difference could be chance.
 The generated Markdown names the command that produced it and every row's episode count, so nothing
 in the table is a figure that was not measured.
 """
@@ -13,6 +17,7 @@ in the table is a figure that was not measured.
 from __future__ import annotations
 
 import argparse
+import math
 import shlex
 import sys
 from dataclasses import dataclass
@@ -100,18 +105,39 @@ def load_row(spec: str, tasks: list[str]) -> tuple[Row, dict, list[dict]]:
     label, sep, path = spec.rpartition("=")
     if not sep or not label or not path:
         raise InvalidInputError(f"a row is LABEL=FILE.jsonl, got {spec!r}")
-    records = [r for r in read_results(Path(path)) if r["task"] in tasks]
+    records = [r for f in path.split(",") for r in read_results(Path(f)) if r["task"] in tasks]
     if not records:
         raise InvalidInputError(f"{path}: no results for the tasks {', '.join(tasks)}")
     settings = {k: setting_of(records[0], k) for k in SETTINGS}
     mixed = [k for k in SETTINGS if any(setting_of(r, k) != settings[k] for r in records)]
     if mixed:
         raise InvalidInputError(f"{path} mixes settings ({', '.join(mixed)} differ): one setting per row")
+    episodes = [(r["task"], r["seed"]) for r in records]
+    if len(set(episodes)) < len(episodes):
+        raise InvalidInputError(f"{path}: an episode (task, seed) appears more than once")
     return measured_row(label, summarize(records, tasks), tasks), settings, records
 
 
-def build_report(specs: list[str], tasks: list[str], command: str) -> str:
-    """The Markdown report: the table, then each row's file and settings."""
+def mcnemar_exact(only_a: int, only_b: int) -> float:
+    """Two-sided exact McNemar p: P(a split of the n = only_a + only_b discordant pairs at least this uneven)
+    when each falls either way with probability ½."""
+    n, k = only_a + only_b, min(only_a, only_b)
+    return min(1.0, 2.0 * sum(math.comb(n, i) for i in range(k + 1)) / 2.0**n) if n else 1.0
+
+
+def paired_counts(records: list[dict], reference: list[dict]) -> dict[str, float]:
+    """Episodes matched by (task, seed): how many each solves alone, both, neither, and the McNemar p."""
+    ref = {(r["task"], r["seed"]): bool(r["success"]) for r in reference}
+    pairs = [(bool(r["success"]), ref[key]) for r in records if (key := (r["task"], r["seed"])) in ref]
+    only_a, only_b = sum(a and not b for a, b in pairs), sum(b and not a for a, b in pairs)
+    return {"pairs": len(pairs), "both": sum(a and b for a, b in pairs), "only this row": only_a,
+            "only the reference": only_b, "neither": sum(not (a or b) for a, b in pairs),
+            "McNemar p": mcnemar_exact(only_a, only_b)}
+
+
+def build_report(specs: list[str], tasks: list[str], command: str, paired_with: str | None = None) -> str:
+    """The Markdown report: the table, each row's file and settings, how failures ended and, with
+    ``paired_with`` (a row's label), every other row against that one episode by episode."""
     loaded = [load_row(s, tasks) for s in specs]
     rows = [row for row, _, _ in loaded] + paper_rows(tasks)
     parts = ["# Meta-World results", "",
@@ -128,6 +154,18 @@ def build_report(specs: list[str], tasks: list[str], command: str) -> str:
     for row, _, records in loaded:
         counts = failure_counts(records)
         parts.append(f"| {row.label} | " + " | ".join(str(counts[k]) for k in keys) + " |")
+    if paired_with is not None:
+        reference = {row.label: records for row, _, records in loaded}.get(paired_with)
+        if reference is None:
+            raise InvalidInputError(f"--paired-with {paired_with!r} is not one of the rows' labels")
+        keys = list(paired_counts([], []))
+        parts += ["", f"Each row against *{paired_with}*, episode by episode (matched by task and seed):", "",
+                  "| row | " + " | ".join(keys) + " |", "|---|" + "---|" * len(keys)]
+        for row, _, records in loaded:
+            if row.label != paired_with:
+                c = paired_counts(records, reference)
+                cells = [str(c[k]) for k in keys[:-1]] + [f"{c['McNemar p']:.3g}"]
+                parts.append(f"| {row.label} | " + " | ".join(cells) + " |")
     return "\n".join(parts) + "\n"
 
 
@@ -135,6 +173,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m ecflow_opt.eval.report", description=__doc__.split("\n\n")[0])
     p.add_argument("rows", nargs="+", help="LABEL=FILE.jsonl, one per row, in order")
     p.add_argument("--tasks", default="paper")
+    p.add_argument("--paired-with", metavar="LABEL", help="compare every row with this one, episode by episode")
     p.add_argument("--out", type=Path, help="write the Markdown here (default: print it)")
     argv = sys.argv[1:] if argv is None else list(argv)
     args = p.parse_args(argv)
@@ -142,7 +181,8 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         tasks = parse_tasks(args.tasks)
-        report = build_report(args.rows, tasks, "python -m ecflow_opt.eval.report " + shlex.join(argv))
+        report = build_report(args.rows, tasks, "python -m ecflow_opt.eval.report " + shlex.join(argv),
+                              args.paired_with)
     except InvalidInputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
