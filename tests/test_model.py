@@ -3,15 +3,13 @@ reaching the flow branch (the co-training of the paper)."""
 
 from __future__ import annotations
 
-import dataclasses
-
 import pytest
 
 torch = pytest.importorskip("torch")
 
 from conftest import tiny_config  # noqa: E402
 
-from ecflow_opt.learn.model import FlowModel, Keypoints  # noqa: E402
+from ecflow_opt.learn.model import FlowModel  # noqa: E402
 from ecflow_opt.learn.schedule import CosineSchedule  # noqa: E402
 
 
@@ -60,35 +58,3 @@ def test_the_image_loss_trains_the_flow_branch(batch):
     off = FlowModel(tiny_config(goal_branch=False).model, 64)
     assert "image" not in off.losses(**batch, schedule=CosineSchedule(100), generator=torch.Generator(),
                                      goal_weight=0.4)
-
-
-def test_keypoints_are_the_expected_locations_of_their_heat_maps():
-    kp = Keypoints(2, 2)
-    with torch.no_grad():
-        kp.heat.weight.zero_()
-        kp.heat.bias.zero_()
-        kp.heat.weight[0, 0] = 50.0  # keypoint 0 follows channel 0, keypoint 1 is uniform over the map
-    features = torch.zeros(1, 2, 6, 8)
-    features[0, 0, 4, 1] = 1.0  # row 4 of 6, column 1 of 8
-    p = kp(features)[0]
-    torch.testing.assert_close(p[0], torch.tensor([2 * 1.5 / 8 - 1, 2 * 4.5 / 6 - 1]), atol=1e-6, rtol=0)
-    torch.testing.assert_close(p[1], torch.zeros(2), atol=1e-6, rtol=0)
-
-
-def test_keypoints_added_to_a_model_keep_its_function(batch):
-    torch.manual_seed(0)
-    plain = FlowModel(tiny_config().model, 64)
-    for p in plain.parameters():
-        p.data.add_(torch.randn_like(p) * 0.02)
-    config = dataclasses.replace(tiny_config().model, keypoints=4)
-    with_kp = FlowModel(config, 64)
-    missing, unexpected = with_kp.load_state_dict(plain.state_dict(), strict=False)
-    assert not unexpected and {k.split(".")[0] for k in missing} == {"keypoints", "offset_in", "keypoints_in"}
-    start, x = plain.flow_target(batch["tracks"])
-    t = torch.tensor([5, 50, 99])
-    a = plain.flow(x, start, t, plain.condition(batch["image"], batch["text"]))[0]
-    cond = with_kp.condition(batch["image"], batch["text"])
-    assert cond.keypoints.shape == (3, 4, 2) and cond.keypoints.abs().max() <= 1
-    torch.testing.assert_close(with_kp.flow(x, start, t, cond)[0], a)
-    with_kp.offset_in.weight.data.normal_()  # and once trained, the offsets reach the output
-    assert not torch.allclose(with_kp.flow(x, start, t, cond)[0], a)

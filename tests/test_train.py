@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
@@ -76,6 +74,8 @@ def test_the_cli_trains(toy_flow_dataset, tmp_path, capsys):
 
 
 def test_local_pretrained_image_weights(toy_flow_dataset, tiny_model, tmp_path):
+    import dataclasses
+
     from ecflow_opt.learn.model import FlowModel
 
     state = torch.load(tiny_model[0], weights_only=True)["state_dict"]
@@ -105,10 +105,6 @@ def test_a_run_can_start_from_a_release(tiny_model, toy_flow_dataset, tmp_path):
     facts = torch.load(warm, weights_only=True)["trained"]
     assert facts["steps"] == 20 and facts["init"] == {"path": str(path), "steps": 300,
                                                       "seconds": pytest.approx(facts["init"]["seconds"])}
-    keyed = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, keypoints=3))
-    kp_run = train(toy_flow_dataset.path, keyed, tmp_path / "keypoints", progress=False, init=path)
-    assert read_log(tmp_path / "keypoints" / "loss.csv")[0]["loss"] < cold[0]["loss"] / 2  # the release's level
-    assert "keypoints.heat.weight" in torch.load(kp_run, weights_only=True)["state_dict"]
     with pytest.raises(InvalidInputError, match="another model config"):
         train(toy_flow_dataset.path, tiny_config(steps=5, goal_branch=False), tmp_path / "other", progress=False,
               init=path)

@@ -27,8 +27,6 @@ class ModelConfig:
         text_encoder: ``"minilm"`` (the offline sentence encoder of the ``learn`` extra) or ``"hash"``
             (character-trigram hashing, no weights: for tests and machines without the extra).
         diffusion_steps: discrete steps of the cosine schedule.
-        keypoints: K spatial soft-argmax keypoints of the image whose offsets from each point condition it
-            (0: none; see :mod:`ecflow_opt.learn.model`). A model with them can start from a release without.
         image_weights: optional path of local weights (a ``state_dict``) for the image encoder, loaded before
             training instead of training it from scratch.
     """
@@ -46,14 +44,11 @@ class ModelConfig:
     goal_depth: int = 2
     text_encoder: str = "minilm"
     diffusion_steps: int = 1000
-    keypoints: int = 0
     image_weights: str | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "image_size", tuple(int(x) for x in self.image_size))
         object.__setattr__(self, "goal_size", tuple(int(x) for x in self.goal_size))
-        if int(self.keypoints) != self.keypoints or self.keypoints < 0:
-            raise InvalidInputError(f"model.keypoints must be a non-negative integer, got {self.keypoints!r}")
         for name in ("horizon", "width", "depth", "heads", "goal_patch", "goal_width", "goal_depth",
                      "diffusion_steps"):
             if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) < 1:

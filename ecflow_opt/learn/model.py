@@ -13,13 +13,6 @@ its conditioning adds the flow branch's output at t (its final token states, poo
 attended to), so L_image also trains the flow branch. Loss: L = L_flow + λ L_image.
 
 The image encoder is a small convolutional network trained from scratch (4 stride-2 stages).
-
-Keypoints (``keypoints`` = K > 0). A spatial soft-argmax over K heat maps of the 1/4-scale map gives K image
-locations p_j = Σ_x softmax(h_j)(x) · x, in the normalised coordinates of the points. Each point token adds a
-linear map of its offsets to them, p_j − (ũ_0, ṽ_0), and the modulation a linear map of the p_j: a
-convolutional feature finds an object wherever it is, and a displacement that is linear in the offset to it
-carries over to layouts between and beyond the demonstrations'. Both maps start at zero, so a release without
-keypoints is the same function with them, and training can start from it (``ecflow train --init``).
 """
 
 from __future__ import annotations
@@ -116,29 +109,11 @@ class ImageEncoder(nn.Module):
         return fine, self.coarse(fine)
 
 
-class Keypoints(nn.Module):
-    """Spatial soft-argmax: (B, C, h, w) features to K expected locations (B, K, 2) in [-1, 1] (u right, v down,
-    pixel centres at 2 (i + ½) / w − 1)."""
-
-    def __init__(self, channels: int, k: int):
-        super().__init__()
-        self.heat = nn.Conv2d(channels, k, 1)
-
-    def forward(self, features: torch.Tensor) -> torch.Tensor:
-        B, _, h, w = features.shape
-        weights = self.heat(features).flatten(2).softmax(dim=-1)  # (B, K, h w)
-        v, u = torch.meshgrid((torch.arange(h) + 0.5) * 2.0 / h - 1.0, (torch.arange(w) + 0.5) * 2.0 / w - 1.0,
-                              indexing="ij")
-        grid = torch.stack([u.flatten(), v.flatten()], dim=-1).to(features.dtype)  # (h w, 2)
-        return weights @ grid
-
-
 class Conditioning:
     """What both branches are conditioned on, computed once per image and instruction."""
 
-    def __init__(self, fine: torch.Tensor, tokens: torch.Tensor, vector: torch.Tensor,
-                 keypoints: torch.Tensor | None = None):
-        self.fine, self.tokens, self.vector, self.keypoints = fine, tokens, vector, keypoints
+    def __init__(self, fine: torch.Tensor, tokens: torch.Tensor, vector: torch.Tensor):
+        self.fine, self.tokens, self.vector = fine, tokens, vector
 
 
 class FlowModel(nn.Module):
@@ -169,13 +144,6 @@ class FlowModel(nn.Module):
         self.blocks = nn.ModuleList(Block(D, config.heads, config.mlp_ratio) for _ in range(config.depth))
         self.head = Head(D, 3 * T)
         nn.init.normal_(self.image_pos, std=0.02)
-        if config.keypoints:
-            self.keypoints = Keypoints(64, config.keypoints)
-            self.offset_in = nn.Linear(2 * config.keypoints, D)
-            self.keypoints_in = nn.Linear(2 * config.keypoints, D)
-            for layer in (self.offset_in, self.keypoints_in):
-                nn.init.zeros_(layer.weight)
-                nn.init.zeros_(layer.bias)
         if config.goal_branch:
             self.goal = GoalBranch(config)
 
@@ -185,11 +153,7 @@ class FlowModel(nn.Module):
         tokens = coarse.flatten(2).transpose(1, 2) + self.image_pos
         text_token = self.text_proj(text)
         vector = text_token + self.pool_proj(tokens.mean(dim=1))
-        keypoints = None
-        if self.config.keypoints:
-            keypoints = self.keypoints(fine)
-            vector = vector + self.keypoints_in(keypoints.flatten(1))
-        return Conditioning(fine, torch.cat([tokens, text_token[:, None]], dim=1), vector, keypoints)
+        return Conditioning(fine, torch.cat([tokens, text_token[:, None]], dim=1), vector)
 
     def time(self, t: torch.Tensor) -> torch.Tensor:
         return self.time_mlp(timestep_embedding(t, self.config.width))
@@ -202,8 +166,6 @@ class FlowModel(nn.Module):
         local = F.grid_sample(cond.fine, start[:, :, None, :], mode="bilinear", align_corners=False)  # (B, 64, N, 1)
         x = self.z_in(z.reshape(B, N, 3 * T)) + self.start_in(fourier_features(start)) \
             + self.local_in(local[..., 0].transpose(1, 2))
-        if cond.keypoints is not None:
-            x = x + self.offset_in((cond.keypoints[:, None] - start[:, :, None]).flatten(2))
         c = cond.vector + self.time(t)
         for block in self.blocks:
             x = block(x, c, cond.tokens)

@@ -134,12 +134,9 @@ def train(data: str | Path, config: Config, out: str | Path, steps: int | None =
     init_facts = None
     if init is not None and not state_path.exists():
         release = read_release(init)
-        ours, theirs = config.to_dict()["model"], Config.from_dict(release["config"]).to_dict()["model"]
-        added = theirs["keypoints"] == 0 < ours["keypoints"]  # new parts, zero-initialised: the same function
-        if ours != (theirs | {"keypoints": ours["keypoints"]} if added else theirs):
-            raise InvalidInputError(f"{init} was trained with another model config; init needs the same model "
-                                    "(or the same with keypoints added)")
-        model.load_state_dict(release["state_dict"], strict=not added)
+        if release["config"]["model"] != config.to_dict()["model"]:
+            raise InvalidInputError(f"{init} was trained with another model config; init needs the same model")
+        model.load_state_dict(release["state_dict"])
         init_facts = {"path": str(init), **{k: release.get("trained", {}).get(k) for k in ("steps", "seconds")}}
     ema = copy.deepcopy(model).requires_grad_(False)
     goal_params = list(model.goal.parameters()) if mcfg.goal_branch else []
@@ -153,7 +150,7 @@ def train(data: str | Path, config: Config, out: str | Path, steps: int | None =
     step, elapsed = 0, 0.0
     if state_path.exists():
         state = torch.load(state_path, weights_only=False)
-        if Config.from_dict(state["config"]).to_dict() != config.to_dict():
+        if state["config"] != config.to_dict():
             raise InvalidInputError(f"{state_path} was written with another config; use another --out or remove it")
         model.load_state_dict(state["model"])
         ema.load_state_dict(state["ema"])
