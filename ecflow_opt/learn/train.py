@@ -150,7 +150,7 @@ def train(data: str | Path, config: Config, out: str | Path, steps: int | None =
     step, elapsed = 0, 0.0
     if state_path.exists():
         state = torch.load(state_path, weights_only=False)
-        if state["config"] != config.to_dict():
+        if Config.from_dict(state["config"]).to_dict() != config.to_dict():  # older states lack new defaults
             raise InvalidInputError(f"{state_path} was written with another config; use another --out or remove it")
         model.load_state_dict(state["model"])
         ema.load_state_dict(state["ema"])
