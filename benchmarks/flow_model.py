@@ -8,7 +8,7 @@ episode, the mean endpoint error (pixels, over points and frames 1..T) of:
   - the nearest training demo of the same task (by first image), its flow replayed at the query points.
 Then the model's error and sampling time (400 points x 8 frames, whole predict call) per number of DDIM steps.
 
-    python benchmarks/flow_model.py --model models/metaworld/model.pt --train data/metaworld \
+    python benchmarks/flow_model.py --model models/metaworld_shift/model.pt --train data/metaworld \
         --heldout data/metaworld_heldout --json results/flow_model.json
 """
 
@@ -34,7 +34,7 @@ def endpoint_error(flow_uv: np.ndarray, truth: np.ndarray) -> tuple[float, float
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--model", default="models/metaworld/model.pt")
+    p.add_argument("--model", default="models/metaworld_shift/model.pt")
     p.add_argument("--train", default="data/metaworld")
     p.add_argument("--heldout", default="data/metaworld_heldout")
     p.add_argument("--steps", default="1,2,5,10,20,50", help="DDIM steps to sweep")

@@ -50,7 +50,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--tasks", default="paper")
     p.add_argument("--seeds", default="0-9")
-    p.add_argument("--model", default="models/metaworld/model.pt")
+    p.add_argument("--model", default="models/metaworld_shift/model.pt")
     p.add_argument("--train", default="data/metaworld")
     p.add_argument("--json")
     args = p.parse_args()

@@ -14,7 +14,7 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--seed", type=int, default=0, help="layout seed (0-24 were held out of training)")
     demo.add_argument("--flow", choices=("model", "oracle"), default="model",
                       help="model: the checkpoint's predicted flow; oracle: the scripted expert's")
-    demo.add_argument("--checkpoint", help="a model.pt (default: the released models/metaworld/model.pt)")
+    demo.add_argument("--checkpoint", help="a model.pt (default: the released models/metaworld_shift/model.pt)")
     demo.add_argument("--mode", choices=("full", "eef", "per_step"), default="full")
     demo.add_argument("--out", default="demo", help="output folder (default demo/)")
     demo.add_argument("--format", dest="video_format", choices=("mp4", "gif"), default="mp4")

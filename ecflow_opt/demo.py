@@ -20,12 +20,12 @@ import numpy as np
 
 from .errors import InvalidInputError
 
-RELEASED_CHECKPOINT = Path(__file__).resolve().parent.parent / "models" / "metaworld" / "model.pt"
+RELEASED_CHECKPOINT = Path(__file__).resolve().parent.parent / "models" / "metaworld_shift" / "model.pt"
 DEMO_FLOWS = ("model", "oracle")
 
 
 def released_checkpoint() -> Path:
-    """The released Meta-World flow model of the source tree (``models/metaworld/model.pt``)."""
+    """The released Meta-World flow model of the source tree (``models/metaworld_shift/model.pt``)."""
     if not RELEASED_CHECKPOINT.is_file():
         raise InvalidInputError(f"the released checkpoint is not at {RELEASED_CHECKPOINT} (it ships with the source "
                                 "tree: install with `pip install -e .` from a clone, or pass --checkpoint PATH)")
