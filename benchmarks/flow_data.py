@@ -17,8 +17,8 @@ from collections import defaultdict
 
 import numpy as np
 
+from ecflow_opt import load_robot
 from ecflow_opt.data import LucasKanadeTracker, Video, iou, kinematic_mask, open_dataset
-from ecflow_opt.robot import load_robot
 
 
 def main() -> None:

@@ -10,7 +10,7 @@ import json
 
 import numpy as np
 
-from ecflow_opt.eval.metaworld import parse_seeds, parse_tasks
+from ecflow_opt.eval.selection import parse_seeds, parse_tasks
 from ecflow_opt.sim.metaworld_env import expert
 from ecflow_opt.sim.scene import Scene
 

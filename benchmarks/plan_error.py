@@ -22,7 +22,7 @@ from collections import defaultdict
 
 import numpy as np
 
-from ecflow_opt.eval.metaworld import parse_seeds, parse_tasks
+from ecflow_opt.eval.selection import parse_seeds, parse_tasks
 from ecflow_opt.learn.nearest import NearestDemoFlow
 from ecflow_opt.learn.predictor import FlowPredictor
 from ecflow_opt.sim.executor import Executor, ExecutorConfig

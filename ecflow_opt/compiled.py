@@ -18,9 +18,10 @@ from pathlib import Path
 
 import casadi as ca
 
-from .errors import MissingDependencyError, SolverError
+from .errors import CompilationError, MissingDependencyError
 
 FLAGS = ("-O2", "-shared", "-fPIC")
+COMPILER_OUTPUT_CHARS = 2000  # the end of the compiler's output kept in the error
 log = logging.getLogger(__name__)
 
 
@@ -36,7 +37,7 @@ def compiled_functions(functions: dict[str, ca.Function]) -> tuple[dict[str, ca.
 
     Raises:
         MissingDependencyError: no C compiler (``cc`` or ``gcc``) on the PATH.
-        SolverError: the compiler failed.
+        CompilationError: the compiler failed.
     """
     cg = ca.CodeGenerator("ecflow_opt_problem.c", {"with_header": False})
     for fn in functions.values():
@@ -54,8 +55,9 @@ def compiled_functions(functions: dict[str, ca.Function]) -> tuple[dict[str, ca.
         with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
             src, out = Path(tmp) / "problem.c", Path(tmp) / "problem.so"
             src.write_text(source)
-            result = subprocess.run([compiler, *FLAGS, str(src), "-o", str(out)], capture_output=True, text=True)
+            command = [compiler, *FLAGS, str(src), "-o", str(out)]
+            result = subprocess.run(command, capture_output=True, text=True)
             if result.returncode != 0:
-                raise SolverError(f"compiling the problem failed: {result.stderr[-2000:]}")
+                raise CompilationError(command, result.stderr[-COMPILER_OUTPUT_CHARS:])
             os.replace(out, lib)
     return {name: ca.external(name, str(lib)) for name in functions}, compiled_now

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InvalidInputError
+from .provenance import code_version
 
 RELEASED_CHECKPOINT = Path(__file__).resolve().parent.parent / "models" / "metaworld_shift" / "model.pt"
 DEMO_FLOWS = ("model", "oracle")
@@ -46,6 +47,7 @@ def run_metaworld_demo(task: str = "door-open", seed: int = 0, flow: str = "mode
     if flow not in DEMO_FLOWS:
         raise InvalidInputError(f"flow must be one of {DEMO_FLOWS}, got {flow!r}")
     config = ExecutorConfig(mode=mode, max_steps=max_steps)
+    predictor = None
     with Scene(task, seed) as scene:
         if flow == "model":
             from .learn.predictor import FlowPredictor
@@ -71,7 +73,9 @@ def run_metaworld_demo(task: str = "door-open", seed: int = 0, flow: str = "mode
         name = f"{scene.task.name}_seed{seed}"
         files = recorder.save(out, name, executor, video_format=video_format)
     record = {**result.to_dict(), "flow": flow, "mode": mode,
-              "checkpoint": str(checkpoint or RELEASED_CHECKPOINT) if flow == "model" else None}
+              "checkpoint": str(checkpoint or RELEASED_CHECKPOINT) if flow == "model" else None,
+              "checkpoint_sha256": predictor.sha256 if predictor is not None else None,
+              "code_version": code_version()}
     files["result"] = Path(out) / f"{name}_result.json"
     files["result"].write_text(json.dumps(record, indent=1) + "\n")
     record["files"] = {k: str(v) for k, v in files.items()}

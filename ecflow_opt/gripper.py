@@ -19,8 +19,9 @@ from .camera import Camera
 from .errors import InvalidInputError
 from .flow import Flow
 from .kinematics import full_configuration
-from .robot import Robot, load_robot
-from .solve import Solution
+from .robot import Robot
+from .robot_loading import load_robot
+from .solution import Solution
 
 
 def finger_links(robot: Robot) -> dict[int, int]:

@@ -29,6 +29,9 @@ from .kinematics import frame_poses
 from .robot import Robot
 
 NO_LINK = -1
+ASSIGNMENT_RULES = ("box_3d", "image_box")
+BOX_MARGIN_M = 0.01  # ``box_3d``: link boxes are inflated by this much, for depth noise
+NEAREST_SURFACE_RATIO = 0.5  # ``box_3d``: an ambiguous point's nearest link must be this much nearer than the next
 
 
 @dataclass(frozen=True)
@@ -113,7 +116,7 @@ def assign_points(
     uv0: np.ndarray,
     X_world: np.ndarray,
     rule: str = "box_3d",
-    margin_m: float = 0.01,
+    margin_m: float = BOX_MARGIN_M,
 ) -> np.ndarray:
     """Link index (into ``robot.links``) of each point, or ``NO_LINK`` (see the module docstring)."""
     n = len(uv0)
@@ -132,7 +135,7 @@ def assign_points(
             with np.errstate(invalid="ignore"):
                 inside[:, j] = np.all((p >= link.lower - margin_m) & (p <= link.upper + margin_m), axis=1)
     else:
-        raise InvalidInputError(f"assignment rule must be 'box_3d' or 'image_box', got {rule!r}")
+        raise InvalidInputError(f"assignment rule must be one of {ASSIGNMENT_RULES}, got {rule!r}")
     joint_of = robot.link_joints
     volume = np.array([np.prod(link.upper - link.lower) for link in robot.links])
     # unique up to links rigidly attached to one joint: give the point to the smallest such box
@@ -154,7 +157,7 @@ def assign_points(
                 + np.sum(robot.links[j].surface_points**2, 1)[None, :]
             dist[rows, j] = np.sqrt(np.maximum(d2.min(axis=1), 0.0))
         order = np.sort(dist, axis=1)
-        clear = order[:, 0] < 0.5 * order[:, 1]
+        clear = order[:, 0] < NEAREST_SURFACE_RATIO * order[:, 1]
         link_of[idx[clear]] = np.argmin(dist[clear], axis=1)
     return link_of
 

@@ -16,7 +16,8 @@ from .errors import InvalidInputError
 from .flow import Flow
 from .kinematics import eef_pose, frame_poses
 from .points import link_points_to_world
-from .robot import Robot, load_robot
+from .robot import Robot
+from .robot_loading import load_robot
 
 
 @dataclass(frozen=True, eq=False)

@@ -31,13 +31,14 @@ import toppra.algorithm as ta_algo
 import toppra.constraint as ta_constraint
 from scipy.interpolate import CubicSpline, PchipInterpolator
 
-from .errors import InvalidInputError, SolverError
+from .errors import InvalidInputError, TimeParameterizationError, TransitionError
 from .kinematics import eef_pose
-from .robot import Robot, load_robot
-from .solve import Solution
+from .robot import Robot
+from .robot_loading import load_robot
+from .solution import Solution
 from .validate import as_array
 
-ta.setup_logging("ERROR")  # infeasible tries are retried or raised as SolverError
+ta.setup_logging("ERROR")  # infeasible tries are retried or raised as TimeParameterizationError
 
 _DUPLICATE_RAD = 1e-9
 _GRID_PER_SEGMENT = 20
@@ -231,7 +232,9 @@ def time_parameterize(
 
     Raises:
         InvalidInputError: wrong shape, NaN, a single waypoint, waypoints outside limits, bad scales.
-        SolverError: TOPP-RA found no feasible parameterisation, or the solution given is not ok.
+        JointLimitError: a waypoint outside the joint limits.
+        TimeParameterizationError: TOPP-RA found no feasible parameterisation (the waypoints are attached).
+        PlanRejectedError: the solution given is not ok (it is attached).
     """
     robot = load_robot(robot)
     if isinstance(q_waypoints, Solution):
@@ -268,11 +271,11 @@ def time_parameterize(
         if sd is not None and np.all(np.isfinite(sd)) and np.all(np.isfinite(sdd)):
             break
     else:
-        raise SolverError("TOPP-RA found no feasible time parameterisation of the path", problem=q)
+        raise TimeParameterizationError("TOPP-RA found no feasible time parameterisation of the path", q)
     sd = np.maximum(sd, 0.0)
     ds = np.diff(grid)
     if np.any((sd[:-1] + sd[1:]) <= 0):
-        raise SolverError("TOPP-RA returned a path velocity of zero inside the path", problem=q)
+        raise TimeParameterizationError("TOPP-RA returned a path velocity of zero inside the path", q)
     t_grid = np.concatenate([[0.0], np.cumsum(2.0 * ds / (sd[:-1] + sd[1:]))])
     sdd = (sd[1:] ** 2 - sd[:-1] ** 2) / (2.0 * ds)  # exactly consistent with t_grid
     seg = _ToppraSegment(path, grid, t_grid, sd, sdd)
@@ -317,7 +320,7 @@ def transition(
 
     Raises:
         InvalidInputError: bad shapes, NaN, a current position outside the limits.
-        SolverError: Ruckig could not compute the move.
+        TransitionError: Ruckig could not compute the move (its result and both states are attached).
     """
     robot = load_robot(robot)
     n = robot.n_dof
@@ -342,7 +345,8 @@ def transition(
     move = ruckig.Trajectory(n)
     result = ruckig.Ruckig(n).calculate(inp, move)
     if result not in (ruckig.Result.Working, ruckig.Result.Finished):
-        raise SolverError(f"Ruckig could not compute the transition: {result}", problem=inp)
+        raise TransitionError(f"Ruckig could not compute the transition: {result}", str(result), (q, qd, qdd),
+                              (q_t, qd_t, qdd_t))
     seg = _RuckigSegment(move)
     return JointTrajectory(robot.joint_names, (seg, *trajectory.segments),
                            trajectory.waypoint_times + seg.duration)

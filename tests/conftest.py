@@ -111,7 +111,8 @@ def tiny_model(toy_flow_dataset, tmp_path_factory):
 def handle_press_dataset(tmp_path_factory):
     """A one-episode Meta-World dataset (handle-press, seed 100, 80x60, oracle tracks)."""
     pytest.importorskip("metaworld")
-    from ecflow_opt.data.build import BuildConfig, collect_metaworld
+    from ecflow_opt.data.build import BuildConfig
+    from ecflow_opt.sim.collect import collect_metaworld
 
     return collect_metaworld(["handle-press"], [100], tmp_path_factory.mktemp("hp") / "hp",
                              BuildConfig(tracker="oracle", mask="simulator", n_points=256, small_size=(40, 30)),

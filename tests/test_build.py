@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ecflow_opt.data.build import BuildConfig, build_dataset, collect_metaworld, episode_from_video
+from ecflow_opt.data.build import BuildConfig, build_dataset, episode_from_video
 from ecflow_opt.data.store import open_dataset
 from ecflow_opt.data.video import save_video
 from ecflow_opt.errors import InvalidInputError
@@ -57,6 +57,7 @@ def test_build_resumes_and_the_cli_builds_and_verifies(tmp_path, demo_video, cap
 def test_collect_metaworld(tmp_path, capsys):
     pytest.importorskip("metaworld")
     from ecflow_opt.cli import main
+    from ecflow_opt.sim.collect import collect_metaworld
 
     rc = main(["data", "collect-metaworld", "--tasks", "handle-press", "--episodes", "1", "--workers", "1",
                "--width", "80", "--height", "60", "--small-size", "40x30", "--points", "32", "--out",

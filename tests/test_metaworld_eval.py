@@ -11,19 +11,20 @@ pytest.importorskip("metaworld")
 
 from ecflow_opt.errors import InvalidInputError  # noqa: E402
 from ecflow_opt.eval import metaworld as ev  # noqa: E402
+from ecflow_opt.eval.selection import parse_seeds, parse_tasks  # noqa: E402
 from ecflow_opt.sim.tasks import PAPER_RESULTS, PAPER_TASKS  # noqa: E402
 
 
 def test_parse_seeds_and_tasks():
-    assert ev.parse_seeds("0-24") == list(range(25))
-    assert ev.parse_seeds("3, 0,5-7") == [0, 3, 5, 6, 7]
+    assert parse_seeds("0-24") == list(range(25))
+    assert parse_seeds("3, 0,5-7") == [0, 3, 5, 6, 7]
     for bad in ("", "a", "5-2"):
         with pytest.raises(InvalidInputError):
-            ev.parse_seeds(bad)
-    assert ev.parse_tasks("paper") == list(PAPER_TASKS)
-    assert ev.parse_tasks("door-open-v3,hammer") == ["door-open", "hammer"]
+            parse_seeds(bad)
+    assert parse_tasks("paper") == list(PAPER_TASKS)
+    assert parse_tasks("door-open-v3,hammer") == ["door-open", "hammer"]
     with pytest.raises(InvalidInputError, match="unknown Meta-World task"):
-        ev.parse_tasks("door-open,fly")
+        parse_tasks("door-open,fly")
 
 
 def test_resume_skips_finished_episodes(tmp_path, capsys):

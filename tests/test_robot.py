@@ -38,7 +38,7 @@ def test_franka_link_boxes_are_tight_around_collision_meshes(franka):
     """A mesh link's box is the bounding box of its collision mesh vertices, in the link frame."""
     import os
 
-    from ecflow_opt.robot import _find_share_dir
+    from ecflow_opt.robot_loading import _find_share_dir
 
     share = _find_share_dir("example-robot-data")
     urdf = share / "robots/panda_description/urdf/panda.urdf"

@@ -5,15 +5,16 @@
 
 from __future__ import annotations
 
-from .build import BuildConfig, EpisodeBuilder, build_dataset, collect_metaworld, episode_from_video, list_videos
+from ..errors import DatasetError
+from .build import BuildConfig, EpisodeBuilder, build_dataset, episode_from_video, list_videos
 from .masks import MASK_SOURCES, Sam2Masker, frame0_mask, iou, kinematic_mask, mask_from_image, simulator_mask
 from .sampling import SPREADS, sample_points
-from .store import DatasetError, Episode, FlowDataset, open_dataset
+from .store import Episode, FlowDataset, open_dataset
 from .trackers import TRACKERS, CoTrackerTracker, LucasKanadeTracker, OracleTracker, Tracker, make_tracker
 from .video import Video, read_video, save_video
 
 __all__ = [
-    "BuildConfig", "EpisodeBuilder", "build_dataset", "collect_metaworld", "episode_from_video", "list_videos",
+    "BuildConfig", "EpisodeBuilder", "build_dataset", "episode_from_video", "list_videos",
     "MASK_SOURCES", "Sam2Masker", "frame0_mask", "iou", "kinematic_mask", "mask_from_image", "simulator_mask",
     "SPREADS", "sample_points", "DatasetError", "Episode", "FlowDataset", "open_dataset",
     "TRACKERS", "CoTrackerTracker", "LucasKanadeTracker", "OracleTracker", "Tracker", "make_tracker",

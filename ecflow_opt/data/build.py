@@ -1,15 +1,12 @@
 """From videos to a flow dataset: mask frame 0, sample points in the mask, track them, store the episode.
 
 :func:`episode_from_video` does one video; :func:`build_dataset` does many (resuming: episodes already in
-the dataset are skipped); :func:`collect_metaworld` records Meta-World scripted-expert videos and builds
-them, in parallel worker processes, each writing its episodes atomically.
+the dataset are skipped). Recording Meta-World's experts into a dataset is :func:`ecflow_opt.sim.collect_metaworld`.
 """
 
 from __future__ import annotations
 
-import multiprocessing as mp
-import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -133,53 +130,3 @@ def list_videos(folder: str | Path) -> list[Path]:
     if not found:
         raise InvalidInputError(f"{folder}: no videos (.npz, {', '.join(VIDEO_SUFFIXES)} or image folders)")
     return found
-
-
-# ----------------------------------------------------------------------------------------- Meta-World
-
-def _collect_one(job: tuple) -> tuple[str, float, int]:
-    task, seed, out, config, record_options, videos_dir = job
-    from ..sim.demos import record_demo
-
-    t0 = time.perf_counter()
-    video = record_demo(task, seed, **record_options)
-    if videos_dir is not None:
-        from .video import save_video
-
-        save_video(video, Path(videos_dir) / f"{video.name}.npz")
-    FlowDataset(out, config.small_size).add(EpisodeBuilder(config)(video))
-    return video.name, time.perf_counter() - t0, video.n_frames
-
-
-def collect_metaworld(tasks: Sequence[str], seeds: Sequence[int], out: str | Path, config: BuildConfig | None = None,
-                      workers: int = 1, videos_dir: str | Path | None = None, progress: bool = True,
-                      command: str | None = None, **record_options) -> FlowDataset:
-    """Record the scripted expert on every (task, seed) and build the episodes into dataset ``out``.
-
-    Episodes already in ``out`` are skipped (an interrupted collection resumes). ``record_options`` go to
-    :func:`ecflow_opt.sim.record_demo` (camera, width, height, every, ...); ``videos_dir`` also keeps the videos.
-    The default config tracks with the oracle and masks with the simulator's segmentation.
-    """
-    from tqdm import tqdm
-
-    from ..sim.demos import demo_name
-    from ..sim.tasks import task_info
-
-    config = config or BuildConfig(tracker="oracle", mask="simulator")
-    ds = FlowDataset.create(out, config.small_size)
-    names = [(task_info(t).name, int(s)) for t in tasks for s in seeds]
-    jobs = [(t, s, str(out), config, record_options, None if videos_dir is None else str(videos_dir))
-            for t, s in names if demo_name(t, s) not in ds]
-    bar = tqdm(total=len(names), initial=len(names) - len(jobs), unit="episode", desc="collect", disable=not progress)
-    if workers <= 1 or len(jobs) <= 1:
-        for job in jobs:
-            _collect_one(job)
-            bar.update()
-    else:
-        with mp.get_context("spawn").Pool(workers, maxtasksperchild=8) as pool:
-            for _ in pool.imap_unordered(_collect_one, jobs):
-                bar.update()
-    bar.close()
-    ds.write_card(command)
-    return ds
-

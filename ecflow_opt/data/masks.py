@@ -22,7 +22,8 @@ import numpy as np
 from ..camera import Camera
 from ..errors import InvalidInputError, MissingDependencyError
 from ..kinematics import link_poses
-from ..robot import Robot, load_robot
+from ..robot import Robot
+from ..robot_loading import load_robot
 from ..validate import local_weights
 from .video import Video
 

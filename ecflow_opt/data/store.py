@@ -35,17 +35,13 @@ from pathlib import Path
 import numpy as np
 
 from ..camera import Camera
-from ..errors import InvalidInputError
+from ..errors import DatasetError
 
 FORMAT = "ecflow-flow-dataset"
 VERSION = 1
 DEFAULT_SMALL_SIZE = (128, 96)
 _REQUIRED = ("frames", "frames_small", "tracks", "mask0")
 _ATTRS = ("instruction", "fps", "camera", "tracker", "mask", "spread", "meta")
-
-
-class DatasetError(InvalidInputError):
-    """A dataset or one of its episodes is missing, truncated, corrupted or inconsistent."""
 
 
 @dataclass(frozen=True, eq=False)

@@ -4,9 +4,10 @@
         --flow oracle --mode full --gripper flow --workers 2 --out results.jsonl
 
 Each finished episode is appended to ``--out`` at once (flushed and fsynced); a rerun with the same
-settings skips the episodes already there. Success means ``info['success']`` within the step limit; an
-exception is recorded as a failure with its message, never as a success. The final table lists the
-success per task and the average beside the rows of the EC-Flow paper's Table 1.
+settings skips the episodes already there. Every record names the code that ran it (``code_version``) and,
+for a model flow, the checkpoint's SHA-256 (``checkpoint_sha256``). Success means ``info['success']``
+within the step limit; an exception is recorded as a failure with its message, never as a success. The
+final table lists the success per task and the average beside the rows of the EC-Flow paper's Table 1.
 """
 
 from __future__ import annotations
@@ -24,41 +25,13 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InvalidInputError
-from ..sim.tasks import PAPER_TASKS
+from ..provenance import code_version
 from .report import format_text, measured_row, paper_rows
 from .results import SETTINGS, read_results, setting_of, summarize
+from .selection import parse_seeds, parse_tasks
 
 FLOW_SOURCES = ("oracle", "model", "nearest")
 EPISODES_PER_WORKER = 8
-
-
-
-def parse_seeds(text: str) -> list[int]:
-    """``"0-24"``, ``"3"`` or ``"0,2,5-7"`` to a sorted list of seeds."""
-    seeds: set[int] = set()
-    try:
-        for part in text.split(","):
-            part = part.strip()
-            if "-" in part:
-                lo, hi = (int(x) for x in part.split("-", 1))
-                if hi < lo:
-                    raise ValueError
-                seeds.update(range(lo, hi + 1))
-            elif part:
-                seeds.add(int(part))
-    except ValueError:
-        raise InvalidInputError(f"seeds must look like '0-24' or '0,3,5-7', got {text!r}") from None
-    if not seeds:
-        raise InvalidInputError("no seeds given")
-    return sorted(seeds)
-
-
-def parse_tasks(text: str) -> list[str]:
-    """Comma-separated task names, or ``"paper"`` for the paper's nine."""
-    from ..sim.tasks import task_info
-
-    names = list(PAPER_TASKS) if text == "paper" else [t.strip() for t in text.split(",") if t.strip()]
-    return [task_info(n).name for n in names]  # validates, strips "-v3"
 
 
 def settings_of(args: argparse.Namespace) -> dict:
@@ -114,7 +87,8 @@ def run_episode(job: tuple[str, int, dict, str | None]) -> dict:
     """Worker: one episode; never raises (a failure is a record with ``error``)."""
     task, seed, settings, media_dir = job
     t0 = time.perf_counter()
-    record = {"task": task, "seed": seed, **settings, "success": False}
+    record = {"task": task, "seed": seed, **settings, "success": False, "code_version": code_version(),
+              "checkpoint_sha256": None}
     scene = source = None
     try:
         from ..sim.executor import Executor, ExecutorConfig
@@ -123,6 +97,8 @@ def run_episode(job: tuple[str, int, dict, str | None]) -> dict:
 
         scene = Scene(task, seed, settings["camera"], settings["width"], settings["height"])
         source = _flow_source(settings, scene, seed)
+        if settings["flow"] == "model":
+            record["checkpoint_sha256"] = _predictor(settings).sha256
         config = ExecutorConfig(mode=settings["mode"], gripper=settings["gripper"], max_steps=settings["max_steps"],
                                 snap_grasp_m=settings.get("snap_grasp", 0.0), solve_options=solve_options(settings))
         recorder = Recorder(scene) if media_dir else None

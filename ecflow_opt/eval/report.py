@@ -28,6 +28,7 @@ import numpy as np
 from ..errors import InvalidInputError
 from ..sim.tasks import PAPER_RESULTS, PAPER_TASKS
 from .results import SETTINGS, read_results, setting_of, summarize
+from .selection import parse_tasks
 
 SHORT_NAMES = {"button-press-topdown": "btn-top", "button-press": "btn", "faucet-close": "fct-close",
                "faucet-open": "fct-open", "handle-press": "handle", "shelf-place": "shelf"}
@@ -177,8 +178,6 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, help="write the Markdown here (default: print it)")
     argv = sys.argv[1:] if argv is None else list(argv)
     args = p.parse_args(argv)
-    from .metaworld import parse_tasks
-
     try:
         tasks = parse_tasks(args.tasks)
         report = build_report(args.rows, tasks, "python -m ecflow_opt.eval.report " + shlex.join(argv),

@@ -23,6 +23,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from ..errors import InvalidInputError
 from .config import ModelConfig
 from .schedule import CosineSchedule
 
@@ -131,7 +132,7 @@ class FlowModel(nn.Module):
         D, T = config.width, config.horizon
         w, h = config.image_size
         if w % 16 or h % 16:
-            raise ValueError(f"image_size {config.image_size} must be multiples of 16")
+            raise InvalidInputError(f"image_size {config.image_size} must be multiples of 16")
         self.register_buffer("flow_scale", torch.tensor(float(flow_scale)))
         self.encoder = ImageEncoder(D)
         self.image_pos = nn.Parameter(torch.zeros(1, (w // 16) * (h // 16), D))

@@ -11,11 +11,11 @@ from ..camera import Camera
 from ..data.training import image_tensor, normalise_uv, pixels_from_normalised
 from ..errors import InvalidInputError
 from ..flow import Flow
+from .checkpoint import file_sha256, read_release, release_path
 from .config import Config
 from .model import FlowModel
 from .schedule import CosineSchedule
 from .text import check_instruction, make_text_encoder
-from .train import read_release
 
 DEFAULT_STEPS = 5  # measured: held-out EPE 1.45 px at 5 steps, 1.48 at 10, 1.53 at 50 (benchmarks/flow_model.py)
 
@@ -26,16 +26,18 @@ class FlowPredictor:
     Args:
         model: the network (EMA weights). config: its configuration. text_encoder: its instruction encoder.
         steps: default DDIM steps. trained: facts about the training run (from the checkpoint).
+        sha256: the SHA-256 of the checkpoint file it was loaded from (None for a model built in memory).
     """
 
     def __init__(self, model: FlowModel, config: Config, text_encoder, steps: int = DEFAULT_STEPS,
-                 trained: dict | None = None):
+                 trained: dict | None = None, sha256: str | None = None):
         self.model = model.eval()
         self.config = config
         self.text_encoder = text_encoder
         self.schedule = CosineSchedule(config.model.diffusion_steps)
         self.steps = int(steps)
         self.trained = trained or {}
+        self.sha256 = sha256
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, steps: int = DEFAULT_STEPS) -> FlowPredictor:
@@ -45,7 +47,7 @@ class FlowPredictor:
         encoder = make_text_encoder(ckpt["text_encoder"])
         model = FlowModel(config.model, ckpt["text_dim"])
         model.load_state_dict(ckpt["state_dict"])
-        return cls(model, config, encoder, steps, ckpt.get("trained"))
+        return cls(model, config, encoder, steps, ckpt.get("trained"), file_sha256(release_path(path)))
 
     @property
     def horizon(self) -> int:

@@ -31,39 +31,13 @@ from ..data.store import open_dataset
 from ..data.training import FlowTrainingSet
 from ..errors import InvalidInputError
 from ..validate import local_weights
+from .checkpoint import atomic_save, init_chain, read_release, write_release
 from .config import Config
 from .model import FlowModel
 from .schedule import CosineSchedule
 from .text import make_text_encoder
 
-MODEL_FORMAT = "ecflow-flow-model"
-MODEL_VERSION = 1
 _COLUMNS = ("step", "loss", "flow", "image", "lr", "seconds", "peak_rss_mb")
-
-
-def atomic_save(obj: object, path: Path) -> None:
-    """``torch.save`` to a temporary file beside ``path``, then rename: a crash never leaves half a file."""
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
-
-
-def read_release(path: str | Path) -> dict:
-    """The checkpoint dict of a released ``model.pt`` (or a folder holding one), checked for format and version."""
-    path = Path(path)
-    if path.is_dir():
-        path = path / "model.pt"
-    if not path.is_file():
-        raise InvalidInputError(f"no flow model at {path}; train one with `ecflow train`")
-    try:
-        ckpt = torch.load(path, weights_only=True, map_location="cpu")
-    except Exception as exc:  # pickle, zip and torch errors alike
-        raise InvalidInputError(f"{path}: not a readable flow model ({exc})") from None
-    if not isinstance(ckpt, dict) or ckpt.get("format") != MODEL_FORMAT:
-        raise InvalidInputError(f"{path}: not an ecflow_opt flow model")
-    if ckpt.get("version") != MODEL_VERSION:
-        raise InvalidInputError(f"{path}: flow model version {ckpt.get('version')} is not supported")
-    return ckpt
 
 
 def displacement_scale(training_set: FlowTrainingSet) -> float:
@@ -105,15 +79,60 @@ def train(data: str | Path, config: Config, out: str | Path, steps: int | None =
         steps: stop after this many steps in total (default ``config.train.steps``), e.g. to interrupt a run.
         episodes: the dataset episodes to train on (default all).
         init: a released ``model.pt`` whose weights a new run starts from (its model config must be this
-            config's); ignored when ``out`` holds a run to resume.
+            config's); ignored when ``out`` holds a run to resume. The release records the chain of such
+            starts with their SHA-256.
     """
     from tqdm import tqdm
 
-    cfg, mcfg = config.train, config.model
+    cfg = config.train
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
+    dataset, ds, encoder, text, model = _setup(data, config, episodes)
+    state_path, log_path = out / "train_state.pt", out / "loss.csv"
+    chain = _warm_start(model, config, init) if init is not None and not state_path.exists() else []
+    run = _Run(model, config)
+    step, elapsed = 0, 0.0
+    if state_path.exists():
+        step, elapsed, chain = run.resume(state_path)
+    _truncate_log(log_path, step)
+    total = cfg.steps if steps is None else min(int(steps), cfg.steps)
+    per_epoch = max(1, len(ds) // cfg.batch_size)
+    sums, count = dict.fromkeys(("loss", "flow", "image"), 0.0), 0
+    bar = tqdm(total=total, initial=step, unit="step", desc="train", disable=not progress)
+    t_last = time.perf_counter()
+    while step < total:
+        epoch, k = divmod(step, per_epoch)
+        ds.set_epoch(epoch)
+        order = np.random.default_rng([cfg.seed, epoch]).permutation(len(ds))
+        losses = run.step(_batch(ds, order[k * cfg.batch_size : (k + 1) * cfg.batch_size], text), step)
+        step += 1
+        for key in sums:
+            sums[key] += losses[key].item() if key in losses else 0.0
+        count += 1
+        bar.update()
+        if step % cfg.log_every == 0 or step == total:
+            now = time.perf_counter()
+            elapsed, t_last = elapsed + now - t_last, now
+            _append_log(log_path, [step, *(sums[k] / count for k in sums), run.opt.param_groups[0]["lr"], elapsed,
+                                   _peak_rss_mb()])
+            bar.set_postfix(loss=f"{sums['loss'] / count:.4f}")
+            sums, count = dict.fromkeys(sums, 0.0), 0
+        if step % cfg.checkpoint_every == 0 or step == total:
+            elapsed, t_last = elapsed + time.perf_counter() - t_last, time.perf_counter()
+            run.save(state_path, step, elapsed, chain)
+            plot_losses(log_path, out / "loss.png")
+    bar.close()
+    trained = {"steps": step, "seconds": elapsed, "init": chain[0] if chain else None, "init_chain": chain,
+               "dataset": str(dataset.path), "episodes": [ep.name for ep in ds.episodes],
+               "peak_rss_mb": _peak_rss_mb()}
+    return write_release(out / "model.pt", config.to_dict(), encoder, run.ema.state_dict(), trained)
+
+
+def _setup(data: str | Path, config: Config, episodes: list[str] | None):
+    """The dataset, its training view, the text encoder and embeddings, and a fresh model."""
+    cfg, mcfg = config.train, config.model
     dataset = open_dataset(data)
     if dataset.small_size != mcfg.image_size:
         raise InvalidInputError(f"the dataset's model copy is {dataset.small_size}, the config wants "
@@ -130,83 +149,70 @@ def train(data: str | Path, config: Config, out: str | Path, steps: int | None =
             model.encoder.load_state_dict(weights)
         except (RuntimeError, TypeError) as exc:
             raise InvalidInputError(f"{mcfg.image_weights}: not weights of this image encoder ({exc})") from None
-    state_path, log_path = out / "train_state.pt", out / "loss.csv"
-    init_facts = None
-    if init is not None and not state_path.exists():
-        release = read_release(init)
-        if release["config"]["model"] != config.to_dict()["model"]:
-            raise InvalidInputError(f"{init} was trained with another model config; init needs the same model")
-        model.load_state_dict(release["state_dict"])
-        init_facts = {"path": str(init), **{k: release.get("trained", {}).get(k) for k in ("steps", "seconds")}}
-    ema = copy.deepcopy(model).requires_grad_(False)
-    goal_params = list(model.goal.parameters()) if mcfg.goal_branch else []
-    ids = {id(p) for p in goal_params}
-    groups = [{"params": [p for p in model.parameters() if id(p) not in ids], "lr": cfg.lr, "base_lr": cfg.lr}]
-    if goal_params:
-        groups.append({"params": goal_params, "lr": cfg.goal_lr, "base_lr": cfg.goal_lr})
-    opt = torch.optim.AdamW(groups, weight_decay=cfg.weight_decay)
-    gen = torch.Generator().manual_seed(cfg.seed)
-    schedule = CosineSchedule(mcfg.diffusion_steps)
-    step, elapsed = 0, 0.0
-    if state_path.exists():
-        state = torch.load(state_path, weights_only=False)
-        if Config.from_dict(state["config"]).to_dict() != config.to_dict():  # older states lack new defaults
-            raise InvalidInputError(f"{state_path} was written with another config; use another --out or remove it")
-        model.load_state_dict(state["model"])
-        ema.load_state_dict(state["ema"])
-        opt.load_state_dict(state["optimizer"])
-        gen.set_state(state["generator"])
-        step, elapsed = state["step"], state["seconds"]
-        init_facts = state.get("init")
-    _truncate_log(log_path, step)
-    total = cfg.steps if steps is None else min(int(steps), cfg.steps)
-    per_epoch = max(1, len(ds) // cfg.batch_size)
-    sums, count = dict.fromkeys(("loss", "flow", "image"), 0.0), 0
-    bar = tqdm(total=total, initial=step, unit="step", desc="train", disable=not progress)
-    t_last = time.perf_counter()
-    while step < total:
-        epoch, k = divmod(step, per_epoch)
-        ds.set_epoch(epoch)
-        order = np.random.default_rng([cfg.seed, epoch]).permutation(len(ds))
-        batch = _batch(ds, order[k * cfg.batch_size : (k + 1) * cfg.batch_size], text)
-        for g in opt.param_groups:
+    return dataset, ds, encoder, text, model
+
+
+def _warm_start(model: FlowModel, config: Config, init: str | Path) -> list[dict]:
+    """Load a release's weights into ``model``; returns the chain of warm starts (see :func:`init_chain`)."""
+    release = read_release(init)
+    if release["config"]["model"] != config.to_dict()["model"]:
+        raise InvalidInputError(f"{init} was trained with another model config; init needs the same model")
+    model.load_state_dict(release["state_dict"])
+    return init_chain(init, release)
+
+
+class _Run:
+    """The optimiser state of a run: model, its EMA, AdamW (goal branch on its own learning rate), the
+    diffusion noise generator."""
+
+    def __init__(self, model: FlowModel, config: Config):
+        cfg, mcfg = config.train, config.model
+        self.model, self.config = model, config
+        self.ema = copy.deepcopy(model).requires_grad_(False)
+        goal_params = list(model.goal.parameters()) if mcfg.goal_branch else []
+        ids = {id(p) for p in goal_params}
+        groups = [{"params": [p for p in model.parameters() if id(p) not in ids], "lr": cfg.lr, "base_lr": cfg.lr}]
+        if goal_params:
+            groups.append({"params": goal_params, "lr": cfg.goal_lr, "base_lr": cfg.goal_lr})
+        self.opt = torch.optim.AdamW(groups, weight_decay=cfg.weight_decay)
+        self.gen = torch.Generator().manual_seed(cfg.seed)
+        self.schedule = CosineSchedule(mcfg.diffusion_steps)
+
+    def step(self, batch: dict[str, torch.Tensor], step: int) -> dict[str, torch.Tensor]:
+        """One optimiser step at learning-rate schedule position ``step``, then the EMA update."""
+        cfg = self.config.train
+        for g in self.opt.param_groups:
             g["lr"] = g["base_lr"] * _lr_factor(step, cfg)
-        losses = model.losses(batch["image"], batch["text"], batch["tracks"], batch["goal"], schedule, gen,
-                              cfg.goal_loss_weight)
-        opt.zero_grad(set_to_none=True)
+        losses = self.model.losses(batch["image"], batch["text"], batch["tracks"], batch["goal"], self.schedule,
+                                   self.gen, cfg.goal_loss_weight)
+        self.opt.zero_grad(set_to_none=True)
         losses["loss"].backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
-        opt.step()
+        torch.nn.utils.clip_grad_norm_(self.model.parameters(), cfg.grad_clip)
+        self.opt.step()
         decay = min(cfg.ema_decay, (1.0 + step) / (10.0 + step))
         with torch.no_grad():
-            for pe, pm in zip(ema.parameters(), model.parameters(), strict=True):
+            for pe, pm in zip(self.ema.parameters(), self.model.parameters(), strict=True):
                 pe.lerp_(pm, 1.0 - decay)
-        step += 1
-        for key in sums:
-            sums[key] += losses[key].item() if key in losses else 0.0
-        count += 1
-        bar.update()
-        if step % cfg.log_every == 0 or step == total:
-            now = time.perf_counter()
-            elapsed, t_last = elapsed + now - t_last, now
-            _append_log(log_path, [step, *(sums[k] / count for k in sums), opt.param_groups[0]["lr"], elapsed,
-                                   _peak_rss_mb()])
-            bar.set_postfix(loss=f"{sums['loss'] / count:.4f}")
-            sums, count = dict.fromkeys(sums, 0.0), 0
-        if step % cfg.checkpoint_every == 0 or step == total:
-            elapsed, t_last = elapsed + time.perf_counter() - t_last, time.perf_counter()
-            atomic_save({"config": config.to_dict(), "model": model.state_dict(), "ema": ema.state_dict(),
-                         "optimizer": opt.state_dict(), "generator": gen.get_state(), "step": step,
-                         "seconds": elapsed, "init": init_facts}, state_path)
-            plot_losses(log_path, out / "loss.png")
-    bar.close()
-    release = out / "model.pt"
-    atomic_save({"format": MODEL_FORMAT, "version": MODEL_VERSION, "config": config.to_dict(),
-                 "text_encoder": encoder.name, "text_dim": encoder.dim, "state_dict": ema.state_dict(),
-                 "trained": {"steps": step, "seconds": elapsed, "init": init_facts, "dataset": str(dataset.path),
-                             "episodes": [ep.name for ep in ds.episodes], "peak_rss_mb": _peak_rss_mb()}},
-                release)
-    return release
+        return losses
+
+    def save(self, path: Path, step: int, elapsed: float, chain: list[dict]) -> None:
+        atomic_save({"config": self.config.to_dict(), "model": self.model.state_dict(), "ema": self.ema.state_dict(),
+                     "optimizer": self.opt.state_dict(), "generator": self.gen.get_state(), "step": step,
+                     "seconds": elapsed, "init_chain": chain}, path)
+
+    def resume(self, path: Path) -> tuple[int, float, list[dict]]:
+        """Load a ``train_state.pt``; returns its step, elapsed seconds and warm-start chain."""
+        state = torch.load(path, weights_only=False)
+        if Config.from_dict(state["config"]).to_dict() != self.config.to_dict():  # older states lack new defaults
+            raise InvalidInputError(f"{path} was written with another config; use another --out or remove it")
+        self.model.load_state_dict(state["model"])
+        self.ema.load_state_dict(state["ema"])
+        self.opt.load_state_dict(state["optimizer"])
+        self.gen.set_state(state["generator"])
+        chain = state.get("init_chain")
+        if chain is None:  # a state that recorded only its start
+            chain = [state["init"]] if state.get("init") else []
+        return state["step"], state["seconds"], chain
 
 
 def _append_log(path: Path, row: list) -> None:

@@ -2,37 +2,13 @@
 
 from __future__ import annotations
 
-import os
-import sys
-
-
-def headless_rendering() -> None:
-    """Choose OSMesa for MuJoCo's offscreen rendering on a headless Linux machine (it works on CPU-only
-    machines where EGL does not), unless the user chose a backend. It must run before ``mujoco`` is
-    first imported; ``import ecflow_opt`` calls it."""
-    if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY") and sys.platform.startswith("linux"):
-        os.environ["MUJOCO_GL"] = "osmesa"
-        os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
-
-
-headless_rendering()
-
-
-def require_mujoco():
-    """Import and return ``mujoco``, or raise :class:`MissingDependencyError` naming the ``sim`` extra."""
-    try:
-        import mujoco
-    except ImportError as exc:
-        from ..errors import MissingDependencyError
-
-        raise MissingDependencyError("mujoco", "sim") from exc
-    return mujoco
-
+from ..optional import headless_rendering, require_mujoco
 
 _LAZY = {
     "Scene": "scene", "Observation": "scene", "OracleFlow": "oracle", "Executor": "executor",
     "ExecutorConfig": "executor", "EpisodeResult": "executor", "record_demo": "demos", "load_demo": "demos",
-    "collect_demos": "demos", "task_info": "tasks", "all_tasks": "tasks", "PAPER_TASKS": "tasks",
+    "collect_demos": "demos", "collect_metaworld": "collect", "task_info": "tasks", "all_tasks": "tasks",
+    "PAPER_TASKS": "tasks",
 }
 __all__ = ["headless_rendering", "require_mujoco", *_LAZY]
 

@@ -31,6 +31,7 @@ from ..errors import ECFlowError, InvalidInputError
 from ..flow import Flow
 from ..gripper import finger_links, finger_separation, gripper_closure
 from ..solve import MODES, Solution, solve_horizon
+from ..solve_options import MODE_IGNORES
 from ..timing import time_parameterize, transition
 from .scene import Scene
 
@@ -162,7 +163,9 @@ class Executor:
 
     # ------------------------------------------------------------------------------------ planning
     def _solve(self, flow: Flow) -> Solution:
-        options = {"link_balance": self.config.link_balance, **self.config.solve_options}
+        options = dict(self.config.solve_options)
+        if "link_balance" not in MODE_IGNORES[self.config.mode]:
+            options.setdefault("link_balance", self.config.link_balance)
         if self.config.gripper == "flow":  # fingers move on their own: keep them out of the arm's fit
             options.setdefault("exclude_links", self.fingers)
         # Meta-World's joint limits are soft: pushing on an object can carry a joint past its limit by more than

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ..errors import MissingDependencyError
-from . import require_mujoco
+from ..optional import require_mujoco
 
 
 def metaworld_envs() -> dict:

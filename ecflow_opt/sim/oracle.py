@@ -15,6 +15,7 @@ import numpy as np
 
 from ..data.sampling import sample_indices
 from ..data.trackers import follow_attached_points
+from ..errors import InvalidInputError
 from ..flow import Flow
 from .metaworld_env import expert
 from .scene import Scene, body_poses
@@ -72,7 +73,7 @@ class OracleFlow:
         cam = obs.camera
         v, u = np.nonzero(obs.robot_mask & np.isfinite(obs.depth) & (obs.depth > 0))
         if len(u) == 0:
-            raise RuntimeError(f"the robot is not visible from camera {scene.camera_name!r}")
+            raise InvalidInputError(f"the robot is not visible from camera {scene.camera_name!r}")
         pick = sample_indices(obs.body[v, u], self.n_points, self.rng, self.spread)
         u, v = u[pick], v[pick]
         uv0 = np.column_stack([u, v]).astype(float)

@@ -13,8 +13,9 @@ import numpy as np
 
 from ..camera import Camera
 from ..errors import InvalidInputError, RenderingError
-from ..robot import Robot, load_robot
-from . import require_mujoco
+from ..optional import require_mujoco
+from ..robot import Robot
+from ..robot_loading import load_robot
 from .metaworld_env import make_env
 from .tasks import TaskInfo, task_info
 

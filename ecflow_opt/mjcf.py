@@ -1,4 +1,4 @@
-"""Pinocchio models from compiled MuJoCo models, so that kinematics equal the simulator's exactly.
+"""Robot models from MJCF descriptions, compiled by MuJoCo, so that kinematics equal the simulator's exactly.
 
 pinocchio's MJCF parser returns an empty model for Meta-World's Sawyer XML (includes and defaults), so we
 read the compiled ``mujoco.MjModel`` instead: each body of the robot's subtree becomes a body frame, each
@@ -14,9 +14,10 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from ..errors import MissingDependencyError, RobotModelError
-from ..robot import Robot, Shape, box_mesh, build_robot
-from . import require_mujoco
+from .errors import MissingDependencyError, RobotModelError
+from .optional import require_mujoco
+from .robot import Robot, Shape, box_mesh
+from .robot_builder import build_robot
 
 _AXES = {(1.0, 0.0, 0.0): "X", (0.0, 1.0, 0.0): "Y", (0.0, 0.0, 1.0): "Z"}
 

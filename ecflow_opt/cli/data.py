@@ -12,11 +12,12 @@ import shlex
 import sys
 import time
 
+from ..data.build import BuildConfig, build_dataset, list_videos
+from ..data.masks import MASK_SOURCES
+from ..data.sampling import SPREADS
+from ..data.store import DEFAULT_SMALL_SIZE, open_dataset
+from ..data.trackers import TRACKERS
 from ..errors import ECFlowError
-from .masks import MASK_SOURCES
-from .sampling import SPREADS
-from .store import DEFAULT_SMALL_SIZE
-from .trackers import TRACKERS
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -67,9 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _config(args):
-    from .build import BuildConfig
-
+def _config(args) -> BuildConfig:
     return BuildConfig(tracker=args.tracker, mask=args.mask, n_points=args.points, spread=args.spread, seed=args.seed,
                        small_size=args.small_size, robot=args.robot, mask_dir=args.mask_dir,
                        checkpoint=args.checkpoint, sam2_checkpoint=args.sam2_checkpoint, sam2_config=args.sam2_config)
@@ -81,21 +80,17 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     try:
         if args.command == "collect-metaworld":
-            from ..eval.metaworld import parse_tasks
-            from .build import collect_metaworld
+            from ..eval.selection import parse_tasks
+            from ..sim.collect import collect_metaworld
 
             seeds = list(range(args.first_seed, args.first_seed + args.episodes))
             ds = collect_metaworld(parse_tasks(args.tasks), seeds, args.out, _config(args), workers=args.workers,
                                    videos_dir=args.keep_videos, command=command, camera=args.camera,
                                    width=args.width, height=args.height)
         elif args.command == "build":
-            from .build import build_dataset, list_videos
-
             ds = build_dataset(list_videos(args.videos), args.out, _config(args), instruction=args.instruction,
                                fps=args.fps, command=command)
         else:
-            from .store import open_dataset
-
             ds = open_dataset(args.dataset, verify=args.verify)
             print((ds.path / "README.md").read_text() if (ds.path / "README.md").exists() else ds.path)
             if args.verify:

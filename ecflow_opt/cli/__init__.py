@@ -1,0 +1,5 @@
+"""The ``ecflow`` command line: ``ecflow demo | train | collect-demos | metaworld | data``."""
+
+from .main import main
+
+__all__ = ["main"]

@@ -1,0 +1,27 @@
+"""Which episodes to run: seeds and Meta-World task names as the command lines take them."""
+
+from __future__ import annotations
+
+from ..errors import InvalidInputError
+from ..sim.tasks import PAPER_TASKS, task_info
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"0-24"``, ``"3"`` or ``"0,2,5-7"`` to a sorted list of seeds."""
+    seeds: set[int] = set()
+    for part in (p.strip() for p in text.split(",")):
+        lo, _, hi = part.partition("-")
+        if not part:
+            continue
+        if not lo.isdigit() or (hi and not hi.isdigit()) or (hi and int(hi) < int(lo)):
+            raise InvalidInputError(f"seeds must look like '0-24' or '0,3,5-7', got {text!r}")
+        seeds.update(range(int(lo), int(hi or lo) + 1))
+    if not seeds:
+        raise InvalidInputError("no seeds given")
+    return sorted(seeds)
+
+
+def parse_tasks(text: str) -> list[str]:
+    """Comma-separated task names, or ``"paper"`` for the paper's nine."""
+    names = list(PAPER_TASKS) if text == "paper" else [t.strip() for t in text.split(",") if t.strip()]
+    return [task_info(n).name for n in names]  # validates, strips "-v3"

@@ -1,0 +1,104 @@
+"""Options of :func:`~ecflow_opt.solve_horizon`, validated on construction, and which modes use which."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+
+from .errors import InvalidInputError
+from .losses import LOSSES
+from .points import ASSIGNMENT_RULES, PointFilter
+
+MODES = ("full", "eef", "per_step")
+HESSIANS = ("gauss-newton", "exact")
+
+@dataclass(frozen=True)
+class SolveOptions:
+    """Options of :func:`solve_horizon`.
+
+    Attributes:
+        loss: robust loss ρ on squared pixel residuals: ``"cauchy"``, ``"huber"`` (pseudo-Huber) or ``"l2"``.
+        loss_scale_px: the loss scale c, pixels.
+        smoothness: λ, weight of Σ‖q_t − q_{t−1}‖² (px² per rad²).
+        max_step: optional bound on |q_t − q_{t−1}| per joint and frame, rad.
+        point_filter: thresholds of the point filter (``PointFilter.off()`` disables it).
+        assignment: ``"box_3d"`` or ``"image_box"`` (the paper's rule), see :mod:`ecflow_opt.points`.
+        min_points: fewest kept points (and visible points per frame) for a trustworthy solve (``full``,
+            ``per_step``; ``eef`` needs the 4 points of a PnP).
+        max_residual_px: a solve whose per-frame robust residual exceeds this is reported not ok.
+        max_outside_fraction: a frame where more of the kept points leave the image is reported not ok.
+        max_pose_uncertainty_m: ``eef`` mode: a frame whose end-effector position its points determine only
+            to worse than this (3σ, metres) is reported not ok.
+        exclude_links: names of links whose points the solve ignores (they keep ``link_of`` and ``p_link``),
+            e.g. the fingers, whose motion the arm model (fingers locked) cannot explain; see
+            :func:`ecflow_opt.gripper.gripper_closure`.
+        link_balance: α in [0, 1]: each point's weight is scaled by n_link^(−α), n_link the kept points on its
+            link; 0 weighs every point alike (big links dominate), 1 gives every link the same total weight
+            (a hand with a few points counts as much as the upper arm).
+        max_iter: IPOPT iteration limit.
+        tol: IPOPT's convergence tolerance on the scaled KKT error; the cost is a weighted mean of px². The
+            solve stops at the first iterate within 10 x tol (IPOPT's "acceptable" level): on the benchmark
+            the end-effector errors equal those at tol = 1e-4 to 0.001 mm, with two iterations fewer.
+        hessian: ``"gauss-newton"`` (Σ 2 w ρ'(s) JᵀJ through the joints' projection rows: positive
+            semi-definite and cheap) or ``"exact"`` (CasADi's exact Hessian of the Lagrangian).
+        jit: compile the gradient and Hessian to C with the system compiler, cached on disk
+            (:mod:`ecflow_opt.compiled`): about 20 s the first time a problem is met, milliseconds in later
+            processes, then 2-3x faster solves (benchmarks/solve_horizon.py --jit). Without it every function
+            runs in CasADi's SX virtual machine.
+    """
+
+    loss: str = "cauchy"
+    loss_scale_px: float = 2.0
+    smoothness: float = 1e-3
+    max_step: float | None = None
+    point_filter: PointFilter = field(default_factory=PointFilter)
+    assignment: str = "box_3d"
+    min_points: int = 6
+    max_residual_px: float = 6.0
+    max_outside_fraction: float = 0.5
+    max_pose_uncertainty_m: float = 0.05
+    exclude_links: tuple[str, ...] = ()
+    link_balance: float = 0.0
+    max_iter: int = 200
+    tol: float = 1e-3
+    hessian: str = "gauss-newton"
+    jit: bool = False
+
+    def __post_init__(self) -> None:
+        if self.loss not in LOSSES:
+            raise InvalidInputError(f"loss must be one of {LOSSES}, got {self.loss!r}")
+        if self.loss_scale_px <= 0 or self.smoothness < 0:
+            raise InvalidInputError("loss_scale_px must be > 0 and smoothness >= 0")
+        if self.max_step is not None and self.max_step <= 0:
+            raise InvalidInputError("max_step must be positive (rad per frame) or None")
+        if not 0.0 <= self.link_balance <= 1.0:
+            raise InvalidInputError(f"link_balance must be in [0, 1], got {self.link_balance}")
+        if not 0 < self.tol < 1:
+            raise InvalidInputError(f"tol must be in (0, 1), got {self.tol}")
+        if self.hessian not in HESSIANS:
+            raise InvalidInputError(f"hessian must be one of {HESSIANS}, got {self.hessian!r}")
+        if self.jit and self.hessian == "exact":
+            raise InvalidInputError("jit=True compiles the Gauss-Newton Hessian: use hessian='gauss-newton'")
+        if self.assignment not in ASSIGNMENT_RULES:
+            raise InvalidInputError(f"assignment must be one of {ASSIGNMENT_RULES}, got {self.assignment!r}")
+
+
+# what each mode does not read: setting one of these away from its default for that mode is refused
+_FULL_ONLY = ("smoothness", "max_step", "max_iter", "tol", "hessian", "jit")
+MODE_IGNORES: dict[str, tuple[str, ...]] = {
+    "full": ("max_pose_uncertainty_m",),
+    "eef": ("loss", "min_points", "link_balance", *_FULL_ONLY),
+    "per_step": ("max_pose_uncertainty_m", *_FULL_ONLY),
+}
+
+
+def check_options_for_mode(options: SolveOptions, mode: str) -> None:
+    """Refuse options that ``mode`` would ignore (given away from their defaults), naming the modes using them."""
+    if mode not in MODES:
+        raise InvalidInputError(f"mode must be one of {MODES}, got {mode!r}")
+    default = SolveOptions()
+    ignored = [f.name for f in fields(SolveOptions)
+               if f.name in MODE_IGNORES[mode] and getattr(options, f.name) != getattr(default, f.name)]
+    if ignored:
+        users = {name: [m for m in MODES if name not in MODE_IGNORES[m]] for name in ignored}
+        said = "; ".join(f"{name} is read by mode {' and '.join(map(repr, ms))}" for name, ms in users.items())
+        raise InvalidInputError(f"mode {mode!r} ignores {', '.join(ignored)}: {said}")
