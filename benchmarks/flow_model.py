@@ -5,7 +5,10 @@ the episode's own query points (400, spread over links) and T+1 frames uniformly
 episode, the mean endpoint error (pixels, over points and frames 1..T) of:
   - the model (DDIM, --steps-main steps, seed 0), and the mean of 4 samples drawn in one batch,
   - zero motion (every point stays put),
-  - the nearest training demo of the same task (by first image), its flow replayed at the query points.
+  - the nearest training demo of the same task (by first image), its flow replayed at the query points,
+  - with --upright: the model given the image turned right side up (180°, as ``ecflow_opt.display`` shows it)
+    and the queries turned with it, its prediction turned back: what the model would make of images that
+    entered the library upright.
 Then the model's error and sampling time (400 points x 8 frames, whole predict call) per number of DDIM steps.
 
     python benchmarks/flow_model.py --model models/metaworld_shift/model.pt --train data/metaworld \
@@ -23,6 +26,7 @@ import numpy as np
 import torch
 
 from ecflow_opt.data import open_dataset
+from ecflow_opt.display import upright_uv
 from ecflow_opt.learn import FlowPredictor
 from ecflow_opt.learn.nearest import NearestDemoFlow, zero_motion_flow
 
@@ -39,6 +43,7 @@ def main() -> None:
     p.add_argument("--heldout", default="data/metaworld_heldout")
     p.add_argument("--steps", default="1,2,5,10,20,50", help="DDIM steps to sweep")
     p.add_argument("--steps-main", type=int, default=5)
+    p.add_argument("--upright", action="store_true", help="also: the model on images turned right side up")
     p.add_argument("--json")
     args = p.parse_args()
     torch.set_num_threads(2)
@@ -56,7 +61,12 @@ def main() -> None:
         truth = ep.tracks[:, frames, :2].astype(float)
         q = truth[:, 0]
         r = per_task[ep.meta["task"]]
-        for label, uv in (("model", pred.predict(rgb, ep.instruction, q, steps=args.steps_main).uv),
+        rows = []
+        if args.upright:
+            turned = upright_uv(pred.predict(np.ascontiguousarray(rgb[::-1, ::-1]), ep.instruction,
+                                             upright_uv(q, ep.camera), steps=args.steps_main).uv, ep.camera)
+            rows.append(("model_upright", turned))
+        for label, uv in (*rows, ("model", pred.predict(rgb, ep.instruction, q, steps=args.steps_main).uv),
                           ("model_mean4", pred.predict(rgb, ep.instruction, q, steps=args.steps_main, samples=4).uv),
                           ("zero", zero_motion_flow(q, T).uv),
                           ("nearest", nearest.predict(rgb, ep.instruction, q).uv)):
@@ -75,6 +85,7 @@ def main() -> None:
     tasks = {t: {k: float(np.mean(v)) for k, v in r.items()} | {"episodes": len(r["model"])}
              for t, r in sorted(per_task.items())}
     keys = ["model", "model_mean4", "zero", "nearest", "model_last", "model_mean4_last", "zero_last", "nearest_last"]
+    keys += ["model_upright", "model_upright_last"] if args.upright else []
     tasks["mean"] = {k: float(np.mean([tasks[t][k] for t in per_task])) for k in keys}
     print("| task | model EPE (px) | model, mean of 4 | zero motion | nearest demo | model / nearest | "
           "mean of 4 / nearest | final frame: model | zero | nearest |")
@@ -83,6 +94,10 @@ def main() -> None:
         print(f"| {t} | {v['model']:.2f} | {v['model_mean4']:.2f} | {v['zero']:.2f} | {v['nearest']:.2f} | "
               f"{v['model'] / v['nearest']:.2f} | {v['model_mean4'] / v['nearest']:.2f} | {v['model_last']:.2f} | "
               f"{v['zero_last']:.2f} | {v['nearest_last']:.2f} |")
+    if args.upright:
+        m = tasks["mean"]
+        print(f"\nimages turned upright: model EPE {m['model_upright']:.2f} px against {m['model']:.2f} px as the "
+              f"camera gives them ({m['model_upright'] / m['model']:.1f}x; zero motion {m['zero']:.2f})")
     steps = {s: {"epe": float(np.mean(v["epe"])), "median_seconds": float(np.median(v["seconds"])),
                  "epe_mean4": float(np.mean(v["epe4"])), "median_seconds_mean4": float(np.median(v["seconds4"]))}
              for s, v in by_steps.items()}

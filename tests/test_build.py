@@ -11,6 +11,7 @@ from ecflow_opt.data.video import save_video
 from ecflow_opt.errors import InvalidInputError
 
 
+@pytest.mark.slow
 def test_episode_from_a_simulated_demo(demo_video):
     ep = episode_from_video(demo_video, BuildConfig(tracker="oracle", mask="simulator", n_points=200,
                                                     small_size=(64, 48)))
@@ -54,6 +55,7 @@ def test_build_resumes_and_the_cli_builds_and_verifies(tmp_path, demo_video, cap
     assert "not a folder of videos" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_collect_metaworld(tmp_path, capsys):
     pytest.importorskip("metaworld")
     from ecflow_opt.cli import main

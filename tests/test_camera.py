@@ -145,6 +145,7 @@ def _meta_world_with_markers():
     return model, [model.geom(n).id for n in names]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("width,height", [(480, 480), (320, 240)])
 def test_from_mujoco_matches_segmentation_render(width, height, sawyer, door_env):
     import mujoco

@@ -17,6 +17,7 @@ def test_synthetic_demo_runs(capsys):
     assert "full" in out and "TOPP-RA" in out
 
 
+@pytest.mark.slow
 def test_released_model_opens_the_door(tmp_path, capsys):
     """The README's run command: the released checkpoint, door-open seed 0 (held out of training), full mode.
     The rollout's first frame is the scene's own render; the overlay is an image; the record says success."""

@@ -27,6 +27,7 @@ def test_parse_seeds_and_tasks():
         parse_tasks("door-open,fly")
 
 
+@pytest.mark.slow
 def test_resume_skips_finished_episodes(tmp_path, capsys):
     out = tmp_path / "r.jsonl"
     argv = ["--tasks", "button-press", "--seeds", "0-1", "--max-steps", "10", "--out", str(out), "--json"]
@@ -62,6 +63,7 @@ def test_an_exception_is_a_recorded_failure():
     json.dumps(record)  # serialisable
 
 
+@pytest.mark.slow
 def test_learned_and_replayed_flows_run_end_to_end(tmp_path, capsys, tiny_model, handle_press_dataset):
     """--flow model (a tiny model: its flows are poor, the pipeline must still run) and --flow nearest."""
     out = tmp_path / "r.jsonl"

@@ -10,6 +10,7 @@ NOTEBOOK = Path(__file__).resolve().parent.parent / "notebooks" / "eef_vs_full_j
 FIGURES = ("latency_by_mode.png", "eef_error_vs_occlusion.png", "metaworld_success_by_mode.png")
 
 
+@pytest.mark.slow
 def test_notebook_executes_and_saves_its_figures(tmp_path, monkeypatch):
     nbformat = pytest.importorskip("nbformat")
     nbclient = pytest.importorskip("nbclient")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ecflow_opt import InvalidInputError, SolverError
+from ecflow_opt import InvalidInputError, PlanRejectedError, PointFilter
 from ecflow_opt.flow import Flow
 from ecflow_opt.solve import SolveOptions, solve_horizon
 from ecflow_opt.synthetic import synthetic_scene
@@ -48,8 +48,9 @@ def test_full_survives_occluded_end_effector_but_eef_mode_refuses(franka):
     assert not np.any(np.isin(full.link_of[full.kept], franka.eef_links))
     eef = solve_horizon(scene.flow, robot=franka, mode="eef")
     assert not eef.ok and "too few points" in eef.status
-    with pytest.raises(SolverError):
+    with pytest.raises(PlanRejectedError) as err:
         eef.raise_if_failed()
+    assert err.value.solution is eef
 
 
 def test_joint_limits_hold_exactly_when_the_flow_asks_beyond_them(franka):
@@ -173,6 +174,7 @@ def test_bad_inputs(franka):
         Flow(uv=np.full((3, 9, 2), np.nan))
 
 
+@pytest.mark.slow
 def test_sawyer_in_a_real_meta_world_render(sawyer, door_env):
     """Points from the simulator's segmentation and depth at frame 0, future tracks of the body-attached
     points (visibility by a depth test against each frame's render), solved and compared with the truth."""
@@ -243,6 +245,7 @@ def test_gauss_newton_and_exact_hessians_reach_the_same_optimum(franka):
         SolveOptions(hessian="bfgs")
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(__import__("shutil").which("gcc") is None, reason="JIT needs a C compiler (gcc)")
 def test_jit_compiled_problem_gives_the_same_solution(franka, tmp_path, monkeypatch):
     monkeypatch.setenv("ECFLOW_OPT_CACHE", str(tmp_path))
@@ -270,3 +273,56 @@ def test_eef_mode_reports_a_poorly_determined_pose(franka):
         else:
             assert "untrustworthy" in sol.status and "3 sigma" in sol.status
     assert any(results) and not all(results)
+
+
+def test_max_step_bounds_every_joint_step(franka):
+    scene = synthetic_scene(franka, noise_px=0.5, seed=6)
+    free = solve_horizon(scene.flow, robot=franka)
+    steps = np.abs(np.diff(free.waypoints, axis=0))
+    bound = 0.5 * steps.max()  # half the largest step the unbounded plan takes
+    sol = solve_horizon(scene.flow, robot=franka, max_step=bound)
+    assert np.all(np.abs(np.diff(sol.waypoints, axis=0)) <= bound + 1e-6)
+    assert steps.max() > bound + 1e-3  # the bound was active
+
+
+def test_pseudo_huber_loss_is_robust_too(franka):
+    scene = synthetic_scene(franka, noise_px=0.5, outliers=0.1, occluded=0.2, seed=3)
+    huber = solve_horizon(scene.flow, robot=franka, loss="huber")
+    l2 = solve_horizon(scene.flow, robot=franka, loss="l2")
+    assert huber.ok, huber.status
+    assert _eef_error_mm(huber, scene) < 0.7 * _eef_error_mm(l2, scene)
+
+
+def test_paper_image_box_assignment_solves_on_fewer_points(franka):
+    scene = synthetic_scene(franka, noise_px=0.5, seed=0)
+    box3d = solve_horizon(scene.flow, robot=franka)
+    paper = solve_horizon(scene.flow, robot=franka, assignment="image_box")
+    assert paper.ok, paper.status
+    assert paper.stats["n_kept"] < box3d.stats["n_kept"]  # ambiguous image boxes drop points
+    assert _eef_error_mm(paper, scene) < 3.0
+
+
+@pytest.mark.parametrize(("mode", "option"), [("eef", {"smoothness": 0.1}), ("eef", {"jit": True}),
+                                              ("per_step", {"max_step": 0.1}), ("eef", {"link_balance": 1.0}),
+                                              ("full", {"max_pose_uncertainty_m": 1.0})])
+def test_an_option_the_mode_ignores_is_refused(franka, mode, option):
+    scene = synthetic_scene(franka, noise_px=0.5, seed=0)
+    (name,) = option
+    with pytest.raises(InvalidInputError, match=f"mode '{mode}' ignores {name}"):
+        solve_horizon(scene.flow, robot=franka, mode=mode, **option)
+
+
+def test_q_init_is_refused_outside_full_mode(franka):
+    scene = synthetic_scene(franka, noise_px=0.5, seed=0)
+    with pytest.raises(InvalidInputError, match="q_init"):
+        solve_horizon(scene.flow, robot=franka, mode="per_step", q_init=scene.q_true[1:])
+
+
+def test_visibility_threshold_has_one_source(franka):
+    """Raising the filter's threshold above every point's visibility leaves nothing visible to any check."""
+    scene = synthetic_scene(franka, noise_px=0.5, seed=0)
+    flow = scene.flow.replace(visible=np.full_like(scene.flow.visible, 0.6))
+    assert solve_horizon(flow, robot=franka).ok
+    strict = PointFilter(visibility_threshold=0.7)
+    sol = solve_horizon(flow, robot=franka, point_filter=strict)
+    assert not sol.ok and "too few" in sol.status

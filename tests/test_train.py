@@ -10,6 +10,7 @@ torch = pytest.importorskip("torch")
 from conftest import tiny_config  # noqa: E402
 
 from ecflow_opt.errors import InvalidInputError  # noqa: E402
+from ecflow_opt.learn.checkpoint import file_sha256  # noqa: E402
 from ecflow_opt.learn.predictor import FlowPredictor  # noqa: E402
 from ecflow_opt.learn.train import read_log, train  # noqa: E402
 
@@ -30,6 +31,7 @@ def test_a_tiny_model_overfits_two_episodes(tiny_model, toy_flow_dataset):
         assert err < 0.25 * zero, (name, err, zero)
 
 
+@pytest.mark.slow
 def test_resume_continues_the_same_loss_curve(toy_flow_dataset, tmp_path):
     cfg = tiny_config(steps=40)
     train(toy_flow_dataset.path, cfg, tmp_path / "straight", progress=False)
@@ -103,8 +105,13 @@ def test_a_run_can_start_from_a_release(tiny_model, toy_flow_dataset, tmp_path):
     first = read_log(tmp_path / "warm" / "loss.csv")[0]["loss"]
     assert first < cold[0]["loss"] / 2 and first < 2 * trained[-1]["loss"]
     facts = torch.load(warm, weights_only=True)["trained"]
-    assert facts["steps"] == 20 and facts["init"] == {"path": str(path), "steps": 300,
-                                                      "seconds": pytest.approx(facts["init"]["seconds"])}
+    parent = {"path": str(path), "sha256": file_sha256(path), "steps": 300,
+              "seconds": pytest.approx(facts["init"]["seconds"])}
+    assert facts["steps"] == 20 and facts["init_chain"] == [parent] and facts["init"] == parent
+    assert facts["episodes"] == toy_flow_dataset.names  # the dataset's episodes are named in the release
+    again = train(toy_flow_dataset.path, tiny_config(steps=2), tmp_path / "again", progress=False, init=warm)
+    chain = torch.load(again, weights_only=True)["trained"]["init_chain"]
+    assert [c["sha256"] for c in chain] == [file_sha256(warm), file_sha256(path)]  # the whole lineage
     with pytest.raises(InvalidInputError, match="another model config"):
         train(toy_flow_dataset.path, tiny_config(steps=5, goal_branch=False), tmp_path / "other", progress=False,
               init=path)

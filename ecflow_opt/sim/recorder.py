@@ -2,7 +2,8 @@
 
 ``Recorder(scene)`` is an executor ``on_step`` hook: it keeps every ``every``-th RGB frame (plus the first),
 and ``save(folder, name, executor)`` writes ``<name>.mp4`` (OpenCV, ``mp4v``) or ``<name>.gif``, and
-``<name>_flow.png``, the first plan's flow drawn over the image it was predicted from.
+``<name>_flow.png``, the first plan's flow drawn over the image it was predicted from. Both are shown right
+side up (:mod:`ecflow_opt.display`): Meta-World's corner cameras hang upside down.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..display import upright_image
 from ..errors import InvalidInputError
 from ..plots import plot_flow
 
@@ -53,6 +55,7 @@ class Recorder:
         if every < 1:
             raise InvalidInputError(f"every must be >= 1, got {every}")
         self.frames: list[np.ndarray] = [scene.render_rgb()]
+        self.camera = scene.camera()
         self.every, self.then = int(every), then
         self.fps = 1.0 / (scene.dt * self.every)  # real time
 
@@ -69,9 +72,10 @@ class Recorder:
             raise InvalidInputError(f"video_format must be one of {VIDEO_FORMATS}, got {video_format!r}")
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
-        paths = {"video": write_video(np.stack(self.frames), folder / f"{name}.{video_format}",
-                                      fps=self.fps)}
+        frames = np.stack([upright_image(f, self.camera) for f in self.frames])
+        paths = {"video": write_video(frames, folder / f"{name}.{video_format}", fps=self.fps)}
         flow = executor.first_flow
         if flow is not None:
-            paths["flow"] = plot_flow(self.frames[0], flow, folder / f"{name}_flow.png", title=name)
+            paths["flow"] = plot_flow(self.frames[0], flow, folder / f"{name}_flow.png", title=name,
+                                      camera=self.camera)
         return paths
