@@ -11,6 +11,8 @@ from .camera import Camera
 from .errors import InvalidInputError
 from .validate import as_array
 
+VISIBILITY_THRESHOLD = 0.5  # a point counts as visible in a frame where its visibility is at least this
+
 
 @dataclass(frozen=True, eq=False)
 class Flow:
@@ -22,7 +24,7 @@ class Flow:
 
     Attributes:
         uv: pixel coordinates, (N, T+1, 2).
-        visible: visibility, (N, T+1), 1 = visible. Defaults to all ones.
+        visible: visibility, (N, T+1), 1 = visible (seen where >= ``VISIBILITY_THRESHOLD``). Defaults to all ones.
         camera: the calibrated camera of the images.
         q0: arm configuration at frame 0, (n,).
         depth: frame-0 depth image, (H, W), metres along the optical axis (NaN or <= 0 = invalid).

@@ -17,7 +17,7 @@ import pinocchio as pin
 
 from .camera import Camera
 from .errors import InvalidInputError
-from .flow import Flow
+from .flow import VISIBILITY_THRESHOLD, Flow
 from .kinematics import full_configuration
 from .robot import Robot
 from .robot_loading import load_robot
@@ -72,7 +72,7 @@ def gripper_closure(flow: Flow, solution: Solution, robot: str | Robot, camera: 
     sigma = np.where(grip.upper - g_ref >= g_ref - grip.lower, 1.0, -1.0)
     out = np.full(flow.horizon, np.nan)
     for t in range(flow.horizon):
-        seen = (flow.visible[:, t + 1] >= 0.5) & np.all(np.isfinite(solution.p_link), axis=1)
+        seen = (flow.visible[:, t + 1] >= VISIBILITY_THRESHOLD) & np.all(np.isfinite(solution.p_link), axis=1)
         c, w = [], []
         for link, k in fingers.items():
             idx = np.flatnonzero(seen & (solution.link_of == link))

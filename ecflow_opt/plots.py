@@ -8,7 +8,7 @@ import numpy as np
 
 from .camera import Camera
 from .display import upright_image, upright_uv
-from .flow import Flow
+from .flow import VISIBILITY_THRESHOLD, Flow
 
 
 def plot_flow(image: np.ndarray, flow: Flow, path: str | Path, title: str | None = None,
@@ -30,7 +30,7 @@ def plot_flow(image: np.ndarray, flow: Flow, path: str | Path, title: str | None
     colours = plt.cm.viridis(np.linspace(0, 1, flow.horizon + 1))
     for i in idx:
         ax.plot(uv[i, :, 0], uv[i, :, 1], "-", color="white", lw=0.4, alpha=0.6)
-        seen = flow.visible[i] >= 0.5
+        seen = flow.visible[i] >= VISIBILITY_THRESHOLD
         ax.scatter(uv[i, seen, 0], uv[i, seen, 1], s=4, c=colours[seen])
         ax.scatter(uv[i, ~seen, 0], uv[i, ~seen, 1], s=4, facecolors="none", edgecolors=colours[~seen])
     ax.set_xlim(-0.5, w - 0.5)

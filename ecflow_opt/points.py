@@ -24,7 +24,7 @@ import numpy as np
 
 from .camera import Camera
 from .errors import InvalidInputError
-from .flow import Flow
+from .flow import VISIBILITY_THRESHOLD, Flow
 from .kinematics import frame_poses
 from .robot import Robot
 
@@ -36,9 +36,12 @@ NEAREST_SURFACE_RATIO = 0.5  # ``box_3d``: an ambiguous point's nearest link mus
 
 @dataclass(frozen=True)
 class PointFilter:
-    """Thresholds of the point filter; ``PointFilter.off()`` keeps every point with a valid 3D position."""
+    """Thresholds of the point filter; ``PointFilter.off()`` keeps every point with a valid 3D position.
 
-    visibility_threshold: float = 0.5
+    ``visibility_threshold`` is what "visible" means everywhere in the solver (filtering, the pre-checks,
+    residuals, ``eef``'s PnP)."""
+
+    visibility_threshold: float = VISIBILITY_THRESHOLD
     min_consistent_pairs: int = 1
     min_motion_px: float = 1.0
     depth_range: tuple[float, float] = (0.05, 20.0)

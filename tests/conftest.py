@@ -99,7 +99,8 @@ def tiny_config(steps: int = 300, goal_branch: bool = True):
 
 @pytest.fixture(scope="session")
 def tiny_model(toy_flow_dataset, tmp_path_factory):
-    """(path of model.pt, output folder) of a tiny model trained on the toy dataset."""
+    """(path of model.pt, output folder) of a tiny model trained on the toy dataset (about 40 s: the tests
+    that use it are marked ``slow``)."""
     pytest.importorskip("torch")
     from ecflow_opt.learn.train import train
 

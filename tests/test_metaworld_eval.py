@@ -73,6 +73,11 @@ def test_learned_and_replayed_flows_run_end_to_end(tmp_path, capsys, tiny_model,
     model, nearest = ev.read_results(out)
     assert "error" not in model and model["checkpoint"] == str(tiny_model[0]) and model["ddim_steps"] == 3
     assert "error" not in nearest and nearest["plans"] >= 1 and nearest["solve_status"][0] == "solved"
+    from ecflow_opt.learn.checkpoint import file_sha256
+    from ecflow_opt.provenance import code_version
+
+    assert model["checkpoint_sha256"] == file_sha256(tiny_model[0]) and nearest["checkpoint_sha256"] is None
+    assert model["code_version"] == nearest["code_version"] == code_version()
 
 
 def test_table_has_ours_beside_the_paper():

@@ -19,6 +19,7 @@ def inputs(toy_flow_dataset):
     return ep.frames[0], ep.instruction, ep.tracks[:20, 0, :2].astype(float)
 
 
+@pytest.mark.slow
 def test_checkpoint_round_trip_gives_identical_samples(tiny_model, inputs):
     path, _ = tiny_model
     a, b = FlowPredictor.from_checkpoint(path), FlowPredictor.from_checkpoint(path.parent)
@@ -31,6 +32,7 @@ def test_checkpoint_round_trip_gives_identical_samples(tiny_model, inputs):
     assert fa.instruction == inputs[1] and a.trained["steps"] == 300
 
 
+@pytest.mark.slow
 def test_more_query_points_than_trained_and_a_goal_image(tiny_model, inputs):
     pred = FlowPredictor.from_checkpoint(tiny_model[0])
     rgb, text, _ = inputs
@@ -41,6 +43,7 @@ def test_more_query_points_than_trained_and_a_goal_image(tiny_model, inputs):
     assert pred.predict(big, text, q * 2 + 0.5, steps=5).uv.shape == (200, 5, 2)
 
 
+@pytest.mark.slow
 def test_bad_inputs_raise_clear_errors(tiny_model, inputs, tmp_path):
     pred = FlowPredictor.from_checkpoint(tiny_model[0])
     rgb, text, q = inputs

@@ -93,3 +93,32 @@ def test_cli_writes_the_file(tmp_path, capsys):
     assert "| ours | 0.250 |" in out.read_text()
     assert report.main([f"ours={tmp_path / 'none.jsonl'}"]) == 2
     assert "error:" in capsys.readouterr().err
+
+
+def test_rows_name_the_code_and_checkpoint_that_produced_them(tmp_path):
+    _write(tmp_path / "old.jsonl", lambda t, s: True)  # records from before provenance was recorded
+    path = tmp_path / "new.jsonl"
+    _write(path, lambda t, s: True, code_version="git:abc123", checkpoint_sha256="f" * 64)
+    lines = path.read_text().splitlines()
+    lines[0] = lines[0].replace("git:abc123", "git:abc123+dirty")  # one episode ran on a modified tree
+    path.write_text("\n".join(lines) + "\n")
+    _write(tmp_path / "oracle.jsonl", lambda t, s: True, flow="oracle", checkpoint=None, code_version="git:abc123",
+           checkpoint_sha256=None)
+    text = report.build_report([f"old={tmp_path / 'old.jsonl'}", f"new={path}", f"oracle={tmp_path / 'oracle.jsonl'}"],
+                               list(PAPER_TASKS), "cmd")
+    row = {line.split(" | ")[0][2:]: line for line in text.splitlines() if "`" in line and "| " in line}
+    assert "not recorded (36) | not recorded (36) |" in row["old"]
+    assert "`git:abc123` (35), `git:abc123+dirty` (1) | `ffffffffffffffff` (36) |" in row["new"]
+    assert "`git:abc123` (36) | none (36) |" in row["oracle"]
+
+
+def test_new_records_carry_code_version_and_checkpoint_hash(tmp_path):
+    pytest.importorskip("metaworld")
+    from ecflow_opt.eval import metaworld as ev
+    from ecflow_opt.provenance import code_version
+
+    settings = ev.settings_of(ev.build_parser().parse_args(["--flow", "model", "--checkpoint", "nowhere.pt"]))
+    record = ev.run_episode(("handle-press", 0, settings, None))  # the checkpoint is missing: a recorded failure
+    assert record["code_version"] == code_version() and record["checkpoint_sha256"] is None
+    assert not record["success"] and "no flow model" in record["status"]
+    assert code_version().startswith(("git:", "ecflow-opt "))

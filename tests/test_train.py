@@ -15,6 +15,7 @@ from ecflow_opt.learn.predictor import FlowPredictor  # noqa: E402
 from ecflow_opt.learn.train import read_log, train  # noqa: E402
 
 
+@pytest.mark.slow
 def test_a_tiny_model_overfits_two_episodes(tiny_model, toy_flow_dataset):
     path, out = tiny_model
     log = read_log(out / "loss.csv")
@@ -75,6 +76,7 @@ def test_the_cli_trains(toy_flow_dataset, tmp_path, capsys):
     assert main(["train", "--data", str(tmp_path / "nothing"), "--config", str(tmp_path / "tiny.yaml")]) == 2
 
 
+@pytest.mark.slow
 def test_local_pretrained_image_weights(toy_flow_dataset, tiny_model, tmp_path):
     import dataclasses
 
@@ -96,6 +98,7 @@ def test_local_pretrained_image_weights(toy_flow_dataset, tiny_model, tmp_path):
         train(toy_flow_dataset.path, missing, tmp_path / "run2", progress=False)
 
 
+@pytest.mark.slow
 def test_a_run_can_start_from_a_release(tiny_model, toy_flow_dataset, tmp_path):
     path, out = tiny_model
     trained = read_log(out / "loss.csv")

@@ -13,7 +13,7 @@ SETTINGS = ("flow", "mode", "gripper", "camera", "width", "height", "horizon", "
 _SETTING_DEFAULTS = {"sampling": "links", "checkpoint": None, "train_data": None, "ddim_steps": 5,
                      "point_filter": "on", "samples": 1,
                      "snap_grasp": 0.0}
-_OLD_NAMES = {"balanced": "links", "area": "uniform"}  # the sampling names of records before 0.2
+_OLD_NAMES = {"balanced": "links", "area": "uniform"}  # the first names of the sampling settings
 
 
 def read_results(path: Path) -> list[dict]:

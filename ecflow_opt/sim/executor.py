@@ -246,8 +246,8 @@ class Executor:
         the other) only the move across it is kept: along a handle, where to hold is the flow's choice.
         Vertically it comes down, if need be, until the grasp (``grasp_depth_m`` below it) closes at the
         object's mid height there, halfway between that top and the lowest object point within 3 cm: the
-        flow's sparse frames can put the closing fingers over a block, where they close on nothing (measured
-        with the oracle flow on shelf-place, validation seeds 25-49: 0.72 before, 0.96 after)."""
+        flow's sparse frames can put the closing fingers over a block, where they close on nothing (with the
+        oracle flow on shelf-place, validation seeds 25-49: 0.96 with this rule, 0.72 without; docs/results.md)."""
         _, points = self._object_pixels()
         if len(points) == 0:
             return point
