@@ -11,6 +11,7 @@ from .points import ASSIGNMENT_RULES, PointFilter
 MODES = ("full", "eef", "per_step")
 HESSIANS = ("gauss-newton", "exact")
 
+
 @dataclass(frozen=True)
 class SolveOptions:
     """Options of :func:`solve_horizon`.

@@ -11,6 +11,7 @@ from ecflow_opt.cli import main as cli
 from ecflow_opt.errors import InvalidInputError
 
 
+@pytest.mark.slow
 def test_synthetic_demo_runs(capsys):
     assert cli(["demo", "--synthetic", "--robot", "franka"]) == 0
     out = capsys.readouterr().out
