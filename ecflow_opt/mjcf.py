@@ -20,6 +20,7 @@ from .robot import Robot, Shape, box_mesh
 from .robot_builder import build_robot
 
 _AXES = {(1.0, 0.0, 0.0): "X", (0.0, 1.0, 0.0): "Y", (0.0, 0.0, 1.0): "Z"}
+MAX_RENDERED_GROUP = 2  # MuJoCo renders geom groups 0-2 by default
 
 
 def _se3(quat_wxyz: np.ndarray, pos: np.ndarray) -> pin.SE3:
@@ -130,24 +131,32 @@ def pinocchio_from_mujoco(mj_model, root_body: str):
         model.appendBodyToJoint(joint, inertia, M)
         frame = model.addBodyFrame(mj_model.body(b).name, joint, M, prev_frame)
         where[b] = (joint, M, frame)
-        for g in range(mj_model.body_geomadr[b], mj_model.body_geomadr[b] + mj_model.body_geomnum[b]):
-            if mj_model.geom_rgba[g, 3] <= 0.0 or mj_model.geom_group[g] > 2:
-                continue  # not rendered with MuJoCo's default geom groups
-            if mj_model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH:
-                mesh = mj_model.geom_dataid[g]
-                v0, nv = mj_model.mesh_vertadr[mesh], mj_model.mesh_vertnum[mesh]
-                f0, nf = mj_model.mesh_faceadr[mesh], mj_model.mesh_facenum[mesh]
-                verts = mj_model.mesh_vert[v0 : v0 + nv].astype(float)
-                faces = mj_model.mesh_face[f0 : f0 + nf].astype(int)
-            else:
-                verts, faces = primitive_mesh(int(mj_model.geom_type[g]), mj_model.geom_size[g].astype(float))
-                if verts is None:  # a plane or height field: its bounding box in the geom frame
-                    center, half = mj_model.geom_aabb[g, :3], mj_model.geom_aabb[g, 3:]
-                    verts, faces = box_mesh(center - half, center + half)
-            geometry.setdefault(mj_model.body(b).name, []).append(
-                (M * _se3(mj_model.geom_quat[g], mj_model.geom_pos[g]), verts, faces)
-            )
+        shapes = _body_shapes(mj_model, b, M)
+        if shapes:
+            geometry.setdefault(mj_model.body(b).name, []).extend(shapes)
     return model, geometry
+
+
+def _body_shapes(mj_model, b: int, M: pin.SE3) -> list[Shape]:
+    """The rendered geoms of body ``b`` as meshes placed relative to its joint (``M``: the body's placement)."""
+    mujoco = require_mujoco()
+    shapes = []
+    for g in range(mj_model.body_geomadr[b], mj_model.body_geomadr[b] + mj_model.body_geomnum[b]):
+        if mj_model.geom_rgba[g, 3] <= 0.0 or mj_model.geom_group[g] > MAX_RENDERED_GROUP:
+            continue  # not rendered with MuJoCo's default geom groups
+        if mj_model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH:
+            mesh = mj_model.geom_dataid[g]
+            v0, nv = mj_model.mesh_vertadr[mesh], mj_model.mesh_vertnum[mesh]
+            f0, nf = mj_model.mesh_faceadr[mesh], mj_model.mesh_facenum[mesh]
+            verts = mj_model.mesh_vert[v0 : v0 + nv].astype(float)
+            faces = mj_model.mesh_face[f0 : f0 + nf].astype(int)
+        else:
+            verts, faces = primitive_mesh(int(mj_model.geom_type[g]), mj_model.geom_size[g].astype(float))
+            if verts is None:  # a plane or height field: its bounding box in the geom frame
+                center, half = mj_model.geom_aabb[g, :3], mj_model.geom_aabb[g, 3:]
+                verts, faces = box_mesh(center - half, center + half)
+        shapes.append((M * _se3(mj_model.geom_quat[g], mj_model.geom_pos[g]), verts, faces))
+    return shapes
 
 
 def robot_from_mujoco(mj_model, config: dict, where: str = "MJCF model") -> Robot:
