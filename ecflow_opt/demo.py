@@ -35,7 +35,7 @@ def released_checkpoint() -> Path:
 
 def run_metaworld_demo(task: str = "door-open", seed: int = 0, flow: str = "model", checkpoint: str | None = None,
                        mode: str = "full", out: str | Path = "demo", video_format: str = "mp4",
-                       max_steps: int = 500, progress: bool = True) -> dict:
+                       max_steps: int = 500, progress: bool = True, perception: str = "ideal") -> dict:
     """Run one episode and save its media (see the module docstring); returns the episode record with the
     paths of what was written under ``"files"``."""
     from tqdm import tqdm
@@ -48,7 +48,7 @@ def run_metaworld_demo(task: str = "door-open", seed: int = 0, flow: str = "mode
         raise InvalidInputError(f"flow must be one of {DEMO_FLOWS}, got {flow!r}")
     config = ExecutorConfig(mode=mode, max_steps=max_steps)
     predictor = None
-    with Scene(task, seed) as scene:
+    with Scene(task, seed, perception=perception) as scene:
         if flow == "model":
             from .learn.predictor import FlowPredictor
             from .sim.predicted_flow import PredictedFlow
@@ -72,7 +72,7 @@ def run_metaworld_demo(task: str = "door-open", seed: int = 0, flow: str = "mode
                 twin.close()
         name = f"{scene.task.name}_seed{seed}"
         files = recorder.save(out, name, executor, video_format=video_format)
-    record = {**result.to_dict(), "flow": flow, "mode": mode,
+    record = {**result.to_dict(), "flow": flow, "mode": mode, "perception": perception,
               "checkpoint": str(checkpoint or RELEASED_CHECKPOINT) if flow == "model" else None,
               "checkpoint_sha256": predictor.sha256 if predictor is not None else None,
               "code_version": code_version()}

@@ -26,6 +26,8 @@ def test_released_model_opens_the_door(tmp_path, capsys):
     pytest.importorskip("torch")
     cv2 = pytest.importorskip("cv2")
     from ecflow_opt.data.video import read_video
+    from ecflow_opt.display import upright_image
+    from ecflow_opt.learn.checkpoint import file_sha256
     from ecflow_opt.sim.scene import Scene
 
     assert cli(["demo", "--task", "door-open", "--seed", "0", "--out", str(tmp_path)]) == 0
@@ -36,8 +38,9 @@ def test_released_model_opens_the_door(tmp_path, capsys):
     frames = read_video(tmp_path / "door-open_seed0.mp4").frames
     assert len(frames) == 1 + record["steps"] // 4  # every fourth control step, plus the first
     with Scene("door-open", 0) as scene:
-        first = scene.render_rgb()
+        first = upright_image(scene.render_rgb(), scene.camera())  # the video is shown right side up
     assert np.abs(frames[0].astype(float) - first).mean() < 4.0  # mp4 is lossy; another scene differs by > 20
+    assert record["checkpoint_sha256"] == file_sha256(record["checkpoint"]) and record["code_version"]
     overlay = cv2.imread(str(tmp_path / "door-open_seed0_flow.png"))
     assert overlay is not None and overlay.shape[0] > 100
 

@@ -72,3 +72,24 @@ def test_learned_flow_episode_reads_no_privileged_state(monkeypatch, task):
         result = run.run()
     assert locks.tried == []
     assert result.success, result.status  # the release solves seed 0 of both (docs/results.md)
+
+
+@pytest.mark.slow
+def test_realistic_perception_reads_no_segmentation(monkeypatch):
+    """Under realistic perception the agent sees no segmentation either: the mask is the robot's kinematic
+    render, the grasp object is found in the depth image."""
+    from ecflow_opt.learn.predictor import FlowPredictor
+    from ecflow_opt.sim.predicted_flow import PredictedFlow
+
+    locks = Locks(monkeypatch)
+    for name in ("render_geoms", "render_bodies", "body_mask"):
+        monkeypatch.setattr(Scene, name, locks.forbidden(f"Scene.{name} (segmentation)"))
+    predictor = FlowPredictor.from_checkpoint(RELEASE)
+    with Scene("shelf-place", seed=26, perception="realistic") as scene:
+        locks.lock_objects(scene)
+        obs = scene.observe()
+        assert obs.body is None and obs.robot_mask.any() and obs.perception == "realistic"
+        run = executor.Executor(scene, PredictedFlow(predictor, seed=0), executor.ExecutorConfig(max_steps=120))
+        result = run.run()
+    assert locks.tried == []
+    assert result.plans >= 1 and run.last_solution.ok  # it planned from what the sensors gave

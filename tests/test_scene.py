@@ -102,3 +102,21 @@ def test_same_seed_same_layout_and_bad_names():
         Scene("make-coffee")
     with pytest.raises(InvalidInputError, match="no camera"):
         Scene("door-open", camera="nope")
+
+
+def test_realistic_perception_is_what_a_real_robot_has():
+    from ecflow_opt.data.masks import iou
+
+    with Scene("door-open", seed=3, perception="realistic") as scene:
+        real, ideal = scene.observe(), scene.observe(perception="ideal")
+        assert real.body is None and real.perception == "realistic" and ideal.perception == "ideal"
+        assert iou(real.robot_mask, ideal.robot_mask) > 0.9  # the kinematic silhouette
+        assert set(np.unique(real.labels[real.robot_mask])) <= set(range(len(scene.robot.links)))
+        seen = (real.depth > 0) & (ideal.depth < 3.0)  # the sensor's pixels on the scene (not the far plane)
+        assert 0.8 < (real.depth > 0).mean() < 0.99  # it misses some pixels, as a sensor does
+        err = (real.depth - ideal.depth)[seen]
+        sigma = scene.sensor.sigma(ideal.depth[seen])
+        assert np.median(np.abs(err) / sigma) == pytest.approx(0.674, abs=0.06)  # |N(0, σ)| has median 0.674 σ
+        np.testing.assert_array_equal(scene.observe().depth, real.depth)  # seeded by episode and step
+    with pytest.raises(InvalidInputError, match="perception"):
+        Scene("door-open", perception="perfect")

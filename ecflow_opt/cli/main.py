@@ -22,6 +22,8 @@ def _add_demo(sub) -> None:
     demo.add_argument("--out", default="demo", help="output folder (default demo/)")
     demo.add_argument("--format", dest="video_format", choices=("mp4", "gif"), default="mp4")
     demo.add_argument("--max-steps", dest="max_steps", type=int, default=500, help="episode step limit")
+    demo.add_argument("--perception", choices=("ideal", "realistic"), default="ideal",
+                      help="realistic: a depth sensor model and the robot's kinematic mask, no segmentation")
     demo.add_argument("--synthetic", action="store_true",
                       help="instead: solve a synthetic scene in every mode (no MuJoCo, no torch)")
     demo.add_argument("--robot", default="franka", help="--synthetic: franka, sawyer or a URDF path")
@@ -67,7 +69,7 @@ def _demo(args) -> int:
     if args.synthetic:
         return run_synthetic_demo(args.robot, args.seed)
     record = run_metaworld_demo(args.task, args.seed, args.flow, args.checkpoint, args.mode, args.out,
-                                args.video_format, args.max_steps)
+                                args.video_format, args.max_steps, perception=args.perception)
     print(f"{record['task']} seed {record['seed']}: {'success' if record['success'] else 'failure'} "
           f"after {record['steps']} steps, {record['plans']} plan(s) ({record['status']})")
     for kind, path in record["files"].items():

@@ -26,6 +26,7 @@ import numpy as np
 
 from ..errors import InvalidInputError
 from ..provenance import code_version
+from ..sim.scene import PERCEPTIONS
 from .report import format_text, measured_row, paper_rows
 from .results import SETTINGS, read_results, setting_of, summarize
 from .selection import parse_seeds, parse_tasks
@@ -95,7 +96,8 @@ def run_episode(job: tuple[str, int, dict, str | None]) -> dict:
         from ..sim.recorder import Recorder
         from ..sim.scene import Scene
 
-        scene = Scene(task, seed, settings["camera"], settings["width"], settings["height"])
+        scene = Scene(task, seed, settings["camera"], settings["width"], settings["height"],
+                      perception=settings["perception"])
         source = _flow_source(settings, scene, seed)
         if settings["flow"] == "model":
             record["checkpoint_sha256"] = _predictor(settings).sha256
@@ -146,6 +148,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="off: keep every point with valid depth (the ablation without point filtering)")
     p.add_argument("--snap-grasp", dest="snap_grasp", type=float, default=0.08,
                    help="flow gripper rule: move a grasp point within this many metres of the object onto it (0: off)")
+    p.add_argument("--perception", choices=PERCEPTIONS, default="ideal",
+                   help="ideal: the simulator's segmentation and depth; realistic: a depth sensor model and the "
+                        "robot's kinematic mask, no segmentation (what a real robot has)")
     p.add_argument("--max-steps", dest="max_steps", type=int, default=500)
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--out", type=Path, default=Path("results.jsonl"))

@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 
 SETTINGS = ("flow", "mode", "gripper", "camera", "width", "height", "horizon", "points", "max_steps", "sampling",
-            "checkpoint", "train_data", "ddim_steps", "point_filter", "samples", "snap_grasp")
+            "checkpoint", "train_data", "ddim_steps", "point_filter", "samples", "snap_grasp", "perception")
 # settings added after results were first written: what records without them ran with
 _SETTING_DEFAULTS = {"sampling": "links", "checkpoint": None, "train_data": None, "ddim_steps": 5,
                      "point_filter": "on", "samples": 1,
-                     "snap_grasp": 0.0}
+                     "snap_grasp": 0.0, "perception": "ideal"}
 _OLD_NAMES = {"balanced": "links", "area": "uniform"}  # the first names of the sampling settings
 
 

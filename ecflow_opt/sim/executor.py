@@ -32,10 +32,12 @@ from ..flow import Flow
 from ..gripper import finger_links, finger_separation, gripper_closure
 from ..solve import MODES, Solution, solve_horizon
 from ..solve_options import MODE_IGNORES
+from ..tabletop import object_points
 from ..timing import time_parameterize, transition
 from .scene import Scene
 
 GRIPPER_RULES = ("paper", "flow")
+OBJECT_SEARCH_RADIUS_M = 0.3  # realistic perception, paper rule: the object is the nearest within this of the hand
 CLOSED, OPEN = 1.0, -1.0
 
 
@@ -227,10 +229,18 @@ class Executor:
         w = int(np.argmin(np.linalg.norm(tcps - point, axis=1)))
         return point, max(w, 1)
 
-    def _object_pixels(self) -> tuple[np.ndarray, np.ndarray]:
-        """Pixels (M, 2) of the task's grasp object with valid depth, and their world points (M, 3)."""
+    def _object_pixels(self, near: np.ndarray | None = None,
+                       radius_m: float = OBJECT_SEARCH_RADIUS_M) -> tuple[np.ndarray, np.ndarray]:
+        """Pixels (M, 2) of the task's grasp object with valid depth, and their world points (M, 3).
+
+        ``ideal`` perception: the object's segmentation. ``realistic``: no segmentation; the object standing on
+        the table nearest to ``near`` (default the tool centre) within ``radius_m``, found in the depth image
+        (:func:`ecflow_opt.tabletop.object_points`)."""
         scene = self.scene
         obs = scene.observe(rgb=False)
+        if obs.body is None:
+            near = scene.hand_position() - scene.tcp_offset() if near is None else near
+            return object_points(obs.depth, obs.camera, obs.robot_mask, near, radius_m)
         mask = scene.body_mask(scene.task.grasp_bodies, obs.body) & np.isfinite(obs.depth) & (obs.depth > 0)
         v, u = np.nonzero(mask)
         pix = np.column_stack([u, v]).astype(float)
@@ -248,7 +258,7 @@ class Executor:
         object's mid height there, halfway between that top and the lowest object point within 3 cm: the
         flow's sparse frames can put the closing fingers over a block, where they close on nothing (with the
         oracle flow on shelf-place, validation seeds 25-49: 0.96 with this rule, 0.72 without; docs/results.md)."""
-        _, points = self._object_pixels()
+        _, points = self._object_pixels(point, self.config.snap_grasp_m)
         if len(points) == 0:
             return point
         d = np.linalg.norm(points[:, :2] - point[:2], axis=1)

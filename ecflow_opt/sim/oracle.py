@@ -69,7 +69,9 @@ class OracleFlow:
         return states
 
     def __call__(self, scene: Scene) -> Flow:
-        obs = scene.observe(rgb=False)
+        """The expert's flow from the current state. Its points and tracks are simulator truth; under
+        ``realistic`` perception the flow carries the sensor's depth (not the true 3D points) for lifting."""
+        obs = scene.observe(rgb=False, perception="ideal")
         cam = obs.camera
         v, u = np.nonzero(obs.robot_mask & np.isfinite(obs.depth) & (obs.depth > 0))
         if len(u) == 0:
@@ -90,4 +92,6 @@ class OracleFlow:
         tracks = follow_attached_points(cam, X0, body_poses(scene.data, body), np.stack(poses), np.stack(depths),
                                         self.depth_tolerance_m)
         uv, vis = tracks[..., :2].astype(float), tracks[..., 2].astype(float)
+        if scene.perception == "realistic":
+            return Flow(uv, vis, cam, obs.q, scene.observe(rgb=False).depth, None, scene.task.instruction)
         return Flow(uv, vis, cam, obs.q, obs.depth, X0, scene.task.instruction)

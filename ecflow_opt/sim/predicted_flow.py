@@ -3,8 +3,9 @@
 ``PredictedFlow(predictor)(scene) -> Flow`` renders the current image, samples N points on the robot's mask
 (spread over its bodies, with valid depth), and asks ``predictor.predict(rgb, instruction, points, camera, q0,
 depth)``: a :class:`~ecflow_opt.learn.FlowPredictor`, or a baseline with the same interface
-(:class:`~ecflow_opt.learn.nearest.NearestDemoFlow`). The mask comes from the simulator's segmentation, where
-the paper uses SAM: the robot's own pixels are not what is being learned.
+(:class:`~ecflow_opt.learn.nearest.NearestDemoFlow`). The mask and depth are the scene's perception: the
+simulator's segmentation and depth buffer (``ideal``), or the robot's kinematic silhouette and a depth sensor
+model (``realistic``, what a real robot has; the paper uses SAM for the mask).
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ class PredictedFlow:
         mask = obs.robot_mask & np.isfinite(obs.depth) & (obs.depth > 0)
         if not mask.any():
             raise InvalidInputError(f"the robot is not visible from camera {scene.camera_name!r}")
-        q = sample_points(mask, self.n_points, self.rng, obs.body, self.spread)
+        q = sample_points(mask, self.n_points, self.rng, obs.labels, self.spread)
         flow = self.predictor.predict(obs.rgb, scene.task.instruction, q, camera=obs.camera, q0=obs.q,
                                       depth=obs.depth, seed=self.seed + self.calls, samples=self.samples)
         self.calls += 1

@@ -1,8 +1,12 @@
 """A Meta-World scene seen by one camera: RGB, metric depth, the robot's mask, joint and gripper state.
 
-Depth is MuJoCo's depth buffer linearised to metres along the optical axis (z_c, the ``Camera``
-convention); segmentation gives each pixel's geom, hence its body. The robot is the kinematic subtree
-of the Sawyer's root body ``base`` (arm, hand, finger pads, pedestal and head), never the table or objects.
+Two perceptions. ``ideal``: depth is MuJoCo's depth buffer linearised to metres along the optical axis (z_c,
+the ``Camera`` convention), and segmentation gives each pixel's geom, hence its body and the robot's mask.
+``realistic``: what a real robot has: the depth an RGB-D sensor would report (:mod:`ecflow_opt.sim.depth_noise`,
+seeded per episode and step) and the robot's mask and link labels rendered from its own model at the measured
+joint state through the calibrated camera (:func:`ecflow_opt.data.kinematic_mask`); no segmentation is read.
+The robot is the kinematic subtree of the Sawyer's root body ``base`` (arm, hand, finger pads, pedestal and
+head), never the table or objects.
 """
 
 from __future__ import annotations
@@ -12,14 +16,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..camera import Camera
+from ..data.masks import kinematic_mask
 from ..errors import InvalidInputError, RenderingError
 from ..optional import require_mujoco
 from ..robot import Robot
 from ..robot_loading import load_robot
+from .depth_noise import DepthSensor
 from .metaworld_env import make_env
 from .tasks import TaskInfo, task_info
 
 ROBOT_ROOT = "base"
+PERCEPTIONS = ("ideal", "realistic")
 
 FINGER_PADS = ("rightpad", "leftpad")
 
@@ -42,9 +49,12 @@ class Observation:
 
     Attributes:
         rgb: (H, W, 3) uint8 image, or None when not rendered.
-        depth: (H, W) metres along the optical axis.
-        body: (H, W) MuJoCo body id seen at each pixel, -1 for background.
+        depth: (H, W) metres along the optical axis (0 where a sensor reports nothing).
+        body: (H, W) MuJoCo body id seen at each pixel, -1 for background (``ideal`` perception only: None
+            under ``realistic``).
         robot_mask: (H, W) bool, pixels showing the robot.
+        labels: (H, W) int, which part of the robot each robot pixel shows (body ids under ``ideal``, link
+            indices under ``realistic``), -1 elsewhere: what spreads query points over the robot.
         q: (7,) arm joint positions, rad.
         gripper: finger-pad separation, m.
         hand: (3,) hand (end-effector body) position, m, world.
@@ -61,6 +71,8 @@ class Observation:
     hand: np.ndarray
     camera: Camera
     step: int
+    labels: np.ndarray
+    perception: str = "ideal"
 
 
 class Scene:
@@ -73,10 +85,15 @@ class Scene:
         width, height: image size, pixels.
         render_with: another scene of the same task whose renderer this one borrows (an offscreen
             OpenGL context costs about 150 MB); the models are identical, so its images are this scene's.
+        perception: ``"ideal"`` or ``"realistic"`` (see the module docstring), what :meth:`observe` gives.
+        sensor: the depth sensor of ``realistic`` perception (default a D435's, :class:`DepthSensor`).
     """
 
     def __init__(self, task: str, seed: int = 0, camera: str = "corner", width: int = 320, height: int = 240,
-                 render_with: Scene | None = None):
+                 render_with: Scene | None = None, perception: str = "ideal", sensor: DepthSensor | None = None):
+        if perception not in PERCEPTIONS:
+            raise InvalidInputError(f"perception must be one of {PERCEPTIONS}, got {perception!r}")
+        self.perception, self.sensor = perception, sensor or DepthSensor()
         self.mujoco = require_mujoco()
         self.task: TaskInfo = task_info(task)
         self.seed = int(seed)
@@ -223,12 +240,21 @@ class Scene:
         body_map = self.render_bodies() if body_map is None else body_map
         return self._subtree(bodies)[np.where(body_map >= 0, body_map, -1)]
 
-    def observe(self, rgb: bool = True) -> Observation:
-        """Render and read the current state."""
-        body = self.render_bodies()
+    def observe(self, rgb: bool = True, perception: str | None = None) -> Observation:
+        """Render and read the current state, with the scene's perception (or ``perception``)."""
+        perception = perception or self.perception
         q, _, _ = self.joint_state()
-        return Observation(self.render_rgb() if rgb else None, self.render_depth(), body, self.is_robot(body),
-                           q, self.gripper_separation(), self.hand_position(), self.camera(), self.steps)
+        camera = self.camera()
+        if perception == "ideal":
+            body = self.render_bodies()
+            return Observation(self.render_rgb() if rgb else None, self.render_depth(), body, self.is_robot(body),
+                               q, self.gripper_separation(), self.hand_position(), camera, self.steps, body)
+        image = self.render_rgb()  # the sensor model needs the surfaces' brightness
+        noise_seed = int(np.random.SeedSequence([self.seed, self.steps]).generate_state(1)[0])
+        depth = self.sensor.measure(self.render_depth(), image, seed=noise_seed)
+        mask, labels = kinematic_mask(self.robot, camera, q, self.gripper_joints())
+        return Observation(image if rgb else None, depth, None, mask, q, self.gripper_separation(),
+                           self.hand_position(), camera, self.steps, labels, "realistic")
 
     def close(self) -> None:
         if self._renderer is not None:
