@@ -3,9 +3,9 @@
 The depth image is first median-filtered (5x5: a sensor's axial noise is several millimetres at a metre and a
 half), then every valid pixel off the robot is lifted to the world (camera calibration). The table is the dominant
 horizontal surface: the most common height of those points (a histogram mode, robust to the objects standing on
-it). An object is a connected region of pixels standing at least ``min_height_m`` above the table, regions being
-cut apart where the depth jumps (an object in front of another); the one chosen is the region nearest to a given
-point, horizontally, within ``radius_m``.
+it). An object is a connected region of pixels standing at least ``MIN_HEIGHT_M`` above the table, regions being
+cut apart where the depth jumps (an object in front of another), large and tall enough not to be a patch of the
+sensor's noise; the one chosen is the region nearest to a given point, horizontally, within ``radius_m``.
 """
 
 from __future__ import annotations
@@ -17,7 +17,9 @@ from .camera import Camera
 from .errors import InvalidInputError
 
 HEIGHT_BIN_M = 0.002  # histogram bin of the table-height estimate
-MIN_HEIGHT_M = 0.01  # an object stands at least this far above the table
+MIN_HEIGHT_M = 0.01  # an object's pixels stand at least this far above the table,
+MIN_TOP_M = 0.015  # its top at least this far (the sensor's noise raises patches of table past MIN_HEIGHT_M)
+MIN_REGION_PX = 20  # and it covers at least this many pixels
 DEPTH_JUMP_M = 0.02  # neighbouring pixels whose depths differ by more belong to different surfaces
 SMOOTHING_PX = 5  # side of the median filter applied to the depth image first
 ROBOT_MARGIN_PX = 3  # pixels this close to the robot's mask are not an object (the mask's edge is approximate)
@@ -62,6 +64,11 @@ def object_points(depth: np.ndarray, camera: Camera, robot_mask: np.ndarray, nea
     if n == 0:
         return empty
     at = regions[pix[:, 1].astype(int), pix[:, 0].astype(int)]
+    size = np.bincount(at, minlength=n + 1)
+    top = np.full(n + 1, -np.inf)
+    np.maximum.at(top, at, points[:, 2])
+    real = (size >= MIN_REGION_PX) & (top >= table_height(points) + MIN_TOP_M)
+    at = np.where(real[at], at, 0)
     d = np.where(at > 0, np.linalg.norm(points[:, :2] - np.asarray(near)[:2], axis=1), np.inf)
     if not np.isfinite(d).any() or d.min() > radius_m:
         return empty

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from ecflow_opt.data.build import BuildConfig, episode_from_video
-from ecflow_opt.data.trackers import CoTrackerTracker, LucasKanadeTracker, OracleTracker, make_tracker
+from ecflow_opt.data.trackers import CoTrackerTracker, LucasKanadeTracker, OracleTracker
+from ecflow_opt.data.tracking import make_tracker
 from ecflow_opt.data.video import Video
 from ecflow_opt.errors import InvalidInputError, MissingDependencyError
 
@@ -103,3 +104,38 @@ def test_tracker_inputs_and_hooks(tmp_path, demo_video):
     except ImportError:
         with pytest.raises(MissingDependencyError, match="cotracker"):
             CoTrackerTracker(tmp_path / "cotracker.pth")
+
+
+@pytest.mark.slow
+def test_kinematic_refinement_beats_lucas_kanade_against_the_oracle(demo_video):
+    """On a recorded Meta-World video with simulator truth, the refinement (camera and frame-0 state only:
+    every later joint state is NaN) tracks closer to the oracle than Lucas-Kanade, occluded points included."""
+    from ecflow_opt.data import KinematicRefinedTracker, Video, sample_points
+
+    video = demo_video
+    queries = sample_points(video.robot_mask[0], 300, np.random.default_rng(0), video.body_index[0].astype(int))
+    truth = OracleTracker().track(video, queries)
+    q, g = np.full_like(video.q, np.nan), np.full_like(video.gripper, np.nan)
+    q[0], g[0] = video.q[0], video.gripper[0]
+    blind = Video(video.frames, video.fps, name=video.name, camera=video.camera, q=q, gripper=g)
+    seen = truth[:, 1:, 2] > 0.5
+    errors, agreement = {}, {}
+    for tracker in (LucasKanadeTracker(), KinematicRefinedTracker("sawyer")):
+        tracks = tracker.track(blind, queries)
+        err = np.linalg.norm(tracks[:, 1:, :2] - truth[:, 1:, :2], axis=-1)
+        errors[tracker.name] = (np.median(err[seen]), np.percentile(err[seen], 90))
+        agreement[tracker.name] = ((tracks[:, 1:, 2] > 0.5) == seen).mean()
+    assert errors["lk+kinematic"][0] < errors["lk"][0] and errors["lk+kinematic"][1] < errors["lk"][1]
+    assert agreement["lk+kinematic"] > agreement["lk"]
+    assert (~seen).mean() > 0.05  # the video has occluded points, and their visibility is judged too
+
+
+def test_kinematic_refinement_needs_the_robot_camera_and_first_state():
+    from ecflow_opt.data import KinematicRefinedTracker, Video
+
+    with pytest.raises(InvalidInputError, match="--robot"):
+        make_tracker("lk+kinematic")
+    assert make_tracker("lk+kinematic", robot="sawyer").name == "lk+kinematic"
+    frames = np.zeros((3, 24, 32, 3), np.uint8)
+    with pytest.raises(InvalidInputError, match="frame-0 joint state"):
+        KinematicRefinedTracker("sawyer").track(Video(frames, 10.0, name="v"), np.array([[3.0, 4.0]]))

@@ -16,7 +16,7 @@ from ..data.build import BuildConfig, build_dataset, list_videos
 from ..data.masks import MASK_SOURCES
 from ..data.sampling import SPREADS
 from ..data.store import DEFAULT_SMALL_SIZE, open_dataset
-from ..data.trackers import TRACKERS
+from ..data.tracking import TRACKERS
 from ..errors import ECFlowError
 
 

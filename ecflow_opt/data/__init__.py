@@ -7,17 +7,20 @@ from __future__ import annotations
 
 from ..errors import DatasetError
 from .build import BuildConfig, EpisodeBuilder, build_dataset, episode_from_video, list_videos
+from .kinematic_tracker import KinematicRefinedTracker
 from .masks import MASK_SOURCES, Sam2Masker, frame0_mask, iou, kinematic_mask, mask_from_image, simulator_mask
 from .sampling import SPREADS, sample_points
 from .store import Episode, FlowDataset, open_dataset
-from .trackers import TRACKERS, CoTrackerTracker, LucasKanadeTracker, OracleTracker, Tracker, make_tracker
+from .trackers import CoTrackerTracker, LucasKanadeTracker, OracleTracker, Tracker
+from .tracking import TRACKERS, make_tracker
 from .video import Video, read_video, save_video
 
 __all__ = [
     "BuildConfig", "EpisodeBuilder", "build_dataset", "episode_from_video", "list_videos",
     "MASK_SOURCES", "Sam2Masker", "frame0_mask", "iou", "kinematic_mask", "mask_from_image", "simulator_mask",
     "SPREADS", "sample_points", "DatasetError", "Episode", "FlowDataset", "open_dataset",
-    "TRACKERS", "CoTrackerTracker", "LucasKanadeTracker", "OracleTracker", "Tracker", "make_tracker",
+    "TRACKERS", "CoTrackerTracker", "KinematicRefinedTracker", "LucasKanadeTracker", "OracleTracker", "Tracker",
+    "make_tracker",
     "Video", "read_video", "save_video", "FlowTrainingSet", "normalise_uv", "pixels_from_normalised",
 ]
 

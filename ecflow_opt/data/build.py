@@ -16,7 +16,8 @@ from ..errors import InvalidInputError
 from .masks import MASK_SOURCES, Sam2Masker, frame0_mask
 from .sampling import SPREADS, sample_points
 from .store import DEFAULT_SMALL_SIZE, Episode, FlowDataset, downsample
-from .trackers import TRACKERS, Tracker, make_tracker
+from .trackers import Tracker
+from .tracking import TRACKERS, make_tracker
 from .video import Video, read_video
 
 
@@ -25,13 +26,14 @@ class BuildConfig:
     """How episodes are made.
 
     Attributes:
-        tracker: ``"oracle"`` (simulated videos), ``"lk"`` (any video) or ``"cotracker"`` (local checkpoint).
+        tracker: ``"oracle"`` (simulated videos), ``"lk"`` (any video), ``"lk+kinematic"`` (a video with its camera
+            and frame-0 joint state; needs ``robot``) or ``"cotracker"`` (local checkpoint).
         mask: ``"simulator"``, ``"kinematic"``, ``"image"`` or ``"sam2"`` (see :mod:`ecflow_opt.data.masks`).
         n_points: points tracked per episode (a model trains on random subsets of them).
         spread: ``"links"`` or ``"uniform"``; ``"links"`` falls back to uniform for masks without labels.
         seed: seeds the point sampling (per episode it is combined with the episode's name).
         small_size: (w, h) of the model's copy of the frames.
-        robot: robot for kinematic masks. mask_dir: folder of ``<name>.png`` masks.
+        robot: robot for kinematic masks and the ``lk+kinematic`` tracker. mask_dir: folder of ``<name>.png`` masks.
         checkpoint: CoTracker checkpoint. sam2_checkpoint, sam2_config: SAM 2 weights and config.
     """
 
@@ -65,7 +67,7 @@ class EpisodeBuilder:
 
     def __init__(self, config: BuildConfig):
         self.config = config
-        self.tracker: Tracker = make_tracker(config.tracker, config.checkpoint)
+        self.tracker: Tracker = make_tracker(config.tracker, config.checkpoint, robot=config.robot)
         self.sam2 = Sam2Masker(config.sam2_checkpoint, config.sam2_config) if config.mask == "sam2" else None
 
     def __call__(self, video: Video) -> Episode:

@@ -53,11 +53,19 @@ def kinematic_mask(robot: str | Robot, camera: Camera, q: np.ndarray, gripper: n
     Returns:
         (mask, labels): (H, W) bool, and (H, W) int index into ``robot.links`` (-1 off the robot).
     """
+    labels, _ = kinematic_render(robot, camera, q, gripper, near)
+    return labels >= 0, labels
+
+
+def kinematic_render(robot: str | Robot, camera: Camera, q: np.ndarray, gripper: np.ndarray | None = None,
+                     near: float = 0.01, depth: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+    """The robot's link labels (H, W) (-1 off the robot) and, with ``depth``, its depth image (H, W), metres
+    (each pixel the mean depth of the nearest triangle covering it; +inf off the robot): see :func:`kinematic_mask`."""
     import cv2
 
     robot = load_robot(robot)
     poses = link_poses(robot, q, gripper)
-    tris, depth, label = [], [], []
+    tris, tri_depth, label = [], [], []
     for j, (link, T) in enumerate(zip(robot.links, poses, strict=True)):
         if len(link.faces) == 0:
             continue
@@ -67,19 +75,22 @@ def kinematic_mask(robot: str | Robot, camera: Camera, q: np.ndarray, gripper: n
         facing = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0] < 0  # outward faces wound counter-clockwise, v down
         keep = np.all(tri_z > near, axis=1) & facing
         tris.append(tri_uv[keep])
-        depth.append(tri_z[keep].mean(axis=1))
+        tri_depth.append(tri_z[keep].mean(axis=1))
         label.append(np.full(int(keep.sum()), j))
     labels = np.full((camera.height, camera.width), -1, dtype=np.int32)
+    zbuf = np.full((camera.height, camera.width), np.inf, dtype=np.float32) if depth else None
     if tris:
-        tri_uv, order_z, lab = np.concatenate(tris), np.concatenate(depth), np.concatenate(label)
+        tri_uv, order_z, lab = np.concatenate(tris), np.concatenate(tri_depth), np.concatenate(label)
         fixed = np.round(tri_uv * (1 << SUBPIXEL_BITS)).astype(np.int64)
         lo, hi = fixed.min(axis=1), fixed.max(axis=1)
         w, h = camera.width << SUBPIXEL_BITS, camera.height << SUBPIXEL_BITS
         on_screen = (hi[:, 0] >= 0) & (hi[:, 1] >= 0) & (lo[:, 0] < w) & (lo[:, 1] < h)
         for i in np.flatnonzero(on_screen)[np.argsort(-order_z[on_screen])]:
-            cv2.fillConvexPoly(labels, fixed[i].astype(np.int32), int(lab[i]), lineType=cv2.LINE_8,
-                               shift=SUBPIXEL_BITS)
-    return labels >= 0, labels
+            poly = fixed[i].astype(np.int32)
+            cv2.fillConvexPoly(labels, poly, int(lab[i]), lineType=cv2.LINE_8, shift=SUBPIXEL_BITS)
+            if zbuf is not None:
+                cv2.fillConvexPoly(zbuf, poly, float(order_z[i]), lineType=cv2.LINE_8, shift=SUBPIXEL_BITS)
+    return labels, zbuf
 
 
 def mask_from_image(path: str | Path, size: tuple[int, int]) -> np.ndarray:

@@ -10,6 +10,8 @@
 - :class:`LucasKanadeTracker`: OpenCV's pyramidal Lucas-Kanade from frame to frame, on any video. A point is
   visible in a frame when the forward track, tracked back, returns to where it started (forward-backward
   error below a threshold) and it lies inside the image.
+- :class:`~ecflow_opt.data.kinematic_tracker.KinematicRefinedTracker` (``lk+kinematic``): Lucas-Kanade refined
+  through the robot's kinematics, from the camera and the frame-0 joint state.
 - :class:`CoTrackerTracker`: CoTracker with a local checkpoint, when the user has it.
 """
 
@@ -24,8 +26,6 @@ from ..camera import Camera
 from ..errors import InvalidInputError, MissingDependencyError
 from ..validate import local_weights
 from .video import Video
-
-TRACKERS = ("oracle", "lk", "cotracker")
 
 
 class Tracker(Protocol):
@@ -167,16 +167,3 @@ class CoTrackerTracker:
         uv = uv[0].permute(1, 0, 2).cpu().numpy()
         vis = vis[0].permute(1, 0).float().cpu().numpy()
         return np.concatenate([uv, vis[..., None]], axis=-1).astype(np.float32)
-
-
-def make_tracker(name: str, checkpoint: str | Path | None = None, **options) -> Tracker:
-    """A tracker by name: ``"oracle"``, ``"lk"`` or ``"cotracker"`` (with ``checkpoint``)."""
-    if name == "oracle":
-        return OracleTracker(**options)
-    if name == "lk":
-        return LucasKanadeTracker(**options)
-    if name == "cotracker":
-        if checkpoint is None:
-            raise InvalidInputError("the cotracker tracker needs a local checkpoint (--checkpoint PATH)")
-        return CoTrackerTracker(checkpoint, **options)
-    raise InvalidInputError(f"unknown tracker {name!r}; choose one of {TRACKERS}")

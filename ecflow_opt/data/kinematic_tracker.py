@@ -1,0 +1,157 @@
+"""``lk+kinematic``: raw point tracks refined through the robot's own kinematics.
+
+A tracker such as Lucas-Kanade drifts on smooth, uniformly coloured links and loses points behind others. The
+robot explains its own points' motion with a handful of joint angles, so the refinement fits them:
+
+1. **Lift** each query pixel onto the robot's surface at frame 0 from the robot model, the camera calibration
+   and the frame-0 joint state alone (:func:`~ecflow_opt.data.masks.kinematic_render`'s depth), giving its link
+   j and link-frame coordinates p_i. No depth sensor is needed.
+2. **Fit** the arm's joint trajectory q_1..q_{F−1} with ``solve_horizon``'s multi-horizon NLP (robust Cauchy
+   loss, visibility weights, link balance), window by window of ``window`` frames, each window starting from
+   the previous one's last configuration: min Σ_t Σ_i w_{i,t} ρ(‖π(T_j(q_t) p_i) − uv^raw_{i,t}‖²). What it
+   fits are not the query points but the robot's own well-textured features (corners inside the silhouette of
+   its moving links at the window's start, lifted like the queries), tracked by the base tracker through the
+   window: a tracker slides along a smooth link, not at a corner, and restarting every window keeps its drift
+   within one window.
+3. **Re-project** every point through the fitted kinematics, uv_{i,t} = π(T_j(q_t) p_i), visible where it is
+   in the image and no nearer part of the robot covers it (the fitted model's own depth order).
+
+The fingers, which the arm model (gripper joints locked) cannot explain, and points off the model's
+silhouette keep their raw tracks. Only frame 0's joint and gripper state is read: later joint states would be
+the actions the videos do not carry.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import InvalidInputError
+from ..flow import Flow
+from ..gripper import finger_links
+from ..kinematics import frame_poses
+from ..points import NO_LINK, PointFilter, link_coordinates, link_points_to_world, project_link_points
+from ..robot import Robot
+from ..robot_loading import load_robot
+from ..solve import solve_horizon
+from .masks import kinematic_render
+from .trackers import LucasKanadeTracker
+from .video import Video
+
+WINDOW_FRAMES = 8  # frames per fitted window (the solver's horizon T)
+MAX_FEATURES = 300  # features the fit tracks per window
+MIN_FEATURES = 12  # fewer, and the window holds the arm still
+FEATURE_QUALITY = 0.01  # of the strongest corner's minimum eigenvalue (cv2.goodFeaturesToTrack)
+FEATURE_SPACING_PX = 3
+FEATURE_MARGIN_PX = 2  # features keep this far inside a link's silhouette (its border slides over the background)
+DEPTH_TOLERANCE_M = 0.01  # a point is hidden where the robot's own surface lies this much nearer
+# every tracked point counts, moving or not, and a window is fitted even where the raw tracks leave residuals
+# a plan would refuse: the fit's role is to explain the tracks, not to be executed
+FIT_FILTER = PointFilter(min_consistent_pairs=0, min_motion_px=0.0)
+FIT_OPTIONS = {"point_filter": FIT_FILTER, "link_balance": 1.0, "max_residual_px": np.inf}
+
+
+class KinematicRefinedTracker:
+    """Tracks of a base tracker (default Lucas-Kanade) refined through the robot's kinematics.
+
+    Args:
+        robot: the robot in the video (name, URDF or :class:`Robot`).
+        base: the tracker whose raw tracks are refined (default :class:`LucasKanadeTracker`).
+        fit_options: ``solve_horizon`` options of the fit, over :data:`FIT_OPTIONS`.
+        window: frames per fitted window.
+        depth_tolerance_m: the self-occlusion test's tolerance.
+    """
+
+    name = "lk+kinematic"
+
+    def __init__(self, robot: str | Robot, base=None, window: int = WINDOW_FRAMES,
+                 depth_tolerance_m: float = DEPTH_TOLERANCE_M, **fit_options):
+        if window < 1:
+            raise InvalidInputError(f"window must be >= 1 frames, got {window}")
+        self.robot, self.base = load_robot(robot), base or LucasKanadeTracker()
+        self.window, self.depth_tolerance_m = int(window), float(depth_tolerance_m)
+        self.fit_options = {**FIT_OPTIONS, **fit_options}
+        self.last_fit: np.ndarray | None = None  # the fitted joint trajectory (F, n) of the last video
+
+    def track(self, video: Video, queries: np.ndarray) -> np.ndarray:
+        if video.camera is None or video.q is None:
+            raise InvalidInputError(f"the {self.name} tracker needs the camera calibration and the frame-0 joint "
+                                    f"state; video {video.name!r} lacks {'camera' if video.camera is None else 'q'}")
+        raw = self.base.track(video, queries)
+        robot, cam = self.robot, video.camera
+        q0 = robot.check_configuration(np.clip(video.q[0], robot.lower, robot.upper), "q0")
+        g0 = None if video.gripper is None else video.gripper[0]
+        link_of, p_link = self._lift(raw[:, 0, :2], cam, q0, g0)
+        arm = (link_of != NO_LINK) & ~np.isin(link_of, list(finger_links(robot)))
+        qs = self.fit(video, q0, g0)
+        self.last_fit = qs
+        out = raw.copy()
+        out[arm, 1:, :2] = project_link_points(robot, cam, qs[1:], link_of[arm], p_link[arm]).transpose(1, 0, 2)
+        out[arm, 1:, 2] = self._visible(qs[1:], g0, link_of[arm], p_link[arm], cam).T
+        return out
+
+    def _lift(self, uv0: np.ndarray, cam, q0: np.ndarray, g0) -> tuple[np.ndarray, np.ndarray]:
+        """Each query's link and link-frame coordinates, from the robot's own surface at frame 0."""
+        labels, zbuf = kinematic_render(self.robot, cam, q0, g0, depth=True)
+        u = np.clip(np.rint(uv0[:, 0]).astype(int), 0, cam.width - 1)
+        v = np.clip(np.rint(uv0[:, 1]).astype(int), 0, cam.height - 1)
+        link_of, z = labels[v, u].astype(int), zbuf[v, u].astype(float)
+        link_of[~np.isfinite(z)] = NO_LINK
+        X = np.full((len(uv0), 3), np.nan)
+        on = link_of != NO_LINK
+        if on.any():
+            X[on] = cam.unproject(uv0[on], z[on])
+        return link_of, link_coordinates(self.robot, q0, X, link_of)
+
+    def fit(self, video: Video, q0: np.ndarray, g0) -> np.ndarray:
+        """The joint trajectory (F, n) whose projections explain the base tracker's tracks of the robot's own
+        features, chosen afresh at each window's start (see :meth:`features`)."""
+        robot, cam, F = self.robot, video.camera, video.n_frames
+        qs = [q0]
+        for start in range(0, F - 1, self.window):
+            end = min(start + self.window, F - 1)
+            q_s = qs[-1]
+            uv0, link_of, p_link = self.features(video.frames[start], cam, q_s, g0)
+            sol = None
+            if len(uv0) >= MIN_FEATURES:
+                piece = Video(video.frames[start : end + 1], video.fps, name=video.name, camera=cam)
+                raw = self.base.track(piece, uv0)
+                X_s = link_points_to_world(frame_poses(robot, q_s), link_of, p_link)
+                flow = Flow(raw[..., :2].astype(float), np.clip(raw[..., 2], 0.0, 1.0), cam, q_s, points_3d=X_s)
+                sol = solve_horizon(flow, robot, **self.fit_options)
+            solved = sol is not None and (sol.status == "solved" or sol.status.startswith("untrustworthy"))
+            qs.extend(sol.q if solved else np.tile(q_s, (end - start, 1)))  # an unexplainable window holds still
+        return np.asarray(qs)
+
+    def features(self, image: np.ndarray, cam, q: np.ndarray, g0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Well-textured pixels inside the silhouette of the robot's moving, non-finger links at ``q`` (corners a
+        tracker follows without sliding along a smooth link), their links and link-frame coordinates."""
+        import cv2
+
+        labels, zbuf = kinematic_render(self.robot, cam, q, g0, depth=True)
+        moving = np.flatnonzero(self.robot.link_joints > 0)
+        usable = np.isin(labels, np.setdiff1d(moving, list(finger_links(self.robot))))
+        usable = cv2.erode(usable.astype(np.uint8), np.ones((3, 3), np.uint8), iterations=FEATURE_MARGIN_PX)
+        gray = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2GRAY)
+        found = cv2.goodFeaturesToTrack(gray, MAX_FEATURES, FEATURE_QUALITY, FEATURE_SPACING_PX, mask=usable)
+        if found is None:
+            return np.zeros((0, 2)), np.zeros(0, dtype=int), np.zeros((0, 3))
+        uv = found.reshape(-1, 2).astype(float)
+        u, v = np.rint(uv).astype(int).T
+        link_of = labels[v, u].astype(int)
+        X = cam.unproject(uv, zbuf[v, u].astype(float))
+        return uv, link_of, link_coordinates(self.robot, q, X, link_of)
+
+    def _visible(self, qs: np.ndarray, g0, link_of: np.ndarray, p_link: np.ndarray, cam) -> np.ndarray:
+        """(T, N): each point inside the image and not behind another part of the fitted robot."""
+        out = np.zeros((len(qs), len(link_of)))
+        for t, q in enumerate(qs):
+            X = link_points_to_world(frame_poses(self.robot, q), link_of, p_link)
+            uv, z = cam.project(X)
+            inside = cam.in_image(uv)
+            _, zbuf = kinematic_render(self.robot, cam, q, g0, depth=True)
+            u = np.clip(np.rint(uv[inside, 0]).astype(int), 0, cam.width - 1)
+            v = np.clip(np.rint(uv[inside, 1]).astype(int), 0, cam.height - 1)
+            seen = np.zeros(len(link_of), dtype=bool)
+            seen[inside] = z[inside] <= zbuf[v, u] + self.depth_tolerance_m
+            out[t] = seen
+        return out
