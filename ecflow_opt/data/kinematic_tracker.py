@@ -12,7 +12,9 @@ robot explains its own points' motion with a handful of joint angles, so the ref
    fits are not the query points but the robot's own well-textured features (corners inside the silhouette of
    its moving links at the window's start, lifted like the queries), tracked by the base tracker through the
    window: a tracker slides along a smooth link, not at a corner, and restarting every window keeps its drift
-   within one window.
+   within one window. Beside them, anchors: corners of frame 0 (lifted at its known configuration) tracked
+   through the whole video for as long as the tracker's forward-backward check holds, so that the chain of
+   windows cannot wander off frame 0's configuration.
 3. **Re-project** every point through the fitted kinematics, uv_{i,t} = π(T_j(q_t) p_i), visible where it is
    in the image and no nearer part of the robot covers it (the fitted model's own depth order).
 
@@ -56,6 +58,8 @@ class KinematicRefinedTracker:
     Args:
         robot: the robot in the video (name, URDF or :class:`Robot`).
         base: the tracker whose raw tracks are refined (default :class:`LucasKanadeTracker`).
+        anchors: also fit frame-0 features tracked through the whole video while the base tracker trusts them
+            (its forward-backward check): they tie the window chain to frame 0's known configuration.
         fit_options: ``solve_horizon`` options of the fit, over :data:`FIT_OPTIONS`.
         window: frames per fitted window.
         depth_tolerance_m: the self-occlusion test's tolerance.
@@ -64,12 +68,13 @@ class KinematicRefinedTracker:
     name = "lk+kinematic"
 
     def __init__(self, robot: str | Robot, base=None, window: int = WINDOW_FRAMES,
-                 depth_tolerance_m: float = DEPTH_TOLERANCE_M, **fit_options):
+                 depth_tolerance_m: float = DEPTH_TOLERANCE_M, anchors: bool = True, **fit_options):
         if window < 1:
             raise InvalidInputError(f"window must be >= 1 frames, got {window}")
         self.robot, self.base = load_robot(robot), base or LucasKanadeTracker()
         self.window, self.depth_tolerance_m = int(window), float(depth_tolerance_m)
         self.fit_options = {**FIT_OPTIONS, **fit_options}
+        self.anchors = anchors
         self.last_fit: np.ndarray | None = None  # the fitted joint trajectory (F, n) of the last video
 
     def track(self, video: Video, queries: np.ndarray) -> np.ndarray:
@@ -82,7 +87,7 @@ class KinematicRefinedTracker:
         g0 = None if video.gripper is None else video.gripper[0]
         link_of, p_link = self._lift(raw[:, 0, :2], cam, q0, g0)
         arm = (link_of != NO_LINK) & ~np.isin(link_of, list(finger_links(robot)))
-        qs = self.fit(video, q0, g0)
+        qs = self.fit(video, q0, g0, self._anchors(video, q0, g0) if self.anchors else None)
         self.last_fit = qs
         out = raw.copy()
         out[arm, 1:, :2] = project_link_points(robot, cam, qs[1:], link_of[arm], p_link[arm]).transpose(1, 0, 2)
@@ -102,7 +107,15 @@ class KinematicRefinedTracker:
             X[on] = cam.unproject(uv0[on], z[on])
         return link_of, link_coordinates(self.robot, q0, X, link_of)
 
-    def fit(self, video: Video, q0: np.ndarray, g0) -> np.ndarray:
+    def _anchors(self, video: Video, q0: np.ndarray, g0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Frame-0 features tracked through the whole video (N, F, 3), visible only until the tracker first
+        distrusts them; their links and link-frame coordinates."""
+        uv0, link_of, p_link = self.features(video.frames[0], video.camera, q0, g0)
+        tracks = self.base.track(video, uv0)
+        tracks[:, :, 2] = np.cumprod(tracks[:, :, 2] > 0.5, axis=1)
+        return tracks, link_of, p_link
+
+    def fit(self, video: Video, q0: np.ndarray, g0, anchors=None) -> np.ndarray:
         """The joint trajectory (F, n) whose projections explain the base tracker's tracks of the robot's own
         features, chosen afresh at each window's start (see :meth:`features`)."""
         robot, cam, F = self.robot, video.camera, video.n_frames
@@ -115,6 +128,13 @@ class KinematicRefinedTracker:
             if len(uv0) >= MIN_FEATURES:
                 piece = Video(video.frames[start : end + 1], video.fps, name=video.name, camera=cam)
                 raw = self.base.track(piece, uv0)
+                if anchors is not None:  # those still trusted at the window's end
+                    a_tracks, a_link, a_p = anchors
+                    a = a_tracks[:, start : end + 1].copy()
+                    keep = a[:, -1, 2] > 0
+                    a[:, 0, :2], a[:, 0, 2] = project_link_points(robot, cam, q_s, a_link, a_p), 1.0
+                    raw = np.concatenate([raw, a[keep]])
+                    link_of, p_link = np.concatenate([link_of, a_link[keep]]), np.concatenate([p_link, a_p[keep]])
                 X_s = link_points_to_world(frame_poses(robot, q_s), link_of, p_link)
                 flow = Flow(raw[..., :2].astype(float), np.clip(raw[..., 2], 0.0, 1.0), cam, q_s, points_3d=X_s)
                 sol = solve_horizon(flow, robot, **self.fit_options)
