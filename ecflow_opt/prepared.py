@@ -31,6 +31,7 @@ class PreparedPoints:
         vis: (N, T+1) visibility, zero outside the image. kept: (N,) the points the solve uses.
         link_of: (N,) link index or -1. p_link: (N, 3) link-frame coordinates at q0 (NaN off-link).
         removed: points removed per filter criterion. weights: (N, T) w_{i,t} for frames 1..T.
+        seen: (N, T+1) whether each point counts as visible (``point_filter.visibility_threshold``).
     """
 
     robot: Robot
@@ -44,6 +45,7 @@ class PreparedPoints:
     options: SolveOptions
     removed: dict
     weights: np.ndarray = field(init=False)
+    seen: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
         T = self.flow.horizon
@@ -54,15 +56,11 @@ class PreparedPoints:
             on_link = self.kept & (self.link_of == j)
             link_w[j] = self.vis[on_link, 1:].mean(axis=0) * float(on_link.sum()) ** -alpha
         self.weights = v * np.where(self.kept[:, None], link_w[np.maximum(self.link_of, 0)], 0.0)
+        self.seen = self.vis >= self.options.point_filter.visibility_threshold
 
     @property
     def T(self) -> int:
         return self.flow.horizon
-
-    @property
-    def seen(self) -> np.ndarray:
-        """(N, T+1) whether each point counts as visible (``point_filter.visibility_threshold``)."""
-        return self.vis >= self.options.point_filter.visibility_threshold
 
     def precheck(self, min_points: int) -> str | None:
         """Why a solve would not be trustworthy before it starts (too few points, flow leaving the image), or None."""

@@ -83,6 +83,8 @@ class SolveOptions:
             raise InvalidInputError(f"assignment must be one of {ASSIGNMENT_RULES}, got {self.assignment!r}")
 
 
+_DEFAULTS = SolveOptions()
+
 # what each mode does not read: setting one of these away from its default for that mode is refused
 _FULL_ONLY = ("smoothness", "max_step", "max_iter", "tol", "hessian", "jit")
 MODE_IGNORES: dict[str, tuple[str, ...]] = {
@@ -96,9 +98,8 @@ def check_options_for_mode(options: SolveOptions, mode: str) -> None:
     """Refuse options that ``mode`` would ignore (given away from their defaults), naming the modes using them."""
     if mode not in MODES:
         raise InvalidInputError(f"mode must be one of {MODES}, got {mode!r}")
-    default = SolveOptions()
     ignored = [f.name for f in fields(SolveOptions)
-               if f.name in MODE_IGNORES[mode] and getattr(options, f.name) != getattr(default, f.name)]
+               if f.name in MODE_IGNORES[mode] and getattr(options, f.name) != getattr(_DEFAULTS, f.name)]
     if ignored:
         users = {name: [m for m in MODES if name not in MODE_IGNORES[m]] for name in ignored}
         said = "; ".join(f"{name} is read by mode {' and '.join(map(repr, ms))}" for name, ms in users.items())

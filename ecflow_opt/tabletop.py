@@ -56,8 +56,9 @@ def object_points(depth: np.ndarray, camera: Camera, robot_mask: np.ndarray, nea
     empty = np.zeros((0, 2)), np.zeros((0, 3))
     if len(points) == 0:
         return empty
+    table = table_height(points)
     above = np.zeros(depth.shape, dtype=bool)
-    high = points[:, 2] > table_height(points) + MIN_HEIGHT_M
+    high = points[:, 2] > table + MIN_HEIGHT_M
     above[pix[high, 1].astype(int), pix[high, 0].astype(int)] = True
     grown = ndimage.maximum_filter(depth, size=3) - ndimage.minimum_filter(np.where(depth > 0, depth, np.inf), size=3)
     regions, n = ndimage.label(above & (grown <= DEPTH_JUMP_M))
@@ -67,7 +68,7 @@ def object_points(depth: np.ndarray, camera: Camera, robot_mask: np.ndarray, nea
     size = np.bincount(at, minlength=n + 1)
     top = np.full(n + 1, -np.inf)
     np.maximum.at(top, at, points[:, 2])
-    real = (size >= MIN_REGION_PX) & (top >= table_height(points) + MIN_TOP_M)
+    real = (size >= MIN_REGION_PX) & (top >= table + MIN_TOP_M)
     at = np.where(real[at], at, 0)
     d = np.where(at > 0, np.linalg.norm(points[:, :2] - np.asarray(near)[:2], axis=1), np.inf)
     if not np.isfinite(d).any() or d.min() > radius_m:

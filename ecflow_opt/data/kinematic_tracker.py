@@ -81,13 +81,20 @@ class KinematicRefinedTracker:
         if video.camera is None or video.q is None:
             raise InvalidInputError(f"the {self.name} tracker needs the camera calibration and the frame-0 joint "
                                     f"state; video {video.name!r} lacks {'camera' if video.camera is None else 'q'}")
-        raw = self.base.track(video, queries)
         robot, cam = self.robot, video.camera
         q0 = robot.check_configuration(np.clip(video.q[0], robot.lower, robot.upper), "q0")
         g0 = None if video.gripper is None else video.gripper[0]
+        queries = np.asarray(queries, dtype=float)
+        a_uv, a_link, a_p = self.features(video.frames[0], cam, q0, g0) if self.anchors else (np.zeros((0, 2)),) * 3
+        tracked = self.base.track(video, np.vstack([queries, a_uv]))  # one pass: the base tracks points apart
+        raw, anchors = tracked[: len(queries)], None
+        if self.anchors:  # visible only until the tracker first distrusts them
+            a_tracks = tracked[len(queries) :]
+            a_tracks[:, :, 2] = np.cumprod(a_tracks[:, :, 2] > 0.5, axis=1)
+            anchors = (a_tracks, a_link, a_p)
         link_of, p_link = self._lift(raw[:, 0, :2], cam, q0, g0)
         arm = (link_of != NO_LINK) & ~np.isin(link_of, list(finger_links(robot)))
-        qs = self.fit(video, q0, g0, self._anchors(video, q0, g0) if self.anchors else None)
+        qs = self.fit(video, q0, g0, anchors)
         self.last_fit = qs
         out = raw.copy()
         out[arm, 1:, :2] = project_link_points(robot, cam, qs[1:], link_of[arm], p_link[arm]).transpose(1, 0, 2)
@@ -106,14 +113,6 @@ class KinematicRefinedTracker:
         if on.any():
             X[on] = cam.unproject(uv0[on], z[on])
         return link_of, link_coordinates(self.robot, q0, X, link_of)
-
-    def _anchors(self, video: Video, q0: np.ndarray, g0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Frame-0 features tracked through the whole video (N, F, 3), visible only until the tracker first
-        distrusts them; their links and link-frame coordinates."""
-        uv0, link_of, p_link = self.features(video.frames[0], video.camera, q0, g0)
-        tracks = self.base.track(video, uv0)
-        tracks[:, :, 2] = np.cumprod(tracks[:, :, 2] > 0.5, axis=1)
-        return tracks, link_of, p_link
 
     def fit(self, video: Video, q0: np.ndarray, g0, anchors=None) -> np.ndarray:
         """The joint trajectory (F, n) whose projections explain the base tracker's tracks of the robot's own
