@@ -1,11 +1,12 @@
 """Objects on a table, from a depth image alone: what a robot without object segmentation can find.
 
-The depth image is first median-filtered (5x5: a sensor's axial noise is several millimetres at a metre and a
-half), then every valid pixel off the robot is lifted to the world (camera calibration). The table is the dominant
-horizontal surface: the most common height of those points (a histogram mode, robust to the objects standing on
-it). An object is a connected region of pixels standing at least ``MIN_HEIGHT_M`` above the table, regions being
-cut apart where the depth jumps (an object in front of another), large and tall enough not to be a patch of the
-sensor's noise; the one chosen is the region nearest to a given point, horizontally, within ``radius_m``.
+The depth image is first median-filtered over its valid pixels (5x5: a sensor's axial noise is several millimetres
+at a metre and a half; a missing pixel, reported as 0, is no depth and must not pull the median towards the camera),
+then every valid pixel off the robot is lifted to the world (camera calibration). The table is the dominant
+horizontal surface: the most common height of those points (a histogram mode, robust to the objects standing on it).
+An object is a connected region of pixels standing at least ``MIN_HEIGHT_M`` above the table, regions being cut
+apart where the depth jumps (an object in front of another), large and tall enough not to be a patch of the sensor's
+noise; the one chosen is the region nearest to a given point, horizontally, within ``radius_m``.
 """
 
 from __future__ import annotations
@@ -35,6 +36,20 @@ def lift_image(depth: np.ndarray, camera: Camera, keep: np.ndarray) -> tuple[np.
     return pix, camera.unproject(pix, depth[v, u]) if len(pix) else np.zeros((0, 3))
 
 
+def valid_median(depth: np.ndarray, size: int) -> np.ndarray:
+    """``depth`` (H, W) median-filtered over a ``size`` x ``size`` window of its valid pixels (finite, > 0);
+    0 (missing) where fewer than half of the window is valid."""
+    d = np.asarray(depth, dtype=float)
+    d = np.where(np.isfinite(d) & (d > 0), d, np.nan)
+    r = size // 2
+    windows = np.lib.stride_tricks.sliding_window_view(np.pad(d, r, mode="reflect"), (size, size))
+    windows = windows.reshape(*d.shape, size * size)
+    enough = np.isfinite(windows).sum(axis=-1) * 2 >= size * size
+    out = np.zeros(d.shape)
+    out[enough] = np.nanmedian(windows[enough], axis=-1)
+    return out
+
+
 def table_height(points: np.ndarray) -> float:
     """The most common height (m) of world points (N, 3): the table's, where it fills most of the view."""
     if len(points) == 0:
@@ -50,7 +65,7 @@ def object_points(depth: np.ndarray, camera: Camera, robot_mask: np.ndarray, nea
                   radius_m: float) -> tuple[np.ndarray, np.ndarray]:
     """Pixels (M, 2) and world points (M, 3) of the object standing on the table nearest (horizontally) to
     ``near`` (3,), if one lies within ``radius_m``; empty arrays otherwise."""
-    depth = ndimage.median_filter(np.nan_to_num(np.asarray(depth, dtype=float), nan=0.0), size=SMOOTHING_PX)
+    depth = valid_median(depth, SMOOTHING_PX)
     off_robot = ~ndimage.binary_dilation(robot_mask, iterations=ROBOT_MARGIN_PX)
     pix, points = lift_image(depth, camera, off_robot)
     empty = np.zeros((0, 2)), np.zeros((0, 3))

@@ -52,3 +52,15 @@ def test_table_height_is_the_dominant_surface():
     table = np.column_stack([rng.uniform(-1, 1, (5000, 2)), rng.normal(0.02, 0.001, 5000)])
     objects = np.column_stack([rng.uniform(-0.1, 0.1, (1500, 2)), rng.uniform(0.03, 0.3, 1500)])
     assert table_height(np.vstack([table, objects])) == pytest.approx(0.02, abs=0.002)
+
+
+def test_missing_depth_pixels_do_not_pull_the_median():
+    """A sensor's missing pixels (0) are no depth: the filtered depth of a flat surface with 30 % of its pixels
+    missing stays the surface's depth, where a plain median filter would pull it towards the camera."""
+    from ecflow_opt.tabletop import valid_median
+
+    depth = np.full((40, 50), 1.5)
+    depth[np.random.default_rng(0).random(depth.shape) < 0.3] = 0.0
+    filtered = valid_median(depth, 5)
+    assert np.allclose(filtered[filtered > 0], 1.5) and (filtered > 0).mean() > 0.95
+    assert np.all(valid_median(np.zeros((10, 10)), 5) == 0.0)

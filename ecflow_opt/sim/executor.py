@@ -38,6 +38,10 @@ from .scene import Scene
 
 GRIPPER_RULES = ("paper", "flow")
 OBJECT_SEARCH_RADIUS_M = 0.3  # realistic perception, paper rule: the object is the nearest within this of the hand
+# an object is elongated (a handle: where along it to hold is the flow's choice) only if it is longer than this:
+# a block (shelf-place's: 4 cm, seen 3.7-4.7 cm long in noisy depth) is not, even where the fingers hide all but a
+# strip of it; a hammer found in noisy depth measures 7.8 cm and more (validation seeds 25-49)
+ELONGATED_LENGTH_M = 0.06
 CLOSED, OPEN = 1.0, -1.0
 
 
@@ -253,7 +257,8 @@ class Executor:
         of the height of the highest one within 1.5 cm of the object point nearest to ``point`` (so a taller
         part nearby, a hammer's head, is not it); its middle is where a mean shift over them in a 3 cm window,
         started at that nearest point, settles. On an elongated top (the window's principal spread over 4 times
-        the other) only the move across it is kept: along a handle, where to hold is the flow's choice.
+        the other, on an object longer than ``ELONGATED_LENGTH_M``) only the move across it is kept: along a
+        handle, where to hold is the flow's choice.
         Vertically it comes down, if need be, until the grasp (``grasp_depth_m`` below it) closes at the
         object's mid height there, halfway between that top and the lowest object point within 3 cm: the
         flow's sparse frames can put the closing fingers over a block, where they close on nothing (with the
@@ -277,7 +282,7 @@ class Executor:
             if step < 1e-4:
                 break
         move = centre - start
-        if len(near) >= 3:
+        if len(near) >= 3 and _length(points[:, :2]) > ELONGATED_LENGTH_M:
             spread, axes = np.linalg.eigh(np.cov(near.T))
             if spread[1] > 4.0 * max(spread[0], 1e-12):
                 across = axes[:, 0]
@@ -384,3 +389,11 @@ class Executor:
         return EpisodeResult(scene.task.name, scene.seed, bool(success), scene.steps, plans, failed,
                              time.perf_counter() - t_start, self._solve_s, self._flow_s, status,
                              self._solve_status)
+
+
+def _length(xy: np.ndarray) -> float:
+    """Extent (m) of points (M, 2) along their principal axis."""
+    if len(xy) < 2:
+        return 0.0
+    along = (xy - xy.mean(axis=0)) @ np.linalg.eigh(np.cov(xy.T))[1][:, -1]
+    return float(along.max() - along.min())
