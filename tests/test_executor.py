@@ -155,3 +155,16 @@ def test_a_grasp_point_beside_or_over_the_block_moves_to_its_centre(seed):
                 assert np.linalg.norm(snapped[:2] - centre[:2]) < 0.004, (angle, r, snapped, centre)
                 # 3 cm over the block's centre, hence 1 cm over its top: the grasp closes at the centre's height
                 assert abs(snapped[2] - executor.config.grasp_depth_m - centre[2]) < 0.003, (snapped, centre)
+
+
+@pytest.mark.parametrize("seed", [0, 7])
+def test_without_segmentation_the_grasp_point_still_lands_on_the_block(seed):
+    """Realistic perception (noisy depth, no segmentation): from points up to 6 cm beside the block, the grasp
+    point lands within 2 cm of its centre, half its width, so the fingers close on it (measured: 1.5 cm at most)."""
+    with Scene("shelf-place", seed, perception="realistic") as scene:
+        executor = Executor(scene, lambda s: None, ExecutorConfig(snap_grasp_m=0.08))
+        centre = scene.data.body("obj").xpos.copy()
+        for angle in np.linspace(0.0, 2 * np.pi, 8, endpoint=False):
+            for r in (0.015, 0.06):
+                snapped = executor._snap_to_object(centre + np.array([r * np.cos(angle), r * np.sin(angle), 0.03]))
+                assert np.linalg.norm(snapped[:2] - centre[:2]) < 0.02, (angle, r, snapped, centre)
