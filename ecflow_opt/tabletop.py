@@ -44,9 +44,10 @@ def valid_median(depth: np.ndarray, size: int) -> np.ndarray:
     r = size // 2
     windows = np.lib.stride_tricks.sliding_window_view(np.pad(d, r, mode="reflect"), (size, size))
     windows = windows.reshape(*d.shape, size * size)
-    enough = np.isfinite(windows).sum(axis=-1) * 2 >= size * size
-    out = np.zeros(d.shape)
-    out[enough] = np.nanmedian(windows[enough], axis=-1)
+    valid = np.isfinite(windows).sum(axis=-1)
+    out = np.where(valid == size * size, ndimage.median_filter(np.nan_to_num(d), size=size, mode="mirror"), 0.0)
+    partial = (valid * 2 >= size * size) & (valid < size * size)  # the slow nan-aware median only where needed
+    out[partial] = np.nanmedian(windows[partial], axis=-1)
     return out
 
 
