@@ -50,6 +50,9 @@ def main() -> None:
             r[prefix + "p90_px"].append(float(np.percentile(err[seen], 90)))
             r[prefix + "last_frame_median_px"].append(float(np.median(err[:, -1][seen[:, -1]])))
             r[prefix + "visibility_agreement"].append(float(((tracks[:, 1:, 2] > 0.5) == seen).mean()))
+            print(f"{name} {tracker.name}: median {r[prefix + 'median_px'][-1]:.2f} px, p90 "
+                  f"{r[prefix + 'p90_px'][-1]:.2f} px, visibility {r[prefix + 'visibility_agreement'][-1]:.3f}, "
+                  f"{r[prefix + 'seconds'][-1]:.0f} s", flush=True)
         mask, _ = kinematic_mask(robot, ep.camera, ep.q0, ep.gripper0)
         r["kinematic_mask_iou"].append(iou(mask, ep.mask0))
         r["frames"].append(ep.n_frames)

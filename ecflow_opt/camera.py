@@ -114,6 +114,18 @@ class Camera:
         uv[z <= 0] = np.nan
         return uv, z
 
+    def project_jacobian(self, points: object) -> np.ndarray:
+        """∂uv/∂X (..., 2, 3) of :meth:`project` at world points (..., 3): with x_c = R_cw (X − t_wc),
+        ∂(u, v)/∂x_c = [[f_x, s, c_x − u], [0, f_y, c_y − v]] / z_c (with u, v from x_c) times R_cw."""
+        Xc = self.world_to_camera(points)
+        x, y, z = Xc[..., 0], Xc[..., 1], Xc[..., 2]
+        fx, s, fy = self.K[0, 0], self.K[0, 1], self.K[1, 1]
+        d = np.zeros(Xc.shape[:-1] + (2, 3))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            d[..., 0, 0], d[..., 0, 1], d[..., 0, 2] = fx / z, s / z, -(fx * x + s * y) / z**2
+            d[..., 1, 1], d[..., 1, 2] = fy / z, -fy * y / z**2
+        return d @ self.R_camera_world
+
     def unproject(self, uv: object, depth: object) -> np.ndarray:
         """Pixels (..., 2) with camera-frame depths z_c (...,) in metres to world points (..., 3)."""
         pix = as_array(uv, "uv")

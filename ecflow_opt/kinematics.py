@@ -85,6 +85,28 @@ def frame_poses(robot: Robot, q: object, frames: Sequence[str] | None = None) ->
     return out[0] if qv.ndim == 1 else out
 
 
+def point_jacobians(robot: Robot, q: object, link_of: np.ndarray, p_link: np.ndarray) -> np.ndarray:
+    """Jacobians (N, 3, n) of link-attached points' world positions, ∂X_i/∂q, at a configuration ``q`` (n,).
+
+    With frame j's world-aligned Jacobian [v_j; ω_j] (pinocchio, LOCAL_WORLD_ALIGNED), a point X_i rigidly on
+    link j moves as Ẋ_i = v_j + ω_j × (X_i − o_j), so ∂X_i/∂q = J_v − [X_i − o_j]× J_ω.
+    """
+    q = as_array(q, "q", (robot.n_dof,))
+    link_of, p_link = np.asarray(link_of, dtype=int), as_array(p_link, "p_link", (len(link_of), 3))
+    model, data = robot.model, robot.model.createData()
+    pin.computeJointJacobians(model, data, pinocchio_configuration(robot, q))
+    pin.updateFramePlacements(model, data)
+    out = np.empty((len(link_of), 3, model.nv))
+    for j in np.unique(link_of):
+        sel = link_of == j
+        fid = robot.links[j].frame_id
+        J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+        pose = data.oMf[fid]
+        r = p_link[sel] @ pose.rotation.T  # X_i − o_j
+        out[sel] = J[None, :3, :] - np.cross(r[:, :, None], J[None, 3:, :], axis=1)  # r × each column of J_ω
+    return out
+
+
 def full_configuration(robot: Robot, q: np.ndarray, g: np.ndarray | None = None) -> np.ndarray:
     """Configuration vector of ``robot.full_model`` for arm joints ``q`` and gripper joints ``g`` (default
     the reference opening)."""

@@ -36,6 +36,7 @@ from ..robot import Robot
 from ..robot_loading import load_robot
 from ..solve import solve_horizon
 from .masks import kinematic_render
+from .silhouette import ColourModel, align_to_outline
 from .trackers import LucasKanadeTracker
 from .video import Video
 
@@ -60,6 +61,7 @@ class KinematicRefinedTracker:
         base: the tracker whose raw tracks are refined (default :class:`LucasKanadeTracker`).
         anchors: also fit frame-0 features tracked through the whole video while the base tracker trusts them
             (its forward-backward check): they tie the window chain to frame 0's known configuration.
+        outline: correct every frame's fit on the robot's outline in the image (:mod:`.silhouette`).
         fit_options: ``solve_horizon`` options of the fit, over :data:`FIT_OPTIONS`.
         window: frames per fitted window.
         depth_tolerance_m: the self-occlusion test's tolerance.
@@ -68,13 +70,14 @@ class KinematicRefinedTracker:
     name = "lk+kinematic"
 
     def __init__(self, robot: str | Robot, base=None, window: int = WINDOW_FRAMES,
-                 depth_tolerance_m: float = DEPTH_TOLERANCE_M, anchors: bool = True, **fit_options):
+                 depth_tolerance_m: float = DEPTH_TOLERANCE_M, anchors: bool = True, outline: bool = True,
+                 **fit_options):
         if window < 1:
             raise InvalidInputError(f"window must be >= 1 frames, got {window}")
         self.robot, self.base = load_robot(robot), base or LucasKanadeTracker()
         self.window, self.depth_tolerance_m = int(window), float(depth_tolerance_m)
         self.fit_options = {**FIT_OPTIONS, **fit_options}
-        self.anchors = anchors
+        self.anchors, self.outline = anchors, outline
         self.last_fit: np.ndarray | None = None  # the fitted joint trajectory (F, n) of the last video
 
     def track(self, video: Video, queries: np.ndarray) -> np.ndarray:
@@ -116,8 +119,12 @@ class KinematicRefinedTracker:
 
     def fit(self, video: Video, q0: np.ndarray, g0, anchors=None) -> np.ndarray:
         """The joint trajectory (F, n) whose projections explain the base tracker's tracks of the robot's own
-        features, chosen afresh at each window's start (see :meth:`features`)."""
+        features, chosen afresh at each window's start (see :meth:`features`), each frame then laid on the
+        robot's outline where ``outline`` is on."""
         robot, cam, F = self.robot, video.camera, video.n_frames
+        colours = None
+        if self.outline:
+            colours = ColourModel(video.frames[0], kinematic_render(robot, cam, q0, g0)[0] >= 0)
         qs = [q0]
         for start in range(0, F - 1, self.window):
             end = min(start + self.window, F - 1)
@@ -138,8 +145,27 @@ class KinematicRefinedTracker:
                 flow = Flow(raw[..., :2].astype(float), np.clip(raw[..., 2], 0.0, 1.0), cam, q_s, points_3d=X_s)
                 sol = solve_horizon(flow, robot, **self.fit_options)
             solved = sol is not None and (sol.status == "solved" or sol.status.startswith("untrustworthy"))
-            qs.extend(sol.q if solved else np.tile(q_s, (end - start, 1)))  # an unexplainable window holds still
+            window = sol.q if solved else np.tile(q_s, (end - start, 1))  # an unexplainable window holds still
+            qs.extend(window if colours is None else self._outline_fit(video, start, q_s, window, g0, colours))
         return np.asarray(qs)
+
+    def _outline_fit(self, video: Video, start: int, q_s: np.ndarray, window: np.ndarray, g0,
+                     colours: ColourModel) -> list[np.ndarray]:
+        """The window's fit corrected frame by frame on the robot's outline, each frame starting from the
+        corrected previous one moved by the window fit's step."""
+        links = self._fitted_links()
+        out, prev_fit, prev = [], q_s, q_s
+        for t, q in enumerate(window, start=start + 1):
+            prev = align_to_outline(self.robot, video.camera, prev + (q - prev_fit), g0,
+                                    colours.probability(video.frames[t]), links)
+            prev_fit = q
+            out.append(prev)
+        return out
+
+    def _fitted_links(self) -> np.ndarray:
+        """The links the arm fit moves: those behind a joint, fingers excepted."""
+        moving = np.flatnonzero(self.robot.link_joints > 0)
+        return np.setdiff1d(moving, list(finger_links(self.robot)))
 
     def features(self, image: np.ndarray, cam, q: np.ndarray, g0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Well-textured pixels inside the silhouette of the robot's moving, non-finger links at ``q`` (corners a
@@ -147,8 +173,7 @@ class KinematicRefinedTracker:
         import cv2
 
         labels, zbuf = kinematic_render(self.robot, cam, q, g0, depth=True)
-        moving = np.flatnonzero(self.robot.link_joints > 0)
-        usable = np.isin(labels, np.setdiff1d(moving, list(finger_links(self.robot))))
+        usable = np.isin(labels, self._fitted_links())
         usable = cv2.erode(usable.astype(np.uint8), np.ones((3, 3), np.uint8), iterations=FEATURE_MARGIN_PX)
         gray = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2GRAY)
         found = cv2.goodFeaturesToTrack(gray, MAX_FEATURES, FEATURE_QUALITY, FEATURE_SPACING_PX, mask=usable)

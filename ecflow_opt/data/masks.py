@@ -5,9 +5,9 @@ Four sources, one result: a bool mask (H, W) and, where known, a label image (H,
 
 - :func:`simulator_mask`: the simulator's segmentation, stored in a simulated :class:`Video`.
 - :func:`kinematic_mask`: the robot's own geometry posed at the known joint state and projected through the
-  calibrated camera. Each link's triangle mesh is transformed by the link's pose, projected, and its
-  triangles are filled far to near (painter's algorithm on the triangle's mean depth), so the label of
-  the nearest link wins; faces turned away from the camera are culled. Objects in front of the robot are
+  calibrated camera. Each link's triangle mesh is transformed by the link's pose, projected and
+  z-buffered (:func:`rasterize`), so the label of the nearest link wins; faces turned away from the camera
+  are culled. Objects in front of the robot are
   unknown to it and are not cut out.
 - :func:`mask_from_image`: a mask drawn or computed elsewhere (any image; non-zero pixels are the robot).
 - :class:`Sam2Masker`: SAM 2 prompted with a box or points, when the user has SAM 2 and a local checkpoint.
@@ -27,7 +27,10 @@ from ..robot_loading import load_robot
 from ..validate import local_weights
 from .video import Video
 
-SUBPIXEL_BITS = 4  # cv2 fill coordinates in 1/16 px
+COVER_PX = 0.5  # a triangle covers pixel centres this close to it
+# triangles are grouped by the pixel span of their bounding boxes
+RASTER_GROUPS = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)
+RASTER_BATCH = 2_000_000  # candidate pixels per vectorised batch (memory)
 MASK_SOURCES = ("simulator", "kinematic", "image", "sam2")
 
 
@@ -60,37 +63,86 @@ def kinematic_mask(robot: str | Robot, camera: Camera, q: np.ndarray, gripper: n
 def kinematic_render(robot: str | Robot, camera: Camera, q: np.ndarray, gripper: np.ndarray | None = None,
                      near: float = 0.01, depth: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
     """The robot's link labels (H, W) (-1 off the robot) and, with ``depth``, its depth image (H, W), metres
-    (each pixel the mean depth of the nearest triangle covering it; +inf off the robot): see :func:`kinematic_mask`."""
-    import cv2
-
+    (+inf off the robot): see :func:`kinematic_mask` and :func:`rasterize`."""
     robot = load_robot(robot)
     poses = link_poses(robot, q, gripper)
-    tris, tri_depth, label = [], [], []
+    tris, tri_z, label = [np.zeros((0, 3, 2))], [np.zeros((0, 3))], [np.zeros(0, dtype=int)]
     for j, (link, T) in enumerate(zip(robot.links, poses, strict=True)):
         if len(link.faces) == 0:
             continue
         uv, z = camera.project(link.vertices @ T[:3, :3].T + T[:3, 3])
-        tri_uv, tri_z = uv[link.faces], z[link.faces]
-        e1, e2 = tri_uv[:, 1] - tri_uv[:, 0], tri_uv[:, 2] - tri_uv[:, 0]
-        facing = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0] < 0  # outward faces wound counter-clockwise, v down
-        keep = np.all(tri_z > near, axis=1) & facing
-        tris.append(tri_uv[keep])
-        tri_depth.append(tri_z[keep].mean(axis=1))
+        t_uv, t_z = uv[link.faces], z[link.faces]
+        e1, e2 = t_uv[:, 1] - t_uv[:, 0], t_uv[:, 2] - t_uv[:, 0]
+        keep = np.all(t_z > near, axis=1) & (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0] < 0)  # facing the camera
+        tris.append(t_uv[keep])
+        tri_z.append(t_z[keep])
         label.append(np.full(int(keep.sum()), j))
-    labels = np.full((camera.height, camera.width), -1, dtype=np.int32)
-    zbuf = np.full((camera.height, camera.width), np.inf, dtype=np.float32) if depth else None
-    if tris:
-        tri_uv, order_z, lab = np.concatenate(tris), np.concatenate(tri_depth), np.concatenate(label)
-        fixed = np.round(tri_uv * (1 << SUBPIXEL_BITS)).astype(np.int64)
-        lo, hi = fixed.min(axis=1), fixed.max(axis=1)
-        w, h = camera.width << SUBPIXEL_BITS, camera.height << SUBPIXEL_BITS
-        on_screen = (hi[:, 0] >= 0) & (hi[:, 1] >= 0) & (lo[:, 0] < w) & (lo[:, 1] < h)
-        for i in np.flatnonzero(on_screen)[np.argsort(-order_z[on_screen])]:
-            poly = fixed[i].astype(np.int32)
-            cv2.fillConvexPoly(labels, poly, int(lab[i]), lineType=cv2.LINE_8, shift=SUBPIXEL_BITS)
-            if zbuf is not None:
-                cv2.fillConvexPoly(zbuf, poly, float(order_z[i]), lineType=cv2.LINE_8, shift=SUBPIXEL_BITS)
+    labels, zbuf = rasterize(np.concatenate(tris), np.concatenate(tri_z), np.concatenate(label),
+                             camera.width, camera.height)
+    return labels, (zbuf if depth else None)
+
+
+def rasterize(tri_uv: np.ndarray, tri_z: np.ndarray, label: np.ndarray, width: int,
+              height: int) -> tuple[np.ndarray, np.ndarray]:
+    """Z-buffered triangles: each pixel the label and depth of the nearest triangle covering its centre.
+
+    A triangle covers a pixel centre within :data:`COVER_PX` of it (so that a thin or small triangle still
+    shows, as it does on a sensor's pixel); the depth there is interpolated perspective-correctly,
+    1/z = Σ_k b_k / z_k over the barycentric weights b, and kept within the triangle's own depths.
+    Triangles are processed in groups of similar pixel size, all of a group at once.
+
+    Args:
+        tri_uv: (M, 3, 2) vertex pixels; tri_z: (M, 3) their depths, metres; label: (M,) int.
+    """
+    labels = np.full((height, width), -1, dtype=np.int32)
+    zbuf = np.full((height, width), np.inf, dtype=np.float32)
+    lo = np.ceil(tri_uv.min(axis=1) - COVER_PX).astype(np.int64)
+    span = (np.floor(tri_uv.max(axis=1) + COVER_PX).astype(np.int64) - lo + 1).max(axis=1)
+    on_screen = (lo[:, 0] < width) & (lo[:, 1] < height) & (lo[:, 0] + span > 0) & (lo[:, 1] + span > 0)
+    pix, depth, lab = [], [], []
+    for smaller, size in zip((0, *RASTER_GROUPS), RASTER_GROUPS, strict=False):
+        group = np.flatnonzero(on_screen & (span <= size) & (span > smaller))
+        for chunk in np.array_split(group, max(1, len(group) * size * size // RASTER_BATCH)):
+            found = _cover(tri_uv[chunk], tri_z[chunk], lo[chunk], size, width, height)
+            pix.append(found[0])
+            depth.append(found[1])
+            lab.append(label[chunk][found[2]])
+    big = np.flatnonzero(on_screen & (span > RASTER_GROUPS[-1]))
+    for i in big:  # few and large: one at a time
+        found = _cover(tri_uv[i : i + 1], tri_z[i : i + 1], lo[i : i + 1], int(span[i]), width, height)
+        pix.append(found[0])
+        depth.append(found[1])
+        lab.append(label[i : i + 1][found[2]])
+    pix, depth, lab = np.concatenate(pix), np.concatenate(depth), np.concatenate(lab)
+    order = np.lexsort((depth, pix))
+    first = order[np.r_[True, pix[order][1:] != pix[order][:-1]]] if len(order) else order
+    labels.flat[pix[first]], zbuf.flat[pix[first]] = lab[first], depth[first]
     return labels, zbuf
+
+
+def _cover(tri_uv: np.ndarray, tri_z: np.ndarray, lo: np.ndarray, size: int, width: int,
+           height: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(flat pixel index, depth, triangle index) of the pixel centres that ``size`` x ``size`` boxes from ``lo``
+    hold and the triangles cover."""
+    g = np.arange(size)
+    cu = lo[:, None, None, 0] + g[None, None, :]
+    cv = lo[:, None, None, 1] + g[None, :, None]
+    a, b, c = (tri_uv[:, k, None, None, :] for k in range(3))
+    area = (b[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1]) - (b[..., 1] - a[..., 1]) * (c[..., 0] - a[..., 0])
+    weights, inside = [], np.ones((len(tri_uv), size, size), dtype=bool)
+    for p, q_ in ((b, c), (c, a), (a, b)):  # the weight of the vertex opposite edge p -> q_
+        edge = q_ - p
+        cross = edge[..., 0] * (cv - p[..., 1]) - edge[..., 1] * (cu - p[..., 0])
+        length = np.maximum(np.hypot(edge[..., 0], edge[..., 1]), 1e-12)
+        inside &= cross * np.sign(area) >= -COVER_PX * length
+        weights.append(cross / np.where(np.abs(area) > 1e-12, area, 1e-12))
+    inside &= (cu >= 0) & (cu < width) & (cv >= 0) & (cv < height)
+    t, r, col = np.nonzero(inside)
+    w = np.clip(np.stack([wk[t, r, col] for wk in weights], axis=1), 0.0, 1.0)
+    w /= np.maximum(w.sum(axis=1, keepdims=True), 1e-12)
+    z = 1.0 / np.sum(w / tri_z[t], axis=1)
+    z = np.clip(z, tri_z[t].min(axis=1), tri_z[t].max(axis=1))
+    return cv[t, r, 0] * width + cu[t, 0, col], z.astype(np.float32), t
 
 
 def mask_from_image(path: str | Path, size: tuple[int, int]) -> np.ndarray:
