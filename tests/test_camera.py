@@ -191,3 +191,17 @@ def test_from_mujoco_sensor_camera_matches_render():
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     assert len(_check_markers(model, data, "cam", 400, 300, [model.geom(f"m{i}").id for i in range(12)])) >= 6
+
+
+@settings(max_examples=50, deadline=None)
+@given(rx=angles, ry=angles, rz=angles, f=st.floats(50.0, 2000.0), skew=st.floats(-5.0, 5.0),
+       xc=st.tuples(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.floats(0.2, 5.0)))
+def test_projection_jacobian_matches_finite_differences(rx, ry, rz, f, skew, xc):
+    T = np.eye(4)
+    T[:3, :3] = _rotation(rx, ry, rz)
+    T[:3, 3] = [0.3, -0.2, 0.5]
+    cam = Camera(np.array([[f, skew, 320.0], [0.0, 1.1 * f, 240.0], [0, 0, 1]]), T, 640, 480)
+    X = np.array(xc) @ T[:3, :3].T + T[:3, 3]
+    eps = 1e-6 * xc[2]
+    fd = np.stack([(cam.project(X + eps * e)[0] - cam.project(X - eps * e)[0]) / (2 * eps) for e in np.eye(3)], 1)
+    np.testing.assert_allclose(cam.project_jacobian(X), fd, rtol=1e-5, atol=1e-6 * f)

@@ -112,3 +112,20 @@ def test_frame_poses_default_is_every_link(franka, rng):
     poses = frame_poses(franka, q)
     assert poses.shape == (len(franka.links), 4, 4)
     np.testing.assert_allclose(poses[:, 3], np.tile([0.0, 0.0, 0.0, 1.0], (len(franka.links), 1)))
+
+
+def test_point_jacobians_match_finite_differences(sawyer, rng):
+    """∂X/∂q of link-attached points (pinocchio's frame Jacobians and the lever arm) against central differences."""
+    from ecflow_opt.kinematics import point_jacobians
+    from ecflow_opt.points import link_points_to_world
+
+    link_of = rng.integers(0, len(sawyer.links), 40)
+    p_link = rng.normal(0.0, 0.1, (40, 3))
+    eps = 1e-6
+    for _ in range(5):
+        q = sawyer.random_configuration(rng, margin=0.01)
+        J = point_jacobians(sawyer, q, link_of, p_link)
+        fd = np.stack([(link_points_to_world(frame_poses(sawyer, q + eps * e), link_of, p_link)
+                        - link_points_to_world(frame_poses(sawyer, q - eps * e), link_of, p_link)) / (2 * eps)
+                       for e in np.eye(sawyer.n_dof)], axis=-1)
+        np.testing.assert_allclose(J, fd, atol=1e-8)

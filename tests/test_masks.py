@@ -90,3 +90,35 @@ def test_sam2_hook_skips_cleanly_without_weights_or_package(tmp_path):
             Sam2Masker(ckpt, "configs/sam2.1/sam2.1_hiera_t.yaml")
     else:
         pytest.skip("sam2 is installed; its weights are not available here")
+
+
+def test_rasterize_keeps_the_nearest_surface_with_its_exact_depth():
+    """Two slanted planar triangles through a pinhole camera: a pixel whose centre both cover shows the nearer
+    one, and a pixel inside a triangle gets the depth where its ray meets that triangle's plane
+    (perspective-correct interpolation is exact for planes)."""
+    from ecflow_opt.data.masks import rasterize
+
+    cam = Camera(np.array([[100.0, 0.0, 32.0], [0.0, 100.0, 24.0], [0, 0, 1]]), np.eye(4), 64, 48)
+    near_tri = np.array([[-0.3, -0.2, 1.0], [0.3, -0.2, 1.4], [0.0, 0.3, 1.2]])
+    far_tri = np.array([[-0.5, -0.4, 2.0], [0.5, -0.4, 2.0], [0.0, 0.5, 1.6]])
+    uv, z = cam.project(np.stack([near_tri, far_tri]))
+    labels, zbuf = rasterize(uv, z, np.array([7, 3]), cam.width, cam.height)
+    v, u = np.mgrid[0 : cam.height, 0 : cam.width]
+    centres = np.stack([u, v], -1).astype(float)
+    rays = np.stack([(u - 32.0) / 100.0, (v - 24.0) / 100.0, np.ones(u.shape)], -1)
+
+    def covers(tri_uv, margin=0.6):  # pixel centres further than margin inside every edge, either winding
+        e1, e2 = tri_uv[1] - tri_uv[0], tri_uv[2] - tri_uv[0]
+        out, sign = np.ones(u.shape, dtype=bool), np.sign(e1[0] * e2[1] - e1[1] * e2[0])
+        for a, b in ((0, 1), (1, 2), (2, 0)):
+            e, d = tri_uv[b] - tri_uv[a], centres - tri_uv[a]
+            out &= sign * (e[0] * d[..., 1] - e[1] * d[..., 0]) / np.hypot(*e) > margin
+        return out
+
+    inside_near, far_only = covers(uv[0]), covers(uv[1]) & ~covers(uv[0], -0.6)
+    assert inside_near.sum() > 100 and far_only.sum() > 100 and (inside_near & covers(uv[1])).sum() > 50
+    assert np.all(labels[inside_near] == 7) and np.all(labels[far_only] == 3)
+    for sel, tri in ((inside_near, near_tri), (far_only, far_tri)):
+        n = np.cross(tri[1] - tri[0], tri[2] - tri[0])
+        np.testing.assert_allclose(zbuf[sel], (n @ tri[0]) / (rays[sel] @ n), rtol=1e-5)
+    assert np.all(labels[np.isinf(zbuf)] == -1)

@@ -1,0 +1,56 @@
+"""The robot's outline: the colour model from a labelled frame, and the arm laid on its outline in an image
+rendered at a known configuration (truth), from a perturbed start."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ecflow_opt import Camera, InvalidInputError
+from ecflow_opt.data.masks import kinematic_render
+from ecflow_opt.data.silhouette import ColourModel, align_to_outline
+from ecflow_opt.gripper import finger_links
+from ecflow_opt.points import project_link_points
+from ecflow_opt.synthetic import look_at
+
+ROBOT_RGB, SCENE_RGB = (200, 30, 30), (120, 120, 110)
+
+
+def picture(robot, cam, q, rng) -> np.ndarray:
+    """The robot in red over a grey scene, with sensor-like noise."""
+    labels, _ = kinematic_render(robot, cam, q)
+    img = np.where((labels >= 0)[..., None], ROBOT_RGB, SCENE_RGB).astype(float)
+    return np.clip(img + rng.normal(0.0, 6.0, img.shape), 0, 255).astype(np.uint8)
+
+
+def test_colour_model_separates_robot_from_scene(rng):
+    mask = np.zeros((40, 60), dtype=bool)
+    mask[10:30, 20:45] = True
+    img = np.where(mask[..., None], ROBOT_RGB, SCENE_RGB).astype(np.uint8)
+    P = ColourModel(img, mask).probability(img)
+    assert P[20, 30] > 0.95 and P[5, 5] < 0.05
+    unseen = np.full((4, 4, 3), (10, 200, 10), np.uint8)
+    np.testing.assert_allclose(ColourModel(img, mask).probability(unseen), 0.5, atol=1e-6)
+    with pytest.raises(InvalidInputError, match="RGB"):
+        ColourModel(img[..., 0], mask)
+
+
+def test_align_to_outline_recovers_the_rendered_configuration(sawyer, rng):
+    cam = Camera.from_fov(50, 160, 120, look_at(np.array([1.4, -0.9, 0.9]), np.array([0.0, 0.55, 0.25])))
+    q_true = np.array([0.1, -0.6, 0.2, 1.5, -0.2, 0.8, 0.3])
+    frame0 = picture(sawyer, cam, q_true + 0.1, rng)
+    colours = ColourModel(frame0, kinematic_render(sawyer, cam, q_true + 0.1)[0] >= 0)
+    image = picture(sawyer, cam, q_true, rng)
+    links = np.setdiff1d(np.flatnonzero(sawyer.link_joints > 0), list(finger_links(sawyer)))
+    labels, _ = kinematic_render(sawyer, cam, q_true)
+    link_of = np.repeat(links, 20)
+    p_link = np.concatenate([sawyer.links[j].surface_points[rng.choice(len(sawyer.links[j].surface_points), 20)]
+                             for j in links])
+    truth = project_link_points(sawyer, cam, q_true, link_of, p_link)
+    start = q_true + rng.normal(0.0, 0.07, 7)
+    err_start = np.median(np.linalg.norm(project_link_points(sawyer, cam, start, link_of, p_link) - truth, axis=1))
+    fitted = align_to_outline(sawyer, cam, start, None, colours.probability(image), links)
+    err = np.linalg.norm(project_link_points(sawyer, cam, fitted, link_of, p_link) - truth, axis=1)
+    assert err_start > 2.0
+    assert np.median(err) < 0.3 * err_start and np.median(err) < 0.6
+    assert (labels >= 0).sum() > 500  # the robot is large enough in the picture to be a real test
