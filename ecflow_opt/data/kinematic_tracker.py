@@ -15,7 +15,12 @@ robot explains its own points' motion with a handful of joint angles, so the ref
    within one window. Beside them, anchors: corners of frame 0 (lifted at its known configuration) tracked
    through the whole video for as long as the tracker's forward-backward check holds, so that the chain of
    windows cannot wander off frame 0's configuration.
-3. **Re-project** every point through the fitted kinematics, uv_{i,t} = π(T_j(q_t) p_i), visible where it is
+3. **Lay on the outline**: a chain of relative fits drifts, and the distal joints are weakly seen by a few
+   features. The robot's outline against the scene is seen in every frame: each frame's fit is corrected so
+   that the rendered outline of the arm lies on the image's (:mod:`.silhouette`: a colour model of robot and
+   scene from frame 0's kinematic mask, outline pixels matched along their normals, Gauss-Newton), starting
+   from the corrected previous frame moved by the window fit's step; the next window starts from there.
+4. **Re-project** every point through the fitted kinematics, uv_{i,t} = π(T_j(q_t) p_i), visible where it is
    in the image and no nearer part of the robot covers it (the fitted model's own depth order).
 
 The fingers, which the arm model (gripper joints locked) cannot explain, and points off the model's

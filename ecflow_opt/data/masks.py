@@ -96,53 +96,70 @@ def rasterize(tri_uv: np.ndarray, tri_z: np.ndarray, label: np.ndarray, width: i
     """
     labels = np.full((height, width), -1, dtype=np.int32)
     zbuf = np.full((height, width), np.inf, dtype=np.float32)
-    lo = np.ceil(tri_uv.min(axis=1) - COVER_PX).astype(np.int64)
-    span = (np.floor(tri_uv.max(axis=1) + COVER_PX).astype(np.int64) - lo + 1).max(axis=1)
+    e1, e2 = tri_uv[:, 1] - tri_uv[:, 0], tri_uv[:, 2] - tri_uv[:, 0]
+    area = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]  # twice the signed area, px²
+    keep = np.abs(area) > 1e-9
+    tri_uv, tri_z, label, area = tri_uv[keep], tri_z[keep], label[keep], area[keep]
+    lines, scale = _edge_lines(tri_uv, np.sign(area))
+    lo = np.ceil(_least(tri_uv) - COVER_PX).astype(np.int64)
+    span = np.floor(-_least(-tri_uv) + COVER_PX).astype(np.int64) - lo + 1
+    span = np.maximum(span[:, 0], span[:, 1])
     on_screen = (lo[:, 0] < width) & (lo[:, 1] < height) & (lo[:, 0] + span > 0) & (lo[:, 1] + span > 0)
-    pix, depth, lab = [], [], []
+    found = []
     for smaller, size in zip((0, *RASTER_GROUPS), RASTER_GROUPS, strict=False):
         group = np.flatnonzero(on_screen & (span <= size) & (span > smaller))
         for chunk in np.array_split(group, max(1, len(group) * size * size // RASTER_BATCH)):
-            found = _cover(tri_uv[chunk], tri_z[chunk], lo[chunk], size, width, height)
-            pix.append(found[0])
-            depth.append(found[1])
-            lab.append(label[chunk][found[2]])
-    big = np.flatnonzero(on_screen & (span > RASTER_GROUPS[-1]))
-    for i in big:  # few and large: one at a time
-        found = _cover(tri_uv[i : i + 1], tri_z[i : i + 1], lo[i : i + 1], int(span[i]), width, height)
-        pix.append(found[0])
-        depth.append(found[1])
-        lab.append(label[i : i + 1][found[2]])
-    pix, depth, lab = np.concatenate(pix), np.concatenate(depth), np.concatenate(lab)
-    order = np.lexsort((depth, pix))
-    first = order[np.r_[True, pix[order][1:] != pix[order][:-1]]] if len(order) else order
-    labels.flat[pix[first]], zbuf.flat[pix[first]] = lab[first], depth[first]
+            found.append(_cover(lines, lo, chunk, size, width, height))
+    for i in np.flatnonzero(on_screen & (span > RASTER_GROUPS[-1])):  # few and large: one at a time
+        found.append(_cover(lines, lo, np.array([i]), int(span[i]), width, height))
+    u, v, t = (np.concatenate(parts) for parts in zip(*found, strict=True)) if found else (np.zeros(0, int),) * 3
+    # barycentric weights b_k = d_k ℓ_k / |2A| from the distances d_k to the edges opposite each vertex
+    w = np.clip((lines[t, :, 0] * u[:, None] + lines[t, :, 1] * v[:, None] + lines[t, :, 2]) * scale[t], 0.0, 1.0)
+    inv_z = 1.0 / tri_z[t]
+    z = (w[:, 0] + w[:, 1] + w[:, 2]) / np.maximum(w[:, 0] * inv_z[:, 0] + w[:, 1] * inv_z[:, 1]
+                                                   + w[:, 2] * inv_z[:, 2], 1e-12)
+    z = np.clip(z, _least(tri_z)[t], -_least(-tri_z)[t]).astype(np.float32)
+    pix = v * width + u
+    np.minimum.at(zbuf.reshape(-1), pix, z)
+    nearest = z == zbuf.reshape(-1)[pix]
+    labels.reshape(-1)[pix[nearest]] = label[t[nearest]]
     return labels, zbuf
 
 
-def _cover(tri_uv: np.ndarray, tri_z: np.ndarray, lo: np.ndarray, size: int, width: int,
+def _least(per_vertex: np.ndarray) -> np.ndarray:
+    """The least of each triangle's three vertex values (M, 3, ...) -> (M, ...) (faster than ``min(axis=1)``)."""
+    return np.minimum(np.minimum(per_vertex[:, 0], per_vertex[:, 1]), per_vertex[:, 2])
+
+
+def _edge_lines(tri_uv: np.ndarray, sign: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per triangle and vertex k, the line (A, B, C) of the opposite edge with A u + B v + C the signed distance
+    (px, positive inside), and ℓ_k / |2A| that turns the distance into vertex k's barycentric weight."""
+    lines, scale = np.empty((len(tri_uv), 3, 3)), np.empty((len(tri_uv), 3))
+    area = np.abs((tri_uv[:, 1, 0] - tri_uv[:, 0, 0]) * (tri_uv[:, 2, 1] - tri_uv[:, 0, 1])
+                  - (tri_uv[:, 1, 1] - tri_uv[:, 0, 1]) * (tri_uv[:, 2, 0] - tri_uv[:, 0, 0]))
+    for k in range(3):
+        p, q = tri_uv[:, (k + 1) % 3], tri_uv[:, (k + 2) % 3]
+        edge = q - p
+        length = np.maximum(np.hypot(edge[:, 0], edge[:, 1]), 1e-12)
+        A, B = -sign * edge[:, 1] / length, sign * edge[:, 0] / length
+        lines[:, k] = np.stack([A, B, -(A * p[:, 0] + B * p[:, 1])], axis=1)
+        scale[:, k] = length / area
+    return lines, scale
+
+
+def _cover(lines: np.ndarray, lo: np.ndarray, tris: np.ndarray, size: int, width: int,
            height: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(flat pixel index, depth, triangle index) of the pixel centres that ``size`` x ``size`` boxes from ``lo``
-    hold and the triangles cover."""
-    g = np.arange(size)
-    cu = lo[:, None, None, 0] + g[None, None, :]
-    cv = lo[:, None, None, 1] + g[None, :, None]
-    a, b, c = (tri_uv[:, k, None, None, :] for k in range(3))
-    area = (b[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1]) - (b[..., 1] - a[..., 1]) * (c[..., 0] - a[..., 0])
-    weights, inside = [], np.ones((len(tri_uv), size, size), dtype=bool)
-    for p, q_ in ((b, c), (c, a), (a, b)):  # the weight of the vertex opposite edge p -> q_
-        edge = q_ - p
-        cross = edge[..., 0] * (cv - p[..., 1]) - edge[..., 1] * (cu - p[..., 0])
-        length = np.maximum(np.hypot(edge[..., 0], edge[..., 1]), 1e-12)
-        inside &= cross * np.sign(area) >= -COVER_PX * length
-        weights.append(cross / np.where(np.abs(area) > 1e-12, area, 1e-12))
-    inside &= (cu >= 0) & (cu < width) & (cv >= 0) & (cv < height)
-    t, r, col = np.nonzero(inside)
-    w = np.clip(np.stack([wk[t, r, col] for wk in weights], axis=1), 0.0, 1.0)
-    w /= np.maximum(w.sum(axis=1, keepdims=True), 1e-12)
-    z = 1.0 / np.sum(w / tri_z[t], axis=1)
-    z = np.clip(z, tri_z[t].min(axis=1), tri_z[t].max(axis=1))
-    return cv[t, r, 0] * width + cu[t, 0, col], z.astype(np.float32), t
+    """(u, v, triangle) of the pixel centres in ``size`` x ``size`` boxes from ``lo`` that triangles ``tris``
+    cover (every edge's signed distance at least −COVER_PX)."""
+    g = np.arange(size, dtype=np.float32)
+    cu = lo[tris, 0, None, None].astype(np.float32) + g[None, None, :]
+    cv = lo[tris, 1, None, None].astype(np.float32) + g[None, :, None]
+    L = lines[tris].astype(np.float32)
+    inside = (cu >= 0) & (cu < width) & (cv >= 0) & (cv < height)
+    for k in range(3):
+        inside &= L[:, k, 0, None, None] * cu + L[:, k, 1, None, None] * cv + L[:, k, 2, None, None] >= -COVER_PX
+    t, r, c = np.nonzero(inside)
+    return lo[tris[t], 0] + c, lo[tris[t], 1] + r, tris[t]
 
 
 def mask_from_image(path: str | Path, size: tuple[int, int]) -> np.ndarray:
