@@ -109,7 +109,8 @@ def test_tracker_inputs_and_hooks(tmp_path, demo_video):
 @pytest.mark.slow
 def test_kinematic_refinement_beats_lucas_kanade_against_the_oracle(demo_video):
     """On a recorded Meta-World video with simulator truth, the refinement (camera and frame-0 state only:
-    every later joint state is NaN) tracks closer to the oracle than Lucas-Kanade, occluded points included."""
+    every later joint state is NaN) tracks closer to the oracle than Lucas-Kanade, occluded points included,
+    and within the bar for training tracks (median 1 px, 90th percentile 3 px, visibility agreement 0.9)."""
     from ecflow_opt.data import KinematicRefinedTracker, Video, sample_points
 
     video = demo_video
@@ -127,6 +128,8 @@ def test_kinematic_refinement_beats_lucas_kanade_against_the_oracle(demo_video):
         agreement[tracker.name] = ((tracks[:, 1:, 2] > 0.5) == seen).mean()
     assert errors["lk+kinematic"][0] < errors["lk"][0] and errors["lk+kinematic"][1] < errors["lk"][1]
     assert agreement["lk+kinematic"] > agreement["lk"]
+    # the issue's bar for training tracks (button-press seed 100 measured 0.10 px / 0.70 px / 0.960)
+    assert errors["lk+kinematic"][0] < 1.0 and errors["lk+kinematic"][1] < 3.0 and agreement["lk+kinematic"] > 0.9
     assert (~seen).mean() > 0.05  # the video has occluded points, and their visibility is judged too
 
 

@@ -23,8 +23,9 @@ robot explains its own points' motion with a handful of joint angles, so the ref
 4. **Re-project** every point through the fitted kinematics, uv_{i,t} = π(T_j(q_t) p_i), visible where it is
    in the image and no nearer part of the robot covers it (the fitted model's own depth order).
 
-The fingers, which the arm model (gripper joints locked) cannot explain, and points off the model's
-silhouette keep their raw tracks. Only frame 0's joint and gripper state is read: later joint states would be
+The fingers, which the arm model (gripper joints locked) cannot explain, ride on the fitted hand at the opening
+that best explains their raw tracks, frame by frame (:meth:`KinematicRefinedTracker._openings`); without a
+gripper state they, like points off the model's silhouette, keep their raw tracks. Only frame 0's joint and gripper state is read: later joint states would be
 the actions the videos do not carry.
 """
 
@@ -35,7 +36,7 @@ import numpy as np
 from ..errors import InvalidInputError
 from ..flow import Flow
 from ..gripper import finger_links
-from ..kinematics import frame_poses
+from ..kinematics import frame_poses, link_poses
 from ..points import NO_LINK, PointFilter, link_coordinates, link_points_to_world, project_link_points
 from ..robot import Robot
 from ..robot_loading import load_robot
@@ -51,6 +52,8 @@ MIN_FEATURES = 12  # fewer, and the window holds the arm still
 FEATURE_QUALITY = 0.01  # of the strongest corner's minimum eigenvalue (cv2.goodFeaturesToTrack)
 FEATURE_SPACING_PX = 3
 FEATURE_MARGIN_PX = 2  # features keep this far inside a link's silhouette (its border slides over the background)
+OPENING_STEP_M = 0.001  # grid step of the fingers' closure
+FINGER_ROBUST_PX = 5.0  # a raw finger track further off than this counts as this far
 DEPTH_TOLERANCE_M = 0.01  # a point is hidden where the robot's own surface lies this much nearer
 # every tracked point counts, moving or not, and a window is fitted even where the raw tracks leave residuals
 # a plan would refuse: the fit's role is to explain the tracks, not to be executed
@@ -84,6 +87,7 @@ class KinematicRefinedTracker:
         self.fit_options = {**FIT_OPTIONS, **fit_options}
         self.anchors, self.outline = anchors, outline
         self.last_fit: np.ndarray | None = None  # the fitted joint trajectory (F, n) of the last video
+        self.last_openings: np.ndarray | None = None  # and its gripper joint positions (F, k)
 
     def track(self, video: Video, queries: np.ndarray) -> np.ndarray:
         if video.camera is None or video.q is None:
@@ -101,12 +105,16 @@ class KinematicRefinedTracker:
             a_tracks[:, :, 2] = np.cumprod(a_tracks[:, :, 2] > 0.5, axis=1)
             anchors = (a_tracks, a_link, a_p)
         link_of, p_link = self._lift(raw[:, 0, :2], cam, q0, g0)
-        arm = (link_of != NO_LINK) & ~np.isin(link_of, list(finger_links(robot)))
         qs = self.fit(video, q0, g0, anchors)
-        self.last_fit = qs
+        on = link_of != NO_LINK
+        gs = self._openings(qs, g0, raw, link_of, p_link, cam) if g0 is not None else None
+        self.last_fit, self.last_openings = qs, gs
         out = raw.copy()
-        out[arm, 1:, :2] = project_link_points(robot, cam, qs[1:], link_of[arm], p_link[arm]).transpose(1, 0, 2)
-        out[arm, 1:, 2] = self._visible(qs[1:], g0, link_of[arm], p_link[arm], cam).T
+        if gs is None:  # no gripper state: the fingers keep their raw tracks
+            on &= ~np.isin(link_of, list(finger_links(robot)))
+        for t in range(1, video.n_frames):
+            out[on, t, :2], out[on, t, 2] = self._seen(qs[t], None if gs is None else gs[t], link_of[on], p_link[on],
+                                                       cam)
         return out
 
     def _lift(self, uv0: np.ndarray, cam, q0: np.ndarray, g0) -> tuple[np.ndarray, np.ndarray]:
@@ -116,11 +124,38 @@ class KinematicRefinedTracker:
         v = np.clip(np.rint(uv0[:, 1]).astype(int), 0, cam.height - 1)
         link_of, z = labels[v, u].astype(int), zbuf[v, u].astype(float)
         link_of[~np.isfinite(z)] = NO_LINK
-        X = np.full((len(uv0), 3), np.nan)
-        on = link_of != NO_LINK
-        if on.any():
-            X[on] = cam.unproject(uv0[on], z[on])
-        return link_of, link_coordinates(self.robot, q0, X, link_of)
+        p_link = np.full((len(uv0), 3), np.nan)
+        poses = link_poses(self.robot, q0, g0)  # the fingers at frame 0's opening
+        for j in np.unique(link_of[link_of != NO_LINK]):
+            sel = link_of == j
+            p_link[sel] = (cam.unproject(uv0[sel], z[sel]) - poses[j, :3, 3]) @ poses[j, :3, :3]
+        return link_of, p_link
+
+    def _openings(self, qs: np.ndarray, g0: np.ndarray, raw: np.ndarray, link_of: np.ndarray, p_link: np.ndarray,
+                  cam) -> np.ndarray:
+        """The gripper's joint positions per frame (F, k): the fingers close together, g = g_0 + σ c / 2 (σ_k
+        toward joint k's closed end), and each frame's closure c is the one whose fingers, on the fitted hand,
+        best explain the raw finger tracks, min_c Σ_i min(‖π(X_i(q_t, g(c))) − uv_i‖², ρ²), searched on a grid."""
+        robot, grip = self.robot, self.robot.gripper
+        fingers = np.isin(link_of, list(finger_links(robot)))
+        sigma = np.where(grip.upper - grip.reference >= grip.reference - grip.lower, 1.0, -1.0)
+        travel = 2.0 * float(np.max(grip.upper - grip.lower))
+        candidates = [np.clip(g0 + sigma * c / 2.0, grip.lower, grip.upper)
+                      for c in np.arange(-travel, travel + 1e-12, OPENING_STEP_M)]
+        gs = np.tile(np.asarray(g0, dtype=float), (len(qs), 1))
+        for t in range(1, len(qs)):
+            seen = fingers & (raw[:, t, 2] > 0.5)
+            if not seen.any():
+                gs[t] = gs[t - 1]
+                continue
+            cost = [np.sum(np.minimum(np.sum((self._project(qs[t], g, link_of[seen], p_link[seen], cam)
+                                              - raw[seen, t, :2]) ** 2, axis=1), FINGER_ROBUST_PX**2))
+                    for g in candidates]
+            gs[t] = candidates[int(np.argmin(cost))]
+        return gs
+
+    def _project(self, q: np.ndarray, g, link_of: np.ndarray, p_link: np.ndarray, cam) -> np.ndarray:
+        return cam.project(link_points_to_world(link_poses(self.robot, q, g), link_of, p_link))[0]
 
     def fit(self, video: Video, q0: np.ndarray, g0, anchors=None) -> np.ndarray:
         """The joint trajectory (F, n) whose projections explain the base tracker's tracks of the robot's own
@@ -190,17 +225,15 @@ class KinematicRefinedTracker:
         X = cam.unproject(uv, zbuf[v, u].astype(float))
         return uv, link_of, link_coordinates(self.robot, q, X, link_of)
 
-    def _visible(self, qs: np.ndarray, g0, link_of: np.ndarray, p_link: np.ndarray, cam) -> np.ndarray:
-        """(T, N): each point inside the image and not behind another part of the fitted robot."""
-        out = np.zeros((len(qs), len(link_of)))
-        for t, q in enumerate(qs):
-            X = link_points_to_world(frame_poses(self.robot, q), link_of, p_link)
-            uv, z = cam.project(X)
-            inside = cam.in_image(uv)
-            _, zbuf = kinematic_render(self.robot, cam, q, g0, depth=True)
-            u = np.clip(np.rint(uv[inside, 0]).astype(int), 0, cam.width - 1)
-            v = np.clip(np.rint(uv[inside, 1]).astype(int), 0, cam.height - 1)
-            seen = np.zeros(len(link_of), dtype=bool)
-            seen[inside] = z[inside] <= zbuf[v, u] + self.depth_tolerance_m
-            out[t] = seen
-        return out
+    def _seen(self, q: np.ndarray, g, link_of: np.ndarray, p_link: np.ndarray, cam) -> tuple[np.ndarray, np.ndarray]:
+        """Pixels (N, 2) of the points at (q, g) and whether each is inside the image and not behind another
+        part of the fitted robot (N,)."""
+        X = link_points_to_world(link_poses(self.robot, q, g), link_of, p_link)
+        uv, z = cam.project(X)
+        inside = cam.in_image(uv)
+        _, zbuf = kinematic_render(self.robot, cam, q, g, depth=True)
+        u = np.clip(np.rint(uv[inside, 0]).astype(int), 0, cam.width - 1)
+        v = np.clip(np.rint(uv[inside, 1]).astype(int), 0, cam.height - 1)
+        seen = np.zeros(len(link_of))
+        seen[inside] = z[inside] <= zbuf[v, u] + self.depth_tolerance_m
+        return uv, seen
