@@ -21,6 +21,7 @@ import numpy as np
 from ecflow_opt import load_robot
 from ecflow_opt.data import LucasKanadeTracker, Video, iou, kinematic_mask, open_dataset
 from ecflow_opt.data.kinematic_tracker import KinematicRefinedTracker
+from ecflow_opt.provenance import code_version
 
 
 def main() -> None:
@@ -71,7 +72,8 @@ def main() -> None:
                   f"{t['kinematic_mask_iou']:.3f} |")
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"dataset": str(ds.path), "episodes": len(ds), "per_task": table}, f, indent=1)
+            json.dump({"dataset": str(ds.path), "episodes": len(ds), "code_version": code_version(),
+                       "per_task": table}, f, indent=1)
 
 
 def _blind_video(ep, name: str) -> Video:
