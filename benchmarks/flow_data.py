@@ -31,7 +31,7 @@ def main() -> None:
     p.add_argument("--per-task", type=int, help="only the first K episodes of each task")
     p.add_argument("--json", help="also write the figures here")
     args = p.parse_args()
-    ds = open_dataset(args.data)
+    ds, version = open_dataset(args.data), code_version()  # the code that ran, read before it runs
     robot = load_robot("sawyer")
     trackers = {"": LucasKanadeTracker()} | ({"refined_": KinematicRefinedTracker(robot)} if args.refine else {})
     rows: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
@@ -72,7 +72,7 @@ def main() -> None:
                   f"{t['kinematic_mask_iou']:.3f} |")
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"dataset": str(ds.path), "episodes": len(ds), "code_version": code_version(),
+            json.dump({"dataset": str(ds.path), "episodes": len(ds), "code_version": version,
                        "per_task": table}, f, indent=1)
 
 
