@@ -38,6 +38,12 @@ def finger_links(robot: Robot) -> dict[int, int]:
     return out
 
 
+def closing_directions(robot: Robot) -> np.ndarray:
+    """σ_k (k,): each gripper joint's direction from its reference toward its closed end (the farther limit)."""
+    grip = robot.gripper
+    return np.where(grip.upper - grip.reference >= grip.reference - grip.lower, 1.0, -1.0)
+
+
 def finger_separation(robot: str | Robot, g: np.ndarray | None = None) -> float:
     """Distance between the origins of the first two finger links at gripper joints ``g`` (default the
     reference opening), m."""
@@ -68,8 +74,7 @@ def gripper_closure(flow: Flow, solution: Solution, robot: str | Robot, camera: 
     data = fm.createData()
     grip = robot.gripper
     g_ref = grip.reference
-    # σ_k: the joint's direction from its reference toward its closed end (the farther limit)
-    sigma = np.where(grip.upper - g_ref >= g_ref - grip.lower, 1.0, -1.0)
+    sigma = closing_directions(robot)
     out = np.full(flow.horizon, np.nan)
     for t in range(flow.horizon):
         seen = (flow.visible[:, t + 1] >= VISIBILITY_THRESHOLD) & np.all(np.isfinite(solution.p_link), axis=1)

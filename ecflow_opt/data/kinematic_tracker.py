@@ -25,8 +25,8 @@ robot explains its own points' motion with a handful of joint angles, so the ref
 
 The fingers, which the arm model (gripper joints locked) cannot explain, ride on the fitted hand at the opening
 that best explains their raw tracks, frame by frame (:meth:`KinematicRefinedTracker._openings`); without a
-gripper state they, like points off the model's silhouette, keep their raw tracks. Only frame 0's joint and gripper state is read: later joint states would be
-the actions the videos do not carry.
+gripper state they, like points off the model's silhouette, keep their raw tracks. Only frame 0's joint and
+gripper state is read: later joint states would be the actions the videos do not carry.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ import numpy as np
 
 from ..errors import InvalidInputError
 from ..flow import Flow
-from ..gripper import finger_links
+from ..gripper import closing_directions, finger_links
 from ..kinematics import frame_poses, link_poses
 from ..points import NO_LINK, PointFilter, link_coordinates, link_points_to_world, project_link_points
 from ..robot import Robot
@@ -107,7 +107,8 @@ class KinematicRefinedTracker:
         link_of, p_link = self._lift(raw[:, 0, :2], cam, q0, g0)
         qs = self.fit(video, q0, g0, anchors)
         on = link_of != NO_LINK
-        gs = self._openings(qs, g0, raw, link_of, p_link, cam) if g0 is not None else None
+        has_gripper = g0 is not None and robot.gripper is not None
+        gs = self._openings(qs, g0, raw, link_of, p_link, cam) if has_gripper else None
         self.last_fit, self.last_openings = qs, gs
         out = raw.copy()
         if gs is None:  # no gripper state: the fingers keep their raw tracks
@@ -138,7 +139,7 @@ class KinematicRefinedTracker:
         best explain the raw finger tracks, min_c Σ_i min(‖π(X_i(q_t, g(c))) − uv_i‖², ρ²), searched on a grid."""
         robot, grip = self.robot, self.robot.gripper
         fingers = np.isin(link_of, list(finger_links(robot)))
-        sigma = np.where(grip.upper - grip.reference >= grip.reference - grip.lower, 1.0, -1.0)
+        sigma = closing_directions(robot)
         travel = 2.0 * float(np.max(grip.upper - grip.lower))
         candidates = [np.clip(g0 + sigma * c / 2.0, grip.lower, grip.upper)
                       for c in np.arange(-travel, travel + 1e-12, OPENING_STEP_M)]
