@@ -25,7 +25,7 @@ import numpy as np
 from .camera import Camera
 from .errors import InvalidInputError
 from .flow import VISIBILITY_THRESHOLD, Flow
-from .kinematics import frame_poses
+from .kinematics import frame_poses, link_poses
 from .robot import Robot
 
 NO_LINK = -1
@@ -165,9 +165,11 @@ def assign_points(
     return link_of
 
 
-def link_coordinates(robot: Robot, q0: np.ndarray, X_world: np.ndarray, link_of: np.ndarray) -> np.ndarray:
-    """Coordinates (N, 3) of world points in the frame of their link at ``q0`` (NaN for ``NO_LINK``)."""
-    poses = frame_poses(robot, q0)
+def link_coordinates(robot: Robot, q0: np.ndarray, X_world: np.ndarray, link_of: np.ndarray,
+                     gripper: np.ndarray | None = None) -> np.ndarray:
+    """Coordinates (N, 3) of world points in the frame of their link at ``q0`` (NaN for ``NO_LINK``); the fingers
+    at the reference opening, or at ``gripper``'s when given."""
+    poses = frame_poses(robot, q0) if gripper is None else link_poses(robot, q0, gripper)
     out = np.full_like(X_world, np.nan)
     for j in np.unique(link_of[link_of != NO_LINK]):
         sel = link_of == j

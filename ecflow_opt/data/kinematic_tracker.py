@@ -125,12 +125,11 @@ class KinematicRefinedTracker:
         v = np.clip(np.rint(uv0[:, 1]).astype(int), 0, cam.height - 1)
         link_of, z = labels[v, u].astype(int), zbuf[v, u].astype(float)
         link_of[~np.isfinite(z)] = NO_LINK
-        p_link = np.full((len(uv0), 3), np.nan)
-        poses = link_poses(self.robot, q0, g0)  # the fingers at frame 0's opening
-        for j in np.unique(link_of[link_of != NO_LINK]):
-            sel = link_of == j
-            p_link[sel] = (cam.unproject(uv0[sel], z[sel]) - poses[j, :3, 3]) @ poses[j, :3, :3]
-        return link_of, p_link
+        X = np.full((len(uv0), 3), np.nan)
+        on = link_of != NO_LINK
+        if on.any():
+            X[on] = cam.unproject(uv0[on], z[on])
+        return link_of, link_coordinates(self.robot, q0, X, link_of, g0)  # the fingers at frame 0's opening
 
     def _openings(self, qs: np.ndarray, g0: np.ndarray, raw: np.ndarray, link_of: np.ndarray, p_link: np.ndarray,
                   cam) -> np.ndarray:
