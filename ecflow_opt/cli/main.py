@@ -48,6 +48,8 @@ def _add_train(sub) -> None:
     tr.add_argument("--steps", type=int, help="stop after this many steps in total (the config's by default)")
     tr.add_argument("--init", help="start a new run from this released model.pt's weights (warm restart, "
                                    "fine-tuning); the schedule starts afresh")
+    tr.add_argument("--threads", type=int, help="torch CPU threads (the config's by default); a resumed run may "
+                                                "change it")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -81,7 +83,8 @@ def _train(args) -> int:
     from ..learn import load_config, train
 
     out = Path(args.out) if args.out else Path(args.config).with_suffix("")
-    release = train(args.data, load_config(args.config), out, steps=args.steps, init=args.init)
+    release = train(args.data, load_config(args.config), out, steps=args.steps, init=args.init,
+                    threads=args.threads)
     print(f"model written to {release}")
     return 0
 

@@ -69,7 +69,7 @@ def _peak_rss_mb() -> float:
 
 
 def train(data: str | Path, config: Config, out: str | Path, steps: int | None = None, progress: bool = True,
-          episodes: list[str] | None = None, init: str | Path | None = None) -> Path:
+          episodes: list[str] | None = None, init: str | Path | None = None, threads: int | None = None) -> Path:
     """Train (or resume) into ``out``; returns the path of the released ``model.pt``.
 
     Args:
@@ -81,13 +81,18 @@ def train(data: str | Path, config: Config, out: str | Path, steps: int | None =
         init: a released ``model.pt`` whose weights a new run starts from (its model config must be this
             config's); ignored when ``out`` holds a run to resume. The release records the chain of such
             starts with their SHA-256.
+        threads: torch CPU threads for this run (default ``config.train.threads``): a setting of the machine,
+            not of the recipe, so a run resumes under another count (e.g. 1 beside other work: two threads on
+            two busy cores stall each other).
     """
     from tqdm import tqdm
 
     cfg = config.train
+    if threads is not None and (int(threads) != threads or threads < 1):
+        raise InvalidInputError(f"threads must be a positive integer, got {threads!r}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(cfg.threads)
+    torch.set_num_threads(cfg.threads if threads is None else int(threads))
     torch.manual_seed(cfg.seed)
     dataset, ds, encoder, text, model = _setup(data, config, episodes)
     state_path, log_path = out / "train_state.pt", out / "loss.csv"
