@@ -4,6 +4,8 @@ pinocchio's MJCF parser returns an empty model for Meta-World's Sawyer XML (incl
 read the compiled ``mujoco.MjModel`` instead: each body of the robot's subtree becomes a body frame, each
 hinge/slide joint a revolute/prismatic pinocchio joint about its axis through its anchor ``jnt_pos``.
 A MuJoCo body with joints k = 1..K moves as  X_parent · X_body · Π_k [T(p_k) · J_k(q_k) · T(−p_k)].
+Bodies keep their mass and inertia, joints their armature and damping, so the dynamics are the simulator's too
+(:mod:`ecflow_opt.dynamics`).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from .robot import Robot, Shape, box_mesh
 from .robot_builder import build_robot
 
 _AXES = {(1.0, 0.0, 0.0): "X", (0.0, 1.0, 0.0): "Y", (0.0, 0.0, 1.0): "Z"}
-MAX_RENDERED_GROUP = 2  # MuJoCo renders geom groups 0-2 by default
+RENDERED_GROUPS = (0, 1, 2)  # the geom groups MuJoCo renders by default
 
 
 def _se3(quat_wxyz: np.ndarray, pos: np.ndarray) -> pin.SE3:
@@ -71,12 +73,12 @@ def primitive_mesh(geom_type: int, size: np.ndarray, segments: int = 24):
     return verts, np.array(faces, dtype=int)
 
 
-def pinocchio_from_mujoco(mj_model, root_body: str):
+def pinocchio_from_mujoco(mj_model, root_body: str, rendered_groups: tuple[int, ...] = RENDERED_GROUPS):
     """Transcribe the kinematic subtree rooted at ``root_body`` of a compiled MuJoCo model.
 
     Returns:
         (model, geometry): the pinocchio model (one body frame per MuJoCo body, named alike) and, per body
-        name, each rendered geom as a mesh (:data:`ecflow_opt.robot.Shape`).
+        name, each geom of ``rendered_groups`` as a mesh (:data:`ecflow_opt.robot.Shape`).
     """
     mujoco = require_mujoco()
     try:
@@ -122,6 +124,9 @@ def pinocchio_from_mujoco(mj_model, root_body: str):
                 mj_model.joint(j).name, big, big, np.array([lo]), np.array([hi]),
             )
             prev_frame = model.addJointFrame(joint, prev_frame)
+            dof = mj_model.jnt_dofadr[j]
+            model.armature[model.joints[joint].idx_v] = mj_model.dof_armature[dof]  # rotor inertia, kg·m²
+            model.damping[model.joints[joint].idx_v] = mj_model.dof_damping[dof]  # viscous, N·m·s/rad
             M = anchor.inverse()
         inertia = pin.Inertia(
             float(mj_model.body_mass[b]),
@@ -131,19 +136,20 @@ def pinocchio_from_mujoco(mj_model, root_body: str):
         model.appendBodyToJoint(joint, inertia, M)
         frame = model.addBodyFrame(mj_model.body(b).name, joint, M, prev_frame)
         where[b] = (joint, M, frame)
-        shapes = _body_shapes(mj_model, b, M)
+        shapes = _body_shapes(mj_model, b, M, rendered_groups)
         if shapes:
             geometry.setdefault(mj_model.body(b).name, []).extend(shapes)
     return model, geometry
 
 
-def _body_shapes(mj_model, b: int, M: pin.SE3) -> list[Shape]:
-    """The rendered geoms of body ``b`` as meshes placed relative to its joint (``M``: the body's placement)."""
+def _body_shapes(mj_model, b: int, M: pin.SE3, groups: tuple[int, ...]) -> list[Shape]:
+    """The rendered geoms (visible, in ``groups``) of body ``b`` as meshes placed relative to its joint (``M``:
+    the body's placement)."""
     mujoco = require_mujoco()
     shapes = []
     for g in range(mj_model.body_geomadr[b], mj_model.body_geomadr[b] + mj_model.body_geomnum[b]):
-        if mj_model.geom_rgba[g, 3] <= 0.0 or mj_model.geom_group[g] > MAX_RENDERED_GROUP:
-            continue  # not rendered with MuJoCo's default geom groups
+        if mj_model.geom_rgba[g, 3] <= 0.0 or mj_model.geom_group[g] not in groups:
+            continue  # not rendered
         if mj_model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH:
             mesh = mj_model.geom_dataid[g]
             v0, nv = mj_model.mesh_vertadr[mesh], mj_model.mesh_vertnum[mesh]
@@ -160,12 +166,13 @@ def _body_shapes(mj_model, b: int, M: pin.SE3) -> list[Shape]:
 
 
 def robot_from_mujoco(mj_model, config: dict, where: str = "MJCF model") -> Robot:
-    """Build a :class:`Robot` from a compiled MuJoCo model and a robot config (``source.mjcf.root_body``,
-    ``eef_frame``, ``gripper``, ``limits``)."""
-    root = config.get("source", {}).get("mjcf", {}).get("root_body") or config.get("root_body")
+    """Build a :class:`Robot` from a compiled MuJoCo model and a robot config (``source.mjcf.root_body`` and
+    optionally ``rendered_groups``, ``eef_frame``, ``gripper``, ``limits``)."""
+    src = config.get("source", {}).get("mjcf", {})
+    root = src.get("root_body") or config.get("root_body")
     if not root:
         raise RobotModelError(f"{where}: the config must name the robot's root body (source.mjcf.root_body)")
-    model, geometry = pinocchio_from_mujoco(mj_model, root)
+    model, geometry = pinocchio_from_mujoco(mj_model, root, tuple(src.get("rendered_groups", RENDERED_GROUPS)))
     return build_robot(config.get("name", root), model, geometry, config, where)
 
 

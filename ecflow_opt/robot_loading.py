@@ -50,9 +50,18 @@ def load_robot(spec: str | Path | Robot, config: str | Path | dict | None = None
     return robot_from_urdf(path, cfg, package_dirs=[str(path.parent), *_package_share_dirs()])
 
 
+def robot_config(name: str) -> dict:
+    """The config ``robots/<name>.yaml``; a ``limits_from: other`` entry takes ``other``'s motion limits (the
+    same arm in another simulator keeps its vendor's figures)."""
+    cfg = _read_config(resources.files("ecflow_opt.robots").joinpath(f"{name}.yaml"), required=True)
+    if "limits_from" in cfg:
+        cfg = {**cfg, "limits": robot_config(cfg.pop("limits_from"))["limits"]}
+    return cfg
+
+
 @functools.cache
 def _load_builtin(name: str) -> Robot:
-    cfg = _read_config(resources.files("ecflow_opt.robots").joinpath(f"{name}.yaml"), required=True)
+    cfg = robot_config(name)
     src = cfg.get("source", {})
     if "urdf" in src:
         share = _find_share_dir(src["urdf"]["share"])

@@ -4,7 +4,8 @@ Two perceptions. ``ideal``: depth is MuJoCo's depth buffer linearised to metres 
 the ``Camera`` convention), and segmentation gives each pixel's geom, hence its body and the robot's mask.
 ``realistic``: what a real robot has: the depth an RGB-D sensor would report (:mod:`ecflow_opt.sim.depth_noise`,
 seeded per episode and step) and the robot's mask and link labels rendered from its own model at the measured
-joint state through the calibrated camera (:func:`ecflow_opt.data.kinematic_mask`); no segmentation is read.
+joint state through the calibrated camera (:func:`ecflow_opt.data.kinematic_mask`), less what the measured
+depth shows in front of it; no segmentation is read.
 A suite (Meta-World, robosuite) subclasses :class:`MujocoScene` with what differs: the environment, its steps,
 the hand and the gripper.
 """
@@ -14,15 +15,28 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import distance_transform_edt
 
 from ..camera import Camera
-from ..data.masks import kinematic_mask
+from ..data.masks import kinematic_render
 from ..errors import InvalidInputError, RenderingError
 from ..optional import require_mujoco
 from ..robot import Robot
 from .depth_noise import DepthSensor
 
 PERCEPTIONS = ("ideal", "realistic")
+OCCLUDER_MARGIN_M = 0.01
+"""How far in front of the rendered robot, beyond 3σ of the sensor's noise, a measured surface must lie to hide
+it, m."""
+
+
+def _fill_missing(depth: np.ndarray) -> np.ndarray:
+    """``depth`` with each missing (0) pixel given its nearest valid pixel's value."""
+    missing = depth <= 0.0
+    if not missing.any() or missing.all():
+        return depth
+    _, (rows, cols) = distance_transform_edt(missing, return_indices=True)
+    return depth[rows, cols]
 
 
 def check_perception(perception: str) -> str:
@@ -80,6 +94,8 @@ class MujocoScene:
 
     model = data = None
     seed = 0
+    hidden_groups: tuple[int, ...] = ()
+    """Geom groups the camera does not show (e.g. collision geoms)."""
 
     def _attach(self, model, data, robot: Robot, robot_root: str, camera: str, width: int, height: int,
                 perception: str, sensor: DepthSensor | None, render_with: MujocoScene | None) -> None:
@@ -89,7 +105,8 @@ class MujocoScene:
         self.model, self.data, self.robot = model, data, robot
         self.camera_name, self.width, self.height = camera, int(width), int(height)
         self.camera()  # validates the camera name
-        self._renderer = None
+        self._renderer, self._options = None, self.mujoco.MjvOption()
+        self._options.geomgroup[list(self.hidden_groups)] = 0
         if render_with is not None and (type(render_with) is not type(self) or render_with.width != self.width
                                         or render_with.height != self.height):
             raise InvalidInputError("render_with must be a scene of the same kind and image size")
@@ -146,7 +163,7 @@ class MujocoScene:
             r.enable_depth_rendering()
         elif kind == "segmentation":
             r.enable_segmentation_rendering()
-        r.update_scene(self.data, camera=self.camera_name)
+        r.update_scene(self.data, camera=self.camera_name, scene_option=self._options)
         return r.render()
 
     def render_rgb(self) -> np.ndarray:
@@ -197,9 +214,23 @@ class MujocoScene:
         image = self.render_rgb()  # the sensor model needs the surfaces' brightness
         noise_seed = int(np.random.SeedSequence([self.seed, self.steps]).generate_state(1)[0])
         depth = self.sensor.measure(self.render_depth(), image, seed=noise_seed)
-        mask, labels = kinematic_mask(self.robot, camera, q, self.gripper_joints())
-        return Observation(image if rgb else None, depth, None, mask, q, self.gripper_separation(),
+        labels = self.visible_labels(camera, q, depth)
+        return Observation(image if rgb else None, depth, None, labels >= 0, q, self.gripper_separation(),
                            self.hand_position(), camera, self.steps, labels, "realistic")
+
+    def visible_labels(self, camera: Camera, q: np.ndarray, depth: np.ndarray) -> np.ndarray:
+        """The robot's link labels rendered from its model at ``q`` (:func:`kinematic_render`), less the pixels
+        where the sensor sees something in front of it: measured depth below the rendered one by more than
+        ``OCCLUDER_MARGIN_M`` + 3σ(z) (a table or an object between the camera and the arm); where the sensor
+        reports nothing, its nearest reported pixel stands in."""
+        labels, z_robot = kinematic_render(self.robot, camera, q, self.gripper_joints(), depth=True)
+        seen = labels >= 0
+        margin = OCCLUDER_MARGIN_M + 3.0 * self.sensor.sigma(z_robot[seen])
+        measured = _fill_missing(depth)[seen]
+        hidden = np.zeros_like(seen)
+        hidden[seen] = measured < z_robot[seen] - margin
+        labels[hidden] = -1
+        return labels
 
     def _close_renderer(self) -> None:
         if self._renderer is not None:

@@ -1,0 +1,131 @@
+"""A robosuite scene with the Franka Panda, stepped at the joint level like a real arm.
+
+The environment gives the compiled MuJoCo model, the seeded layout and the task's success check
+(:mod:`ecflow_opt.sim.robosuite_env`); the scene steps MuJoCo itself, one physics step per control tick at
+``physics_hz`` (1 kHz by default, a Franka's control rate; robosuite's own step is 2 ms), with the seven joint
+torques on the Panda's torque actuators and the fingers' position targets on their own actuators. The robot
+model is built from the same compiled model (:func:`ecflow_opt.mjcf.robot_from_mujoco`), so its kinematics and
+dynamics are the simulator's; its motion limits are Franka's published figures (``robots/franka.yaml``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import InvalidInputError
+from ..mjcf import robot_from_mujoco
+from ..robot import Robot
+from ..robot_loading import robot_config
+from .depth_noise import DepthSensor
+from .mujoco_scene import MujocoScene, check_perception
+from .robosuite_env import make_env
+
+ROBOT = "panda_robosuite"
+ARM_ACTUATORS = tuple(f"robot0_torq_j{k}" for k in range(1, 8))
+FINGER_ACTUATORS = ("gripper0_right_gripper_finger_joint1", "gripper0_right_gripper_finger_joint2")
+PHYSICS_HZ = 1000.0
+
+
+class RobosuiteScene(MujocoScene):
+    """One seeded robosuite episode with the Panda, seen by one camera.
+
+    Args:
+        task: a robosuite task (``"Lift"``, ``"Door"``, ``"Stack"``, ``"PickPlaceCan"``, ``"NutAssemblySquare"``).
+        seed: fixes the object layout and the arm's initial joint noise.
+        camera: a camera of the scene (``"agentview"``, ``"frontview"``, ``"birdview"``, ``"sideview"``).
+        width, height: image size, pixels.
+        perception: ``"ideal"`` or ``"realistic"`` (:mod:`ecflow_opt.sim.mujoco_scene`).
+        sensor: the depth sensor of ``realistic`` perception.
+        render_with: another scene of the same task and image size whose renderer this one borrows.
+        physics_hz: control and physics rate, Hz.
+    """
+
+    hidden_groups = (0,)  # collision geoms
+
+    def __init__(self, task: str, seed: int = 0, camera: str = "agentview", width: int = 320, height: int = 240,
+                 perception: str = "ideal", sensor: DepthSensor | None = None,
+                 render_with: RobosuiteScene | None = None, physics_hz: float = PHYSICS_HZ):
+        check_perception(perception)
+        if not 100.0 <= physics_hz <= 10000.0:
+            raise InvalidInputError(f"physics_hz must lie in [100, 10000], got {physics_hz!r}")
+        if render_with is not None and render_with.task != task:
+            raise InvalidInputError("render_with must be a scene of the same task and image size")
+        self.task, self.seed = task, int(seed)
+        self.env = make_env(task, self.seed)
+        model, data = self.env.sim.model._model, self.env.sim.data._data
+        model.opt.timestep = 1.0 / float(physics_hz)
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, int(width))
+        model.vis.global_.offheight = max(model.vis.global_.offheight, int(height))
+        self._attach(model, data, panda_of(model), "robot0_base", camera, width, height, perception, sensor,
+                     render_with)
+        self._arm_act = np.array([model.actuator(a).id for a in ARM_ACTUATORS])
+        self._finger_act = np.array([model.actuator(a).id for a in FINGER_ACTUATORS])
+        self.torque_limit = model.actuator_ctrlrange[self._arm_act, 1].copy()
+        self._ticks = 0
+        self.mujoco.mj_forward(model, data)
+
+    # ------------------------------------------------------------------------------------ state
+    @property
+    def steps(self) -> int:
+        """Physics (= control) ticks taken in the episode."""
+        return self._ticks
+
+    @property
+    def dt(self) -> float:
+        """Control period, s."""
+        return float(self.model.opt.timestep)
+
+    def gripper_separation(self) -> float:
+        """Finger opening, m: the two finger joints' travel (0 closed, 0.08 fully open)."""
+        g = self.gripper_joints()
+        return float(g[0] - g[1])
+
+    def success(self) -> bool:
+        """The task's own success check."""
+        return bool(self.env._check_success())
+
+    def step(self, torque: np.ndarray, opening: float) -> bool:
+        """One physics tick with arm joint torques ``torque`` (7,), N·m, and the fingers driven towards an
+        opening of ``opening`` m; returns the task's success. Torques beyond the actuators' range are refused
+        (:class:`InvalidInputError`), not clipped."""
+        torque = np.asarray(torque, dtype=float)
+        if torque.shape != (7,) or not np.all(np.isfinite(torque)):
+            raise InvalidInputError(f"torque must be 7 finite values, got {torque!r}")
+        if np.any(np.abs(torque) > self.torque_limit):
+            raise InvalidInputError(f"torque {np.round(torque, 3)} beyond the actuators' ±{self.torque_limit}")
+        half = float(np.clip(opening, 0.0, 0.08)) / 2.0
+        self.data.ctrl[self._arm_act] = torque
+        self.data.ctrl[self._finger_act] = (half, -half)
+        self.mujoco.mj_step(self.model, self.data)
+        self._ticks += 1
+        return self.success()
+
+    def get_state(self) -> dict:
+        """Everything needed to continue this episode elsewhere."""
+        mj = self.mujoco
+        spec = mj.mjtState.mjSTATE_INTEGRATION
+        physics = np.empty(mj.mj_stateSize(self.model, spec))
+        mj.mj_getState(self.model, self.data, physics, spec)
+        return {"physics": physics, "steps": self._ticks}
+
+    def set_state(self, state: dict) -> None:
+        mj = self.mujoco
+        mj.mj_setState(self.model, self.data, state["physics"], mj.mjtState.mjSTATE_INTEGRATION)
+        mj.mj_forward(self.model, self.data)
+        self._ticks = int(state["steps"])
+
+    def close(self) -> None:
+        self._close_renderer()
+        self.env.close()
+
+
+_ROBOTS: dict[bytes, Robot] = {}
+
+
+def panda_of(model) -> Robot:
+    """The Panda :class:`Robot` of a compiled robosuite model (built once per distinct arm)."""
+    b = model.body("robot0_base").id
+    key = np.concatenate([model.body_pos[b:], model.body_mass[b:, None]], axis=1)[:20].tobytes()
+    if key not in _ROBOTS:
+        _ROBOTS[key] = robot_from_mujoco(model, robot_config(ROBOT), "robosuite Panda")
+    return _ROBOTS[key]
