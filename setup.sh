@@ -3,7 +3,8 @@
 #   1. system libraries for headless MuJoCo rendering (OSMesa),
 #   2. a virtual environment at .venv in the repository root,
 #   3. torch==2.13.0 first (a bare `torch` requirement would pull a multi-GB CUDA build),
-#   4. pip install -e ".[all]".
+#   4. pip install -e ".[all]",
+#   5. robosuite 1.5.2 without its pins (see pyproject.toml's robosuite extra).
 # A second run checks each step and skips it when already satisfied.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")"
@@ -40,5 +41,9 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ] || ! "$VPY" -c "import 
   echo "[setup] pip install -e .[all]"
   "$VPY" -m pip install -q -e ".[all]"
   echo "$want" > "$stamp"
+fi
+if ! "$VPY" -c "import importlib.util, sys; sys.exit(importlib.util.find_spec('robosuite') is None)"; then
+  echo "[setup] robosuite==1.5.2 (--no-deps)"
+  "$VPY" -m pip install -q --no-deps "robosuite==1.5.2"
 fi
 echo "[setup] done: $("$VPY" -c 'import ecflow_opt; print("ecflow_opt", ecflow_opt.__version__)')"

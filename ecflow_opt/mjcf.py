@@ -128,10 +128,11 @@ def pinocchio_from_mujoco(mj_model, root_body: str, rendered_groups: tuple[int, 
             model.armature[model.joints[joint].idx_v] = mj_model.dof_armature[dof]  # rotor inertia, kg·m²
             model.damping[model.joints[joint].idx_v] = mj_model.dof_damping[dof]  # viscous, N·m·s/rad
             M = anchor.inverse()
+        R = _se3(mj_model.body_iquat[b], np.zeros(3)).rotation  # principal axes of inertia in the body frame
         inertia = pin.Inertia(
             float(mj_model.body_mass[b]),
             mj_model.body_ipos[b].astype(float),
-            np.diag(mj_model.body_inertia[b]).astype(float),
+            R @ np.diag(mj_model.body_inertia[b]).astype(float) @ R.T,
         )
         model.appendBodyToJoint(joint, inertia, M)
         frame = model.addBodyFrame(mj_model.body(b).name, joint, M, prev_frame)

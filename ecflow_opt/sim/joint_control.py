@@ -1,0 +1,174 @@
+"""Joint-level execution: a joint trajectory becomes torques at the control rate, as on a real arm.
+
+Each control tick (period Δt):
+
+1. **Command.** The plan's samples averaged over a short moving window (:func:`jerk_limited`): the command
+   keeps the plan's position, velocity and acceleration bounds and gains a jerk bound, even where TOPP-RA's
+   acceleration steps between grid points.
+2. **Check.** The command is checked against those limits — q inside [lower, upper], |q̇| ≤ v_max,
+   |q̈| ≤ a_max, |q̈ − q̈_prev| / Δt ≤ j_max (relative tolerance ``LIMIT_TOLERANCE``). A violation is refused,
+   never clipped: the command is not sent, the plan is abandoned and the arm is brought to rest by Ruckig's
+   jerk-limited stop.
+3. **Torque.** Computed torque (joint impedance with feed-forward inverse dynamics):
+   τ = ID(q, q̇, q̈_c + K_p (q_c − q) + K_d (q̇_c − q̇)), K_p = ω², K_d = 2ζω, with the robot's own model
+   (:func:`ecflow_opt.dynamics.inverse_dynamics`). Torque beyond the motors' range saturates there, as a
+   real motor does, and is counted (``Tracking.saturated_ticks``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import ruckig
+
+from ..dynamics import inverse_dynamics
+from ..errors import InvalidInputError
+from ..robot import Robot
+from ..timing import JointTrajectory
+
+LIMIT_TOLERANCE = 1e-6
+"""Relative slack on the limit checks (floating-point rounding of commands computed exactly at a limit)."""
+NATURAL_FREQUENCY_HZ = 10.0
+DAMPING_RATIO = 1.0
+
+
+def limit_violations(robot: Robot, q: np.ndarray, v: np.ndarray, a: np.ndarray, a_prev: np.ndarray,
+                     dt: float) -> list[str]:
+    """The limits a command (q, q̇, q̈) breaks, given the previous command's q̈ and the period ``dt``: a subset of
+    ``["position", "velocity", "acceleration", "jerk"]``."""
+    tol = 1.0 + LIMIT_TOLERANCE
+    bad = []
+    span = robot.upper - robot.lower
+    if np.any(q < robot.lower - LIMIT_TOLERANCE * span) or np.any(q > robot.upper + LIMIT_TOLERANCE * span):
+        bad.append("position")
+    for name, value, limit in (("velocity", v, robot.velocity_limit), ("acceleration", a, robot.acceleration_limit),
+                               ("jerk", (a - a_prev) / dt, robot.jerk_limit)):
+        if np.any(np.abs(value) > tol * limit):
+            bad.append(name)
+    return bad
+
+
+def jerk_limited(trajectory: JointTrajectory, robot: Robot, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Commands (q, q̇, q̈) at period ``dt`` along ``trajectory`` (at rest at both ends), averaged over a moving
+    window of n = ⌈max_j 2 a_max,j / (j_max,j Δt)⌉ ticks (one or more).
+
+    A moving average is a convex combination of samples, so the commands keep the trajectory's position
+    (a box), velocity and acceleration bounds, and q̇, q̈ stay the derivatives of q; its jerk is
+    (q̈[k+n] − q̈[k]) / (n Δt) ≤ 2 a_max / (n Δt) ≤ j_max, wherever TOPP-RA's acceleration steps. The cost is a
+    delay of n Δt / 2 (a few ms)."""
+    n = max(1, int(np.ceil(np.max(2.0 * robot.acceleration_limit / robot.jerk_limit) / dt - 1e-9)))
+    t = np.arange(-(n - 1), int(np.ceil(trajectory.duration / dt)) + n) * dt
+    q, v, a = trajectory.sample(t)
+    outside = (t < 0.0) | (t > trajectory.duration)
+    v[outside], a[outside] = 0.0, 0.0  # at rest before and after (sample clamps q to the ends)
+    box = np.ones(n) / n
+    return tuple(np.apply_along_axis(np.convolve, 0, x, box, mode="valid") for x in (q, v, a))  # type: ignore
+
+
+def _stop_move(robot: Robot, dt: float, q: np.ndarray, v: np.ndarray, a: np.ndarray):
+    """Ruckig's time-optimal jerk-limited stop (q̇ = q̈ = 0) from a command state, sampled at ``dt``."""
+    n = robot.n_dof
+    inp = ruckig.InputParameter(n)
+    inp.control_interface = ruckig.ControlInterface.Velocity
+    inp.current_position, inp.current_velocity, inp.current_acceleration = q.tolist(), v.tolist(), a.tolist()
+    inp.target_velocity, inp.target_acceleration = [0.0] * n, [0.0] * n
+    inp.max_velocity, inp.max_acceleration = robot.velocity_limit.tolist(), robot.acceleration_limit.tolist()
+    inp.max_jerk = robot.jerk_limit.tolist()
+    move = ruckig.Trajectory(n)
+    ruckig.Ruckig(n).calculate(inp, move)
+    states = [move.at_time(float(t)) for t in np.arange(dt, move.duration + dt, dt)]
+    return [tuple(np.array(x) for x in s) for s in states]
+
+
+@dataclass
+class Tracking:
+    """What joint-level execution did: per-joint tracking error between command and measured state, the
+    refused commands (and which limits they broke), the ticks whose torque the motors' range saturated, the
+    ticks run, and the executed states (for limit checks)."""
+
+    errors: list[np.ndarray] = field(default_factory=list)
+    refused_commands: int = 0
+    refusals: list[str] = field(default_factory=list)
+    saturated_ticks: int = 0
+    ticks: int = 0
+    states: list[np.ndarray] = field(default_factory=list)
+
+    def rms_rad(self) -> list[float]:
+        e = np.asarray(self.errors)
+        return np.sqrt(np.mean(e**2, axis=0)).tolist() if len(e) else []
+
+    def max_rad(self) -> list[float]:
+        e = np.asarray(self.errors)
+        return np.max(np.abs(e), axis=0).tolist() if len(e) else []
+
+
+class JointController:
+    """Runs joint trajectories on a scene that takes torques (:class:`~ecflow_opt.sim.robosuite_scene.RobosuiteScene`).
+
+    Args:
+        scene: the scene (``robot``, ``dt``, ``joint_state()``, ``gripper_joints()``, ``torque_limit``,
+            ``step(torque, opening)``).
+        natural_frequency_hz, damping_ratio: the joint impedance's ω / 2π and ζ.
+        keep_states: record every executed (q, q̇, q̈) for checking.
+    """
+
+    def __init__(self, scene, natural_frequency_hz: float = NATURAL_FREQUENCY_HZ,
+                 damping_ratio: float = DAMPING_RATIO, keep_states: bool = False):
+        if natural_frequency_hz <= 0 or damping_ratio <= 0:
+            raise InvalidInputError("natural_frequency_hz and damping_ratio must be positive")
+        self.scene, self.robot, self.dt = scene, scene.robot, float(scene.dt)
+        w = 2.0 * np.pi * natural_frequency_hz
+        self.kp, self.kd = w**2, 2.0 * damping_ratio * w
+        n = self.robot.n_dof
+        self.q_c, self.v_c, self.a_c = scene.joint_state()[0], np.zeros(n), np.zeros(n)  # the last command
+        self.tracking = Tracking()
+        self.keep_states = keep_states
+        self.success = False
+
+    def torque(self, q_c: np.ndarray, v_c: np.ndarray, a_c: np.ndarray) -> np.ndarray:
+        q, v, _ = self.scene.joint_state()
+        a = a_c + self.kp * (q_c - q) + self.kd * (v_c - v)
+        return inverse_dynamics(self.robot, q, v, a, self.scene.gripper_joints())
+
+    def send(self, q_c: np.ndarray, v_c: np.ndarray, a_c: np.ndarray, opening: float) -> bool:
+        """Check one command and, within the limits, run one control tick with it; False when refused."""
+        bad = limit_violations(self.robot, q_c, v_c, a_c, self.a_c, self.dt)
+        if bad:
+            self.tracking.refused_commands += 1
+            self.tracking.refusals.append("+".join(bad))
+            return False
+        tau = self.torque(q_c, v_c, a_c)
+        limit = self.scene.torque_limit
+        if np.any(np.abs(tau) > limit):  # the motors' range is physics, not a command: saturate, and count it
+            self.tracking.saturated_ticks += 1
+            tau = np.clip(tau, -limit, limit)
+        q, v, a = self.scene.joint_state()
+        self.tracking.errors.append(q_c - q)
+        if self.keep_states:
+            self.tracking.states.append(np.stack([q, v, a]))
+        self.success = self.scene.step(tau, opening) or self.success
+        self.q_c, self.v_c, self.a_c = q_c, v_c, a_c
+        self.tracking.ticks += 1
+        return True
+
+    def hold(self, ticks: int, opening: float) -> None:
+        """Hold the last commanded position (at rest) for ``ticks`` ticks, the fingers driven to ``opening``."""
+        zero = np.zeros(self.robot.n_dof)
+        for _ in range(int(ticks)):
+            self.send(self.q_c, zero, zero, opening)
+
+    def follow(self, trajectory: JointTrajectory, opening) -> bool:
+        """Execute ``trajectory`` (from the last command, at rest) as jerk-limited commands (:func:`jerk_limited`),
+        ``opening`` the finger opening, m, a number or a function of the time into the trajectory. False when
+        a command was refused: the arm is then stopped by Ruckig's jerk-limited stop."""
+        if tuple(trajectory.joint_names) != tuple(self.robot.joint_names):
+            raise InvalidInputError("the trajectory's joints differ from the robot's")
+        grip = opening if callable(opening) else (lambda _t, o=float(opening): o)
+        q, v, a = jerk_limited(trajectory, self.robot, self.dt)
+        for k in range(len(q)):
+            if not self.send(q[k], v[k], a[k], grip(k * self.dt)):
+                for state in _stop_move(self.robot, self.dt, self.q_c, self.v_c, self.a_c):
+                    self.send(*state, grip(k * self.dt))
+                return False
+        return True

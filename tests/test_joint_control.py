@@ -1,0 +1,105 @@
+"""Joint-level execution: jerk-limited commands, limit checks that refuse, computed-torque tracking."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from ecflow_opt.sim.joint_control import jerk_limited, limit_violations
+from ecflow_opt.timing import time_parameterize
+
+DT = 1e-3
+
+
+def _path(robot, rng, k=4):
+    q = [rng.uniform(robot.lower * 0.5 + robot.upper * 0.5 - 0.3, robot.lower * 0.5 + robot.upper * 0.5 + 0.3)]
+    for _ in range(k - 1):
+        q.append(np.clip(q[-1] + rng.uniform(-0.5, 0.5, robot.n_dof), robot.lower + 0.05, robot.upper - 0.05))
+    return np.stack(q)
+
+
+def test_jerk_limited_commands_keep_every_limit(franka, rng):
+    """TOPP-RA at the full limits steps its acceleration; the averaged commands keep position, velocity and
+    acceleration limits, add the jerk limit (from rest), run from the path's start to its end, at rest, and q̇
+    is q's slope."""
+    for _ in range(3):
+        waypoints = _path(franka, rng)
+        traj = time_parameterize(waypoints, franka)
+        t, q_raw, v_raw, a_raw = traj.resample(DT)
+        assert np.max(np.abs(np.diff(a_raw, axis=0)) / DT / franka.jerk_limit) > 1.0  # the raw plan breaks it
+        q, v, a = jerk_limited(traj, franka, DT)
+        a_prev = np.vstack([np.zeros((1, franka.n_dof)), a[:-1]])
+        for k in range(len(q)):
+            assert not limit_violations(franka, q[k], v[k], a[k], a_prev[k], DT), k
+        assert np.allclose(q[0], waypoints[0], atol=1e-3) and np.allclose(q[-1], waypoints[-1], atol=1e-9)
+        assert np.allclose(v[-1], 0.0) and np.allclose(a[-1], 0.0)  # the first command leaves rest, the last is rest
+        assert np.allclose(np.diff(q, axis=0) / DT, 0.5 * (v[1:] + v[:-1]), atol=0.05 * franka.velocity_limit.max())
+
+
+def test_limit_violations_name_each_limit(franka):
+    n, z = franka.n_dof, np.zeros(franka.n_dof)
+    q = 0.5 * (franka.lower + franka.upper)
+    assert limit_violations(franka, q, z, z, z, DT) == []
+    outside = q.copy()
+    outside[3] = franka.upper[3] + 0.01
+    assert limit_violations(franka, outside, z, z, z, DT) == ["position"]
+    fast = np.zeros(n)
+    fast[0] = 1.01 * franka.velocity_limit[0]
+    assert limit_violations(franka, q, fast, z, z, DT) == ["velocity"]
+    hard = np.zeros(n)
+    hard[6] = 1.01 * franka.acceleration_limit[6]
+    assert "acceleration" in limit_violations(franka, q, z, hard, hard, DT)
+    step = np.zeros(n)
+    step[2] = 1.01 * franka.jerk_limit[2] * DT
+    assert limit_violations(franka, q, z, step, z, DT) == ["jerk"]
+
+
+@pytest.fixture(scope="module")
+def lift():
+    pytest.importorskip("robosuite")
+    from ecflow_opt.sim.robosuite_scene import RobosuiteScene
+
+    with RobosuiteScene("Lift", seed=1) as scene:
+        yield scene
+
+
+def test_computed_torque_tracks_a_plan_within_the_limits(lift):
+    """A TOPP-RA plan (30 % of the limits) run by computed torque at 1 kHz: RMS joint error ≤ 0.005 rad, max
+    ≤ 0.02 rad, no refused command, and the executed joint states inside every position and velocity limit."""
+    from ecflow_opt.sim.joint_control import JointController
+
+    robot = lift.robot
+    q0 = lift.joint_state()[0]
+    goal = np.clip(q0 + np.array([0.4, 0.3, -0.3, 0.4, 0.3, -0.3, 0.5]), robot.lower + 0.05, robot.upper - 0.05)
+    traj = time_parameterize(np.stack([q0, 0.5 * (q0 + goal) + 0.1, goal]), robot, 0.3, 0.3)
+    control = JointController(lift, keep_states=True)
+    assert control.follow(traj, 0.08)
+    control.hold(100, 0.08)
+    assert control.tracking.refused_commands == 0
+    assert np.max(control.tracking.rms_rad()) <= 0.005 and np.max(control.tracking.max_rad()) <= 0.02
+    states = np.asarray(control.tracking.states)
+    assert len(states) == control.tracking.ticks >= traj.duration / DT
+    assert np.all(states[:, 0] >= robot.lower) and np.all(states[:, 0] <= robot.upper)
+    assert np.all(np.abs(states[:, 1]) <= robot.velocity_limit)
+    assert np.abs(lift.joint_state()[0] - goal).max() < 0.005
+
+
+def test_a_plan_beyond_the_limits_is_refused_and_the_arm_stops(lift):
+    """A plan timed for an arm three times as fast: its first command beyond a limit is refused (not
+    clipped), the plan is abandoned, and the arm comes to rest within its limits."""
+    from ecflow_opt.sim.joint_control import JointController
+
+    robot = lift.robot
+    fast = dataclasses.replace(robot, velocity_limit=3 * robot.velocity_limit,
+                               acceleration_limit=3 * robot.acceleration_limit, jerk_limit=3 * robot.jerk_limit)
+    q0 = lift.joint_state()[0]
+    goal = np.clip(q0 - np.array([0.6, 0.4, 0.3, 0.4, 0.3, 0.3, 0.5]), robot.lower + 0.05, robot.upper - 0.05)
+    control = JointController(lift)
+    assert not control.follow(time_parameterize(np.stack([q0, goal]), fast), 0.08)
+    assert control.tracking.refused_commands == 1 and control.tracking.refusals[0] in ("velocity", "jerk",
+                                                                                       "acceleration")
+    assert np.allclose(control.v_c, 0.0, atol=1e-6)
+    q, _, _ = lift.joint_state()
+    assert np.all(q >= robot.lower) and np.all(q <= robot.upper)
