@@ -104,3 +104,25 @@ def gripper_closure(flow: Flow, solution: Solution, robot: str | Robot, camera: 
         cw = np.cumsum(w[order])
         out[t] = c[order][np.searchsorted(cw, 0.5 * cw[-1])]
     return out
+
+
+def closed_waypoints(flow: Flow, solution: Solution, robot: str | Robot, separation_now: float,
+                     closed_now: bool, close_ratio: float) -> tuple[np.ndarray, np.ndarray]:
+    """Whether the gripper is closed at waypoints 0..T, and whether the flow saw the fingers there.
+
+    The separation at frame t is the measured one less the flow's closure (:func:`gripper_closure`), an unseen
+    frame keeping the previous closure and a 3-frame median keeping one bad frame from flipping the gripper;
+    closed where it falls below ``close_ratio`` times the robot's open separation. Frame 0 is ``closed_now``.
+    """
+    from scipy.ndimage import median_filter
+
+    robot = load_robot(robot)
+    closure = np.concatenate([[0.0], gripper_closure(flow, solution, robot)])
+    seen = np.isfinite(closure)
+    for t in range(1, len(closure)):  # an unseen gripper keeps its state
+        if not seen[t]:
+            closure[t] = closure[t - 1]
+    closure = median_filter(closure, size=3, mode="nearest")
+    closed = separation_now - closure < close_ratio * finger_separation(robot)
+    closed[0] = closed_now
+    return closed, seen

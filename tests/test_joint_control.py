@@ -103,3 +103,18 @@ def test_a_plan_beyond_the_limits_is_refused_and_the_arm_stops(lift):
     assert np.allclose(control.v_c, 0.0, atol=1e-6)
     q, _, _ = lift.joint_state()
     assert np.all(q >= robot.lower) and np.all(q <= robot.upper)
+
+
+@pytest.mark.slow
+def test_an_oracle_lift_episode_succeeds_at_the_joint_level():
+    """The oracle's flow of the scripted Lift expert, solved for the Panda, timed by TOPP-RA and run by
+    computed torque at 1 kHz with a grasp phase, lifts the cube (seed 3), within the tracking bound."""
+    pytest.importorskip("robosuite")
+    from ecflow_opt.sim.joint_executor import JointExecutor
+    from ecflow_opt.sim.oracle import OracleFlow
+    from ecflow_opt.sim.robosuite_scene import RobosuiteScene
+
+    with RobosuiteScene("Lift", seed=3) as scene:
+        record = JointExecutor(scene, OracleFlow(scene, seed=3)).run()
+    assert record["success"] and record["refused_commands"] == 0, record["status"]
+    assert max(record["tracking_rms_rad"]) <= 0.005 and max(record["tracking_max_rad"]) <= 0.02

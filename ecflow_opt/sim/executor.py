@@ -25,11 +25,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.ndimage import median_filter
 
 from ..errors import ECFlowError, InvalidInputError
 from ..flow import Flow
-from ..gripper import finger_links, finger_separation, gripper_closure
+from ..gripper import closed_waypoints, finger_links, finger_separation
 from ..solve import MODES, Solution, solve_horizon
 from ..solve_options import MODE_IGNORES
 from ..tabletop import object_points
@@ -187,19 +186,9 @@ class Executor:
         """Closed (True) or open at waypoints 0..T, and whether the flow saw the fingers there."""
         cfg, task = self.config, self.scene.task
         T = flow.horizon
-        seen = np.ones(T + 1, dtype=bool)
         if cfg.gripper == "paper":
-            return np.full(T + 1, task.strategy == "push" or closed_now), seen
-        closure = np.concatenate([[0.0], gripper_closure(flow, sol, self.robot)])
-        seen = np.isfinite(closure)
-        for t in range(1, T + 1):  # an unseen gripper keeps its state
-            if not seen[t]:
-                closure[t] = closure[t - 1]
-        closure = median_filter(closure, size=3, mode="nearest")  # one bad frame does not flip the gripper
-        separation = self.scene.gripper_separation() - closure
-        closed = separation < cfg.close_ratio * self.open_separation
-        closed[0] = closed_now
-        return closed, seen
+            return np.full(T + 1, task.strategy == "push" or closed_now), np.ones(T + 1, dtype=bool)
+        return closed_waypoints(flow, sol, self.robot, self.scene.gripper_separation(), closed_now, cfg.close_ratio)
 
     def _grasp_point(self, sol: Solution, closed: np.ndarray, seen: np.ndarray) -> tuple[np.ndarray, int] | None:
         """(tool-centre target, index of the first waypoint after the grasp) or None if no grasp is due."""

@@ -125,6 +125,7 @@ class JointController:
         self.tracking = Tracking()
         self.keep_states = keep_states
         self.success = False
+        self.on_tick = None  # called with the controller after every tick (recorders)
 
     def torque(self, q_c: np.ndarray, v_c: np.ndarray, a_c: np.ndarray) -> np.ndarray:
         q, v, _ = self.scene.joint_state()
@@ -150,6 +151,8 @@ class JointController:
         self.success = self.scene.step(tau, opening) or self.success
         self.q_c, self.v_c, self.a_c = q_c, v_c, a_c
         self.tracking.ticks += 1
+        if self.on_tick is not None:
+            self.on_tick(self)
         return True
 
     def hold(self, ticks: int, opening: float) -> None:

@@ -1,7 +1,8 @@
-"""Oracle EC-Flow: the tracks the robot's own points would follow under Meta-World's scripted expert.
+"""Oracle EC-Flow: the tracks the robot's own points would follow under the suite's scripted expert.
 
 From the agent's current state, the expert runs in a private copy of the simulation (its actions never
-reach the agent). N pixels are sampled on the robot mask at frame 0, lifted with the depth image and
+reach the agent; the scene's ``twin()`` and ``expert_states()``: Meta-World's policies, robosuite's scripted
+joint-level experts). N pixels are sampled on the robot mask at frame 0, lifted with the depth image and
 attached to the body seen at that pixel: p_b = R_b(0)ᵀ (X − x_b(0)). At each of T+1 uniformly spaced steps
 k of the expert's remaining motion (until success, plus a few steps) the point is at
 X(k) = R_b(k) p_b + x_b(k) and is projected; it is visible when the depth rendered at that step agrees
@@ -17,8 +18,7 @@ from ..data.sampling import sample_indices
 from ..data.trackers import follow_attached_points
 from ..errors import InvalidInputError
 from ..flow import Flow
-from .metaworld_env import expert
-from .scene import Scene, body_poses
+from .mujoco_scene import MujocoScene, body_poses
 
 
 class OracleFlow:
@@ -37,15 +37,12 @@ class OracleFlow:
             ``"uniform"`` (see :mod:`ecflow_opt.data.sampling`).
     """
 
-    def __init__(self, scene: Scene, horizon: int = 8, n_points: int = 400, seed: int = 0,
+    def __init__(self, scene: MujocoScene, horizon: int = 8, n_points: int = 400, seed: int = 0,
                  overshoot_steps: int = 10, max_expert_steps: int = 500, depth_tolerance_m: float = 0.01,
                  spread: str = "links"):
         sample_indices(np.zeros(1), 1, np.random.default_rng(0), spread)  # validates spread
         self.spread = spread
-        self.twin = Scene(scene.task.name, scene.seed, scene.camera_name, scene.width, scene.height,
-                          render_with=scene)
-        self.twin.env.max_path_length = np.iinfo(np.int32).max  # the twin may run past the agent's limit
-        self.policy = expert(scene.task.policy_class)
+        self.twin = scene.twin()
         self.horizon, self.n_points = int(horizon), int(n_points)
         self.rng = np.random.default_rng(seed)
         self.overshoot_steps, self.max_expert_steps = int(overshoot_steps), int(max_expert_steps)
@@ -54,21 +51,10 @@ class OracleFlow:
 
     def rollout(self, state: dict) -> list[dict]:
         """Physics states of the expert's motion from ``state``: [now, after step 1, ...]."""
-        twin = self.twin
-        twin.set_state(state)
-        states, since_success = [twin.get_state()], None
-        for _ in range(self.max_expert_steps):
-            success, _ = twin.step(self.policy.get_action(twin.expert_observation()))
-            states.append(twin.get_state())
-            if success and since_success is None:
-                since_success = 0
-            if since_success is not None:
-                since_success += 1
-                if since_success > self.overshoot_steps:
-                    break
-        return states
+        self.twin.set_state(state)
+        return self.twin.expert_states(self.max_expert_steps, self.overshoot_steps)
 
-    def __call__(self, scene: Scene) -> Flow:
+    def __call__(self, scene: MujocoScene) -> Flow:
         """The expert's flow from the current state. Its points and tracks are simulator truth; under
         ``realistic`` perception the flow carries the sensor's depth (not the true 3D points) for lifting."""
         obs = scene.observe(rgb=False, perception="ideal")

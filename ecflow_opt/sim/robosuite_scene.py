@@ -19,11 +19,15 @@ from ..robot_loading import robot_config
 from .depth_noise import DepthSensor
 from .mujoco_scene import MujocoScene, check_perception
 from .robosuite_env import make_env
+from .robosuite_tasks import RobosuiteTask, robosuite_task
 
 ROBOT = "panda_robosuite"
 ARM_ACTUATORS = tuple(f"robot0_torq_j{k}" for k in range(1, 8))
 FINGER_ACTUATORS = ("gripper0_right_gripper_finger_joint1", "gripper0_right_gripper_finger_joint2")
+FINGER_BODIES = ("gripper0_right_leftfinger", "gripper0_right_rightfinger")
 PHYSICS_HZ = 1000.0
+EXPERT_RECORD_TICKS = 20
+"""The expert's motion is recorded every 20 ticks (50 Hz at 1 kHz) for the oracle's frames."""
 
 
 class RobosuiteScene(MujocoScene):
@@ -48,9 +52,10 @@ class RobosuiteScene(MujocoScene):
         check_perception(perception)
         if not 100.0 <= physics_hz <= 10000.0:
             raise InvalidInputError(f"physics_hz must lie in [100, 10000], got {physics_hz!r}")
-        if render_with is not None and render_with.task != task:
+        if render_with is not None and render_with.task.name != task:
             raise InvalidInputError("render_with must be a scene of the same task and image size")
-        self.task, self.seed = task, int(seed)
+        self.task: RobosuiteTask = robosuite_task(task)
+        self.seed, self.physics_hz = int(seed), float(physics_hz)
         self.env = make_env(task, self.seed)
         model, data = self.env.sim.model._model, self.env.sim.data._data
         model.opt.timestep = 1.0 / float(physics_hz)
@@ -76,9 +81,10 @@ class RobosuiteScene(MujocoScene):
         return float(self.model.opt.timestep)
 
     def gripper_separation(self) -> float:
-        """Finger opening, m: the two finger joints' travel (0 closed, 0.08 fully open)."""
-        g = self.gripper_joints()
-        return float(g[0] - g[1])
+        """Distance between the two finger bodies' origins, m (what :func:`ecflow_opt.gripper.finger_separation`
+        measures on the model)."""
+        a, b = (self.data.body(f).xpos for f in FINGER_BODIES)
+        return float(np.linalg.norm(a - b))
 
     def success(self) -> bool:
         """The task's own success check."""
@@ -113,6 +119,34 @@ class RobosuiteScene(MujocoScene):
         mj.mj_setState(self.model, self.data, state["physics"], mj.mjtState.mjSTATE_INTEGRATION)
         mj.mj_forward(self.model, self.data)
         self._ticks = int(state["steps"])
+
+    def twin(self) -> RobosuiteScene:
+        """A private copy of this episode (same task, seed, camera; this scene's renderer): where the
+        oracle's expert runs."""
+        return RobosuiteScene(self.task.name, self.seed, self.camera_name, self.width, self.height,
+                              render_with=self, physics_hz=self.physics_hz)
+
+    def expert_states(self, max_steps: int, overshoot_steps: int) -> list[dict]:
+        """States of the scripted expert's joint-level motion from now, one every ``EXPERT_RECORD_TICKS``
+        ticks: [now, ...], until ``overshoot_steps`` records after its first success, at most ``max_steps``
+        records, or its last leg."""
+        from .joint_control import JointController
+        from .robosuite_experts import EXPERTS, run_legs
+
+        if self.task.name not in EXPERTS:
+            raise InvalidInputError(f"robosuite task {self.task.name!r} has no scripted expert yet")
+        states, first_success = [self.get_state()], []
+        controller = JointController(self)
+
+        def record(c: JointController) -> None:
+            if c.tracking.ticks % EXPERT_RECORD_TICKS == 0 and len(states) <= max_steps:
+                states.append(self.get_state())
+                if c.success and not first_success:
+                    first_success.append(len(states) - 1)
+
+        controller.on_tick = record
+        run_legs(controller, EXPERTS[self.task.name](self))
+        return states[: first_success[0] + overshoot_steps + 1] if first_success else states
 
     def close(self) -> None:
         self._close_renderer()

@@ -13,7 +13,7 @@ from ..errors import InvalidInputError
 from ..robot import Robot
 from ..robot_loading import load_robot
 from .depth_noise import DepthSensor
-from .metaworld_env import make_env
+from .metaworld_env import expert, make_env
 from .mujoco_scene import PERCEPTIONS, MujocoScene, Observation, body_poses, check_perception
 from .tasks import TaskInfo, task_info
 
@@ -93,6 +93,29 @@ class Scene(MujocoScene):
         mj.mj_forward(self.model, self.data)
         self.env.curr_path_length = state["steps"]
         self.env._prev_obs = np.copy(state["prev_obs"])
+
+    def twin(self) -> Scene:
+        """A private copy of this episode (same task, seed, camera; this scene's renderer) that may run past
+        the step limit: where the oracle's expert runs."""
+        twin = Scene(self.task.name, self.seed, self.camera_name, self.width, self.height, render_with=self)
+        twin.env.max_path_length = np.iinfo(np.int32).max
+        return twin
+
+    def expert_states(self, max_steps: int, overshoot_steps: int) -> list[dict]:
+        """States of the scripted expert's motion from now, one per control step: [now, after step 1, ...],
+        until ``overshoot_steps`` after its first success or ``max_steps``."""
+        policy = expert(self.task.policy_class)
+        states, since_success = [self.get_state()], None
+        for _ in range(max_steps):
+            success, _ = self.step(policy.get_action(self.expert_observation()))
+            states.append(self.get_state())
+            if success and since_success is None:
+                since_success = 0
+            if since_success is not None:
+                since_success += 1
+                if since_success > overshoot_steps:
+                    break
+        return states
 
     def expert_observation(self) -> np.ndarray:
         """The observation vector Meta-World's scripted experts read (privileged: object poses)."""

@@ -1,0 +1,134 @@
+"""Closed-loop execution of EC-Flow at the joint level: flow -> joint plan -> TOPP-RA -> torques at 1 kHz.
+
+Per plan: ``solve_horizon`` on the scene's robot gives joint waypoints q_0..q_T (the fingers kept out of the
+arm's fit), the flow's finger motion whether the gripper is closed at each of them
+(:func:`ecflow_opt.gripper.closed_waypoints`), TOPP-RA the trajectory and the
+:class:`~ecflow_opt.sim.joint_control.JointController` the torques. Where the gripper must close while it is
+open, a grasp phase runs first: the tool centre point above the grasp point, down to it, close and hold (legs
+as the experts run them), then the rest of the plan. The grasp point is the tool centre point at the last
+waypoint the flow saw open, at the lowest height the plan reaches up to the first closed one (the sparse
+frames rarely catch the bottom of the approach). The episode replans after each plan, up to ``max_plans``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ECFlowError, InvalidInputError
+from ..flow import Flow
+from ..gripper import closed_waypoints, finger_links
+from ..kinematics import frame_poses
+from ..solve import MODES, solve_horizon
+from ..timing import time_parameterize
+from .joint_control import JointController
+from .robosuite_experts import CLOSED_M, GRASP_HOLD_TICKS, OPEN_M, PLAN_SCALE, TCP_FRAME, Leg, run_legs
+
+
+@dataclass(frozen=True)
+class JointExecutorConfig:
+    """How flows become joint motion.
+
+    Attributes:
+        mode: ``solve_horizon`` mode. max_plans: plans per episode. max_seconds: the episode's time limit.
+        plan_scale: fraction of the velocity and acceleration limits the plans use.
+        close_ratio: closed below this fraction of the open finger separation.
+        approach_height_m: grasp phase: the approach point's height above the grasp point.
+        settle_ticks: ticks held still after each plan before the next flow is asked for.
+    """
+
+    mode: str = "full"
+    max_plans: int = 3
+    max_seconds: float = 20.0
+    plan_scale: float = PLAN_SCALE
+    close_ratio: float = 0.7
+    approach_height_m: float = 0.10
+    settle_ticks: int = 100
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise InvalidInputError(f"mode must be one of {MODES}, got {self.mode!r}")
+        if self.max_plans < 1 or self.max_seconds <= 0 or not 0 < self.plan_scale <= 1:
+            raise InvalidInputError("max_plans >= 1, max_seconds > 0 and plan_scale in (0, 1] are required")
+
+
+class JointExecutor:
+    """Runs one episode in a torque-driven scene, asking ``flow_source(scene)`` for a flow at every plan."""
+
+    def __init__(self, scene, flow_source: Callable[[object], Flow], config: JointExecutorConfig | None = None):
+        self.scene, self.flow_source = scene, flow_source
+        self.config = config or JointExecutorConfig()
+        self.robot = scene.robot
+        self.fingers = tuple(self.robot.links[j].name for j in finger_links(self.robot))
+        self.controller = JointController(scene)
+        self.solve_s = self.flow_s = 0.0
+        self.solve_status: list[str] = []
+
+    def _opening(self) -> float:
+        return OPEN_M if self.scene.gripper_separation() >= self.config.close_ratio * OPEN_M else CLOSED_M
+
+    def plan_and_run(self) -> bool:
+        """One plan, executed; False when its solve failed or a command was refused."""
+        scene, cfg, c = self.scene, self.config, self.controller
+        t0 = time.perf_counter()
+        flow = self.flow_source(scene)
+        t1 = time.perf_counter()
+        sol = solve_horizon(flow, self.robot, mode=cfg.mode, exclude_links=self.fingers)
+        self.flow_s, self.solve_s = self.flow_s + t1 - t0, self.solve_s + time.perf_counter() - t1
+        self.solve_status.append(sol.status)
+        if not sol.ok:
+            c.hold(cfg.settle_ticks, self._opening())
+            return False
+        closed_now = self._opening() == CLOSED_M
+        closed, seen = closed_waypoints(flow, sol, self.robot, scene.gripper_separation(), closed_now,
+                                        cfg.close_ratio)
+        waypoints = sol.waypoints
+        if not closed[0] and closed.any():  # grasp phase, then the rest of the plan closed
+            w = int(np.argmax(closed))
+            last_open = max(1, int(np.flatnonzero(seen[:w])[-1])) if seen[:w].any() else max(w - 1, 1)
+            tcps = frame_poses(self.robot, waypoints, [TCP_FRAME])[:, 0, :3, 3]
+            point = tcps[last_open].copy()
+            point[2] = tcps[last_open: w + 1, 2].min()
+            above = point + np.array([0.0, 0.0, cfg.approach_height_m])
+            if not run_legs(c, [Leg(above, OPEN_M), Leg(point, OPEN_M), Leg(point, CLOSED_M, GRASP_HOLD_TICKS)],
+                            cfg.plan_scale):
+                return False
+            waypoints, closed = waypoints[w:], closed[w:]
+        path = np.vstack([c.q_c, waypoints[1:]]) if len(waypoints) > 1 else np.stack([c.q_c, c.q_c])
+        traj = time_parameterize(np.clip(path, self.robot.lower, self.robot.upper), self.robot, cfg.plan_scale,
+                                 cfg.plan_scale)
+        times = traj.waypoint_times
+
+        def opening(t: float) -> float:
+            return CLOSED_M if closed[min(int(np.searchsorted(times, t, side="right")), len(closed) - 1)] else OPEN_M
+
+        ok = c.follow(traj, opening)
+        c.hold(cfg.settle_ticks, opening(traj.duration))
+        return ok
+
+    def run(self) -> dict:
+        """The episode; its record (success, plans, ticks, tracking errors, refused commands, timings)."""
+        scene, cfg, c = self.scene, self.config, self.controller
+        t_start, plans, failed, status = time.perf_counter(), 0, 0, "out of plans"
+        max_ticks = int(cfg.max_seconds / scene.dt)
+        try:
+            while plans < cfg.max_plans and c.tracking.ticks < max_ticks and not c.success:
+                failed += int(not self.plan_and_run())
+                plans += 1
+        except ECFlowError as exc:  # a typed failure ends the episode as a failure, with its reason
+            status = f"{type(exc).__name__}: {exc}"
+        success = bool(c.success or scene.success())
+        if success:
+            status = "success"
+        elif c.tracking.ticks >= max_ticks:
+            status = "time limit reached"
+        t = c.tracking
+        return {"task": scene.task.name, "seed": scene.seed, "success": success, "status": status, "plans": plans,
+                "failed_plans": failed, "ticks": t.ticks, "seconds_simulated": t.ticks * scene.dt,
+                "tracking_rms_rad": t.rms_rad(), "tracking_max_rad": t.max_rad(),
+                "refused_commands": t.refused_commands, "saturated_ticks": t.saturated_ticks,
+                "wall_s": time.perf_counter() - t_start, "solve_s": self.solve_s, "flow_s": self.flow_s,
+                "solve_status": self.solve_status}
