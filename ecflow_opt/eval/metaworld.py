@@ -3,8 +3,8 @@
     python -m ecflow_opt.eval.metaworld --tasks door-open,hammer --seeds 0-24 --camera corner \\
         --flow oracle --mode full --gripper flow --workers 2 --out results.jsonl
 
-Each finished episode is appended to ``--out`` at once (flushed and fsynced); a rerun with the same
-settings skips the episodes already there. Every record names the code that ran it (``code_version``) and,
+Each finished episode is appended to ``--out`` at once; a rerun with the same settings skips the episodes
+already there (:mod:`ecflow_opt.eval.runner`). Every record names the code that ran it (``code_version``) and,
 for a model flow, the checkpoint's SHA-256 (``checkpoint_sha256``). Success means ``info['success']``
 within the step limit; an exception is recorded as a failure with its message, never as a success. The
 final table lists the success per task and the average beside the rows of the EC-Flow paper's Table 1.
@@ -14,25 +14,21 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing as mp
-import os
 import resource
 import sys
 import time
 import traceback
 from pathlib import Path
 
-import numpy as np
-
 from ..errors import InvalidInputError
 from ..provenance import code_version
 from ..sim.scene import PERCEPTIONS
 from .report import format_text, measured_row, paper_rows
-from .results import SETTINGS, read_results, setting_of, summarize
+from .results import SETTINGS, summarize
+from .runner import run_episodes
 from .selection import parse_seeds, parse_tasks
 
 FLOW_SOURCES = ("oracle", "model", "nearest")
-EPISODES_PER_WORKER = 8
 
 
 def settings_of(args: argparse.Namespace) -> dict:
@@ -172,43 +168,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     settings = settings_of(args)
-    mine = [r for r in read_results(args.out) if all(setting_of(r, k) == v for k, v in settings.items())]
-    done = {(r["task"], r["seed"]) for r in mine}
-    todo = [(t, s) for t in tasks for s in seeds if (t, s) not in done]
-    jobs = [(t, s, settings, str(args.media_dir) if i < args.media else None) for i, (t, s) in enumerate(todo)]
-    print(f"{len(tasks) * len(seeds)} episodes, {len(tasks) * len(seeds) - len(todo)} already in {args.out}, "
-          f"running {len(todo)} on {args.workers} worker(s)", file=sys.stderr)
-    if jobs:
-        from tqdm import tqdm
-
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        torn = args.out.exists() and args.out.stat().st_size > 0 and not args.out.read_bytes().endswith(b"\n")
-        with open(args.out, "a") as out:
-            if torn:  # an interrupted run left half a line: end it, so the next record starts clean
-                out.write("\n")
-            def keep(record: dict) -> None:
-                out.write(json.dumps(record) + "\n")
-                out.flush()
-                os.fsync(out.fileno())
-                mine.append(record)
-
-            bar = tqdm(total=len(jobs), unit="episode", desc="meta-world")
-            if args.workers == 1 and len(jobs) <= EPISODES_PER_WORKER:
-                results = map(run_episode, jobs)
-                pool = None
-            else:
-                # fresh workers every few episodes: MuJoCo's offscreen contexts do not return all their memory
-                pool = mp.get_context("spawn").Pool(args.workers, maxtasksperchild=EPISODES_PER_WORKER)
-                results = pool.imap_unordered(run_episode, jobs)
-            try:
-                for record in results:
-                    keep(record)
-                    bar.update()
-                    bar.set_postfix(success=f"{np.mean([r['success'] for r in mine]):.2f}")
-            finally:
-                bar.close()
-                if pool is not None:
-                    pool.terminate()
+    media = str(args.media_dir)
+    mine = run_episodes(args.out, settings, [(t, s) for t in tasks for s in seeds], run_episode, args.workers,
+                        "meta-world", lambda i: media if i < args.media else None)
     wanted = [r for r in mine if r["task"] in tasks and r["seed"] in seeds]
     summary = summarize(wanted, tasks)
     if args.json:

@@ -1,0 +1,133 @@
+"""robosuite evaluation with the Franka Panda, executed at the joint level: episodes in worker processes,
+results appended as JSON lines, a per-task table.
+
+    python -m ecflow_opt.eval.robosuite --tasks Lift --seeds 0-24 --flow oracle --workers 2 --out results.jsonl
+
+Each episode: the flow from the scene's camera, ``solve_horizon`` for the Panda, TOPP-RA, and computed torque
+at 1 kHz through the arm's torque actuators (:mod:`ecflow_opt.sim.joint_executor`). A record holds the
+success (the task's own check), the plans, the simulated seconds, the tracking error per joint
+(``tracking_rms_rad``, ``tracking_max_rad``), the refused commands and the ticks whose torque saturated, the
+code version, and the settings; a rerun skips the episodes already recorded (:mod:`ecflow_opt.eval.runner`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import sys
+import time
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InvalidInputError
+from ..provenance import code_version
+from ..sim.mujoco_scene import PERCEPTIONS
+from ..sim.robosuite_env import ROBOSUITE_TASKS
+from .results import summarize
+from .runner import run_episodes
+from .selection import parse_seeds
+
+SUITE_SETTINGS = ("flow", "mode", "camera", "width", "height", "horizon", "points", "perception", "max_seconds",
+                  "max_plans")
+
+
+def run_episode(job: tuple[str, int, dict, object]) -> dict:
+    """Worker: one episode; never raises (a failure is a record with ``error``)."""
+    task, seed, settings, _ = job
+    t0 = time.perf_counter()
+    record = {"task": task, "seed": seed, **settings, "success": False, "code_version": code_version(),
+              "suite": "robosuite"}
+    scene = source = None
+    try:
+        from ..sim.joint_executor import JointExecutor, JointExecutorConfig
+        from ..sim.oracle import OracleFlow
+        from ..sim.robosuite_scene import RobosuiteScene
+
+        scene = RobosuiteScene(task, seed, settings["camera"], settings["width"], settings["height"],
+                               perception=settings["perception"])
+        source = OracleFlow(scene, horizon=settings["horizon"], n_points=settings["points"], seed=seed)
+        config = JointExecutorConfig(mode=settings["mode"], max_plans=settings["max_plans"],
+                                     max_seconds=settings["max_seconds"])
+        record.update(JointExecutor(scene, source, config).run())
+    except Exception as exc:  # recorded, never a success
+        record.update(success=False, status=f"error: {type(exc).__name__}: {exc}",
+                      error=traceback.format_exc(limit=5))
+    finally:
+        for thing in (getattr(source, "twin", None), scene):
+            if thing is not None:
+                thing.close()
+    record["wall_s"] = time.perf_counter() - t0
+    record["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return record
+
+
+def tracking_summary(records: list[dict]) -> dict:
+    """Over episodes: the median and max of each episode's worst-joint RMS and max tracking error (rad), the
+    refused commands and saturated ticks in all."""
+    rms = [max(r["tracking_rms_rad"]) for r in records if r.get("tracking_rms_rad")]
+    peak = [max(r["tracking_max_rad"]) for r in records if r.get("tracking_max_rad")]
+    return {"median_rms_rad": float(np.median(rms)) if rms else float("nan"),
+            "max_error_rad": float(np.max(peak)) if peak else float("nan"),
+            "refused_commands": int(sum(r.get("refused_commands", 0) for r in records)),
+            "saturated_ticks": int(sum(r.get("saturated_ticks", 0) for r in records))}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m ecflow_opt.eval.robosuite", description=__doc__.split("\n\n")[0])
+    p.add_argument("--tasks", default="Lift", help=f"comma-separated, of {', '.join(ROBOSUITE_TASKS)}")
+    p.add_argument("--seeds", default="0-24", help="e.g. 0-24 or 0,3,5-7 (default 0-24)")
+    p.add_argument("--camera", default="agentview")
+    p.add_argument("--width", type=int, default=320)
+    p.add_argument("--height", type=int, default=240)
+    p.add_argument("--flow", choices=("oracle",), default="oracle",
+                   help="the flow source (learned flows for robosuite need its dataset: not yet)")
+    p.add_argument("--mode", choices=("full", "eef", "per_step"), default="full")
+    p.add_argument("--horizon", type=int, default=8, help="T, future frames per flow")
+    p.add_argument("--points", type=int, default=400, help="N, points per flow")
+    p.add_argument("--perception", choices=PERCEPTIONS, default="ideal")
+    p.add_argument("--max-seconds", dest="max_seconds", type=float, default=20.0, help="simulated time limit, s")
+    p.add_argument("--max-plans", dest="max_plans", type=int, default=3)
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--out", type=Path, default=Path("results_robosuite.jsonl"))
+    p.add_argument("--json", action="store_true", help="print the summary as JSON instead of the table")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        tasks = [t.strip() for t in args.tasks.split(",") if t.strip()]
+        unknown = [t for t in tasks if t not in ROBOSUITE_TASKS]
+        if unknown or not tasks:
+            raise InvalidInputError(f"unknown robosuite tasks {unknown}; choose from {ROBOSUITE_TASKS}")
+        seeds = parse_seeds(args.seeds)
+        if args.workers < 1:
+            raise InvalidInputError("--workers must be >= 1")
+    except InvalidInputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    settings = {k: getattr(args, k) for k in SUITE_SETTINGS}
+    mine = run_episodes(args.out, settings, [(t, s) for t in tasks for s in seeds], run_episode, args.workers,
+                        "robosuite")
+    wanted = [r for r in mine if r["task"] in tasks and r["seed"] in seeds]
+    summary = {**summarize(wanted, tasks), "tracking": tracking_summary(wanted)}
+    if args.json:
+        print(json.dumps({"settings": settings, **summary}, indent=1))
+    else:
+        print("| flow | avg | " + " | ".join(tasks) + " |")
+        print("|---|---|" + "---|" * len(tasks))
+        print(f"| {args.flow} | {summary['average']:.3f} | "
+              + " | ".join(f"{summary['per_task'][t]['success']:.2f}" for t in tasks) + " |")
+        tr = summary["tracking"]
+        print(f"\n{summary['episodes']} episodes, {summary['errors']} with errors; "
+              f"{summary['wall_s_per_episode']:.1f} s per episode; peak worker memory {summary['peak_rss_mb']:.0f} MB; "
+              f"tracking: median RMS {tr['median_rms_rad']:.2e} rad, max {tr['max_error_rad']:.2e} rad; "
+              f"{tr['refused_commands']} refused commands, {tr['saturated_ticks']} saturated ticks")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,63 @@
+"""Running evaluation episodes: in worker processes, each record appended to a JSON-lines file as it ends.
+
+Each finished episode is appended at once (flushed and fsynced); a rerun with the same settings skips the
+episodes already there, and a torn last line from an interrupted run is closed first. Workers are fresh
+every few episodes: MuJoCo's offscreen contexts do not return all their memory.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from .results import read_results, setting_of
+
+EPISODES_PER_WORKER = 8
+
+
+def run_episodes(out: Path, settings: dict, episodes: list[tuple[str, int]], run_episode: Callable[[tuple], dict],
+                 workers: int = 1, desc: str = "episodes", extra: Callable[[int], object] | None = None) -> list[dict]:
+    """Run the ``(task, seed)`` episodes not yet in ``out`` with these settings; returns every record of these
+    settings in ``out`` (old and new). ``run_episode`` gets ``(task, seed, settings, extra(i))`` and must not
+    raise; ``extra`` gives the i-th new job's extra argument (default None)."""
+    mine = [r for r in read_results(out) if all(setting_of(r, k) == v for k, v in settings.items())]
+    done = {(r["task"], r["seed"]) for r in mine}
+    todo = [e for e in episodes if e not in done]
+    jobs = [(t, s, settings, extra(i) if extra else None) for i, (t, s) in enumerate(todo)]
+    print(f"{len(episodes)} episodes, {len(episodes) - len(todo)} already in {out}, running {len(todo)} on "
+          f"{workers} worker(s)", file=sys.stderr)
+    if not jobs:
+        return mine
+    from tqdm import tqdm
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    torn = out.exists() and out.stat().st_size > 0 and not out.read_bytes().endswith(b"\n")
+    with open(out, "a") as f:
+        if torn:
+            f.write("\n")
+        bar = tqdm(total=len(jobs), unit="episode", desc=desc)
+        pool = None
+        if workers == 1 and len(jobs) <= EPISODES_PER_WORKER:
+            results = map(run_episode, jobs)
+        else:
+            pool = mp.get_context("spawn").Pool(workers, maxtasksperchild=EPISODES_PER_WORKER)
+            results = pool.imap_unordered(run_episode, jobs)
+        try:
+            for record in results:
+                f.write(json.dumps(record) + "\n")
+                f.flush()
+                os.fsync(f.fileno())
+                mine.append(record)
+                bar.update()
+                bar.set_postfix(success=f"{np.mean([r['success'] for r in mine]):.2f}")
+        finally:
+            bar.close()
+            if pool is not None:
+                pool.terminate()
+    return mine

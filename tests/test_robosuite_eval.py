@@ -1,0 +1,37 @@
+"""The robosuite evaluation script: bad input, records with the joint-level fields, resume."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from ecflow_opt.eval.robosuite import main, tracking_summary
+
+
+def test_unknown_tasks_are_refused(tmp_path, capsys):
+    assert main(["--tasks", "Juggle", "--out", str(tmp_path / "r.jsonl")]) == 2
+    assert "unknown robosuite tasks" in capsys.readouterr().err
+
+
+def test_tracking_summary_takes_the_worst_joint_per_episode():
+    records = [{"tracking_rms_rad": [0.001, 0.003], "tracking_max_rad": [0.01, 0.002], "refused_commands": 1},
+               {"tracking_rms_rad": [0.002, 0.001], "tracking_max_rad": [0.004, 0.003], "saturated_ticks": 7}]
+    s = tracking_summary(records)
+    assert s["median_rms_rad"] == pytest.approx(0.0025) and s["max_error_rad"] == 0.01
+    assert s["refused_commands"] == 1 and s["saturated_ticks"] == 7
+
+
+@pytest.mark.slow
+def test_an_oracle_episode_is_recorded_once(tmp_path, capsys):
+    pytest.importorskip("robosuite")
+    out = tmp_path / "lift.jsonl"
+    args = ["--tasks", "Lift", "--seeds", "4", "--out", str(out), "--json"]
+    assert main(args) == 0
+    (record,) = [json.loads(line) for line in out.read_text().splitlines()]
+    assert record["success"] and record["code_version"] and len(record["tracking_rms_rad"]) == 7
+    assert record["refused_commands"] == 0 and record["seconds_simulated"] > 1.0
+    capsys.readouterr()
+    assert main(args) == 0  # resumes: nothing left to run
+    assert len(out.read_text().splitlines()) == 1
+    assert json.loads(capsys.readouterr().out)["average"] == 1.0
