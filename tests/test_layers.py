@@ -15,7 +15,7 @@ LAYERS = [
     ["optional", "validate", "provenance"],
     ["camera", "display", "robot", "robot_builder", "mjcf", "robot_loading"],
     ["kinematics", "flow", "compiled", "ik"],
-    ["points", "losses", "synthetic", "plots", "tabletop"],
+    ["points", "losses", "synthetic", "plots", "tabletop", "dynamics"],
     ["solve_options", "solution", "prepared", "horizon_problem", "eef_mode", "per_step_mode", "solve"],
     ["timing", "gripper"],
     ["data"],

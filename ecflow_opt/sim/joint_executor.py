@@ -35,7 +35,8 @@ class JointExecutorConfig:
     Attributes:
         mode: ``solve_horizon`` mode. max_plans: plans per episode. max_seconds: the episode's time limit.
         plan_scale: fraction of the velocity and acceleration limits the plans use.
-        close_ratio: closed below this fraction of the open finger separation.
+        close_ratio: closed below this fraction of the open finger separation (the Panda closed on Lift's
+            4 cm cube: 0.70-0.72 of its 8 cm; 0.7 missed 1 of 10 grasps on validation seeds 25-34, 0.8 none).
         approach_height_m: grasp phase: the approach point's height above the grasp point.
         settle_ticks: ticks held still after each plan before the next flow is asked for.
     """
@@ -44,7 +45,7 @@ class JointExecutorConfig:
     max_plans: int = 3
     max_seconds: float = 20.0
     plan_scale: float = PLAN_SCALE
-    close_ratio: float = 0.7
+    close_ratio: float = 0.8
     approach_height_m: float = 0.10
     settle_ticks: int = 100
 
