@@ -14,10 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import resource
 import sys
-import time
-import traceback
 from pathlib import Path
 
 from ..errors import InvalidInputError
@@ -25,7 +22,7 @@ from ..provenance import code_version
 from ..sim.scene import PERCEPTIONS
 from .report import format_text, measured_row, paper_rows
 from .results import SETTINGS, summarize
-from .runner import run_episodes
+from .runner import recorded_episode, run_episodes
 from .selection import parse_seeds, parse_tasks
 
 FLOW_SOURCES = ("oracle", "model", "nearest")
@@ -83,37 +80,28 @@ def solve_options(settings: dict) -> dict:
 def run_episode(job: tuple[str, int, dict, str | None]) -> dict:
     """Worker: one episode; never raises (a failure is a record with ``error``)."""
     task, seed, settings, media_dir = job
-    t0 = time.perf_counter()
     record = {"task": task, "seed": seed, **settings, "success": False, "code_version": code_version(),
               "checkpoint_sha256": None}
-    scene = source = None
-    try:
+    opened: list = []
+    with recorded_episode(record, opened):
         from ..sim.executor import Executor, ExecutorConfig
         from ..sim.recorder import Recorder
         from ..sim.scene import Scene
 
         scene = Scene(task, seed, settings["camera"], settings["width"], settings["height"],
                       perception=settings["perception"])
+        opened.append(scene)
         source = _flow_source(settings, scene, seed)
+        opened.append(getattr(source, "twin", None))
         if settings["flow"] == "model":
             record["checkpoint_sha256"] = _predictor(settings).sha256
         config = ExecutorConfig(mode=settings["mode"], gripper=settings["gripper"], max_steps=settings["max_steps"],
                                 snap_grasp_m=settings.get("snap_grasp", 0.0), solve_options=solve_options(settings))
         recorder = Recorder(scene) if media_dir else None
         executor = Executor(scene, source, config, on_step=recorder)
-        result = executor.run()
-        record.update(result.to_dict())
+        record.update(executor.run().to_dict())
         if recorder is not None:
             recorder.save(media_dir, f"{task}_seed{seed}", executor, video_format="gif")
-    except Exception as exc:  # recorded, never a success
-        record.update(success=False, status=f"error: {type(exc).__name__}: {exc}",
-                      error=traceback.format_exc(limit=5))
-    finally:
-        for thing in (getattr(source, "twin", None), scene):
-            if thing is not None:
-                thing.close()
-    record["wall_s"] = time.perf_counter() - t0
-    record["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     return record
 
 

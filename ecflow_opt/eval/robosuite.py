@@ -14,10 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import resource
 import sys
-import time
-import traceback
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +24,7 @@ from ..provenance import code_version
 from ..sim.mujoco_scene import PERCEPTIONS
 from ..sim.robosuite_env import ROBOSUITE_TASKS
 from .results import summarize
-from .runner import run_episodes
+from .runner import recorded_episode, run_episodes
 from .selection import parse_seeds
 
 SUITE_SETTINGS = ("flow", "mode", "camera", "width", "height", "horizon", "points", "perception", "max_seconds",
@@ -37,30 +34,22 @@ SUITE_SETTINGS = ("flow", "mode", "camera", "width", "height", "horizon", "point
 def run_episode(job: tuple[str, int, dict, object]) -> dict:
     """Worker: one episode; never raises (a failure is a record with ``error``)."""
     task, seed, settings, _ = job
-    t0 = time.perf_counter()
     record = {"task": task, "seed": seed, **settings, "success": False, "code_version": code_version(),
               "suite": "robosuite"}
-    scene = source = None
-    try:
+    opened: list = []
+    with recorded_episode(record, opened):
         from ..sim.joint_executor import JointExecutor, JointExecutorConfig
         from ..sim.oracle import OracleFlow
         from ..sim.robosuite_scene import RobosuiteScene
 
         scene = RobosuiteScene(task, seed, settings["camera"], settings["width"], settings["height"],
                                perception=settings["perception"])
+        opened.append(scene)
         source = OracleFlow(scene, horizon=settings["horizon"], n_points=settings["points"], seed=seed)
+        opened.append(source.twin)
         config = JointExecutorConfig(mode=settings["mode"], max_plans=settings["max_plans"],
                                      max_seconds=settings["max_seconds"])
         record.update(JointExecutor(scene, source, config).run())
-    except Exception as exc:  # recorded, never a success
-        record.update(success=False, status=f"error: {type(exc).__name__}: {exc}",
-                      error=traceback.format_exc(limit=5))
-    finally:
-        for thing in (getattr(source, "twin", None), scene):
-            if thing is not None:
-                thing.close()
-    record["wall_s"] = time.perf_counter() - t0
-    record["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     return record
 
 

@@ -10,8 +10,12 @@ from __future__ import annotations
 import json
 import multiprocessing as mp
 import os
+import resource
 import sys
-from collections.abc import Callable
+import time
+import traceback
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +23,25 @@ import numpy as np
 from .results import read_results, setting_of
 
 EPISODES_PER_WORKER = 8
+
+
+@contextmanager
+def recorded_episode(record: dict, opened: list) -> Iterator[None]:
+    """Around one episode's work: an exception becomes a recorded failure with its message (never a success),
+    whatever was appended to ``opened`` (scenes, twins; None is skipped) is closed, and the record gets the
+    episode's ``wall_s`` and the worker's ``peak_rss_mb``."""
+    t0 = time.perf_counter()
+    try:
+        yield
+    except Exception as exc:
+        record.update(success=False, status=f"error: {type(exc).__name__}: {exc}",
+                      error=traceback.format_exc(limit=5))
+    finally:
+        for thing in reversed(opened):
+            if thing is not None:
+                thing.close()
+        record["wall_s"] = time.perf_counter() - t0
+        record["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def run_episodes(out: Path, settings: dict, episodes: list[tuple[str, int]], run_episode: Callable[[tuple], dict],
