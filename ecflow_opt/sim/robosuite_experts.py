@@ -25,6 +25,7 @@ PLAN_SCALE = 0.3
 """Fraction of the Panda's velocity and acceleration limits the plans use: robosuite's arm has heavy armature
 (5 kg·m² at joint 1), so faster plans saturate its ±80 / ±12 N·m motors."""
 IK_TOLERANCE_M = 1e-3
+REACH_ROTATION_WEIGHTS = (1.0, 0.3, 0.1)
 LIFT_APPROACH_M, LIFT_HEIGHT_M, GRASP_HOLD_TICKS = 0.10, 0.20, 300
 
 
@@ -38,15 +39,63 @@ class Leg:
     hold_ticks: int = 0
 
 
+UP = np.array([0.0, 0.0, 1.0])
+CARRY_HEIGHT_M, RELEASE_HOLD_TICKS = 0.15, 200
+BIN_MARGIN_M = 0.05
+
+
+def _pick(at: np.ndarray) -> list[Leg]:
+    """Above the object, down to it, close and hold."""
+    return [Leg(at + LIFT_APPROACH_M * UP, OPEN_M), Leg(at, OPEN_M), Leg(at, CLOSED_M, GRASP_HOLD_TICKS)]
+
+
+def _carry_and_release(start: np.ndarray, place: np.ndarray, lift_m: float = CARRY_HEIGHT_M) -> list[Leg]:
+    """Up, over the place (at the higher of the two heights plus ``lift_m``), down to it, open, and away."""
+    top = max(start[2], place[2]) + lift_m
+    return [Leg(np.append(start[:2], top), CLOSED_M), Leg(np.append(place[:2], top), CLOSED_M),
+            Leg(place, CLOSED_M), Leg(place, OPEN_M, RELEASE_HOLD_TICKS), Leg(place + LIFT_APPROACH_M * UP, OPEN_M)]
+
+
 def lift_legs(scene) -> list[Leg]:
-    """Lift: above the cube, down to it, close, lift it."""
+    """Lift: pick the cube, lift it 20 cm."""
     cube = scene.data.body("cube_main").xpos.copy()
-    up = np.array([0.0, 0.0, 1.0])
-    return [Leg(cube + LIFT_APPROACH_M * up, OPEN_M), Leg(cube, OPEN_M),
-            Leg(cube, CLOSED_M, GRASP_HOLD_TICKS), Leg(cube + LIFT_HEIGHT_M * up, CLOSED_M)]
+    return [*_pick(cube), Leg(cube + LIFT_HEIGHT_M * UP, CLOSED_M)]
 
 
-EXPERTS = {"Lift": lift_legs}
+def stack_legs(scene) -> list[Leg]:
+    """Stack: pick cube A, set it on cube B (their half heights apart, plus 5 mm), let go."""
+    env = scene.env
+    a, b = (scene.data.body(f"{c}_main").xpos.copy() for c in ("cubeA", "cubeB"))
+    place = b + (env.cubeA.size[2] + env.cubeB.size[2] + 0.005) * UP
+    return [*_pick(a), *_carry_and_release(a, place)]
+
+
+def pick_place_can_legs(scene) -> list[Leg]:
+    """PickPlaceCan: pick the can, carry it into its quadrant of the target bin at the corner nearest the
+    arm (``BIN_MARGIN_M`` inside: the far spots lie beyond a down-pointing hand's reach), lower it to 2 cm
+    above its resting height there, let go."""
+    env = scene.env
+    can = scene.data.body("Can_main").xpos.copy()
+    spot = env.target_bin_placements[env.object_to_id["can"]]
+    half = np.asarray(env.bin_size[:2]) / 4.0  # a quadrant's half extent
+    base = scene.data.body("robot0_base").xpos[:2]
+    corner = spot[:2] - np.sign(spot[:2] - base) * (half - BIN_MARGIN_M)
+    place = np.array([*corner, spot[2] + (can[2] - env.bin1_pos[2]) + 0.02])  # both bins at one height
+    return [*_pick(can), *_carry_and_release(can, place)]
+
+
+EXPERTS = {"Lift": lift_legs, "Stack": stack_legs, "PickPlaceCan": pick_place_can_legs}
+
+
+def _reach(robot, T: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """IK for the tool centre point at ``T``; where the hand cannot keep its orientation there (the arm's
+    edge of reach), the orientation counts less (weights ``REACH_ROTATION_WEIGHTS``) but the position
+    must still be met to ``IK_TOLERANCE_M``."""
+    for weight in REACH_ROTATION_WEIGHTS:
+        q_goal, _ = solve_ik(robot, T, q, TCP_FRAME, rotation_weight=weight, max_iter=300)
+        if np.linalg.norm(frame_poses(robot, q_goal, [TCP_FRAME])[0][:3, 3] - T[:3, 3]) < IK_TOLERANCE_M:
+            return q_goal
+    raise ECFlowError(f"the expert's target {np.round(T[:3, 3], 3)} is out of the arm's reach")
 
 
 def run_legs(controller: JointController, legs: list[Leg], scale: float = PLAN_SCALE) -> bool:
@@ -56,9 +105,7 @@ def run_legs(controller: JointController, legs: list[Leg], scale: float = PLAN_S
         q = controller.q_c
         T = frame_poses(robot, q, [TCP_FRAME])[0]
         T[:3, 3] = leg.target
-        q_goal, err = solve_ik(robot, T, q, TCP_FRAME)
-        if err > IK_TOLERANCE_M:
-            raise ECFlowError(f"the expert's target {np.round(leg.target, 3)} is out of reach ({err:.4f})")
+        q_goal = _reach(robot, T, q)
         if np.linalg.norm(q_goal - q) > 1e-6:
             if not controller.follow(time_parameterize(np.stack([q, q_goal]), robot, scale, scale), leg.opening):
                 return False
