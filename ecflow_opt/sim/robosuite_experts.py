@@ -41,6 +41,7 @@ class Leg:
 
 UP = np.array([0.0, 0.0, 1.0])
 CARRY_HEIGHT_M, RELEASE_HOLD_TICKS = 0.15, 200
+STACK_CARRY_M = 0.08  # low enough that the arm stays in agentview's image (0.15: 0 of 3 validation seeds)
 BIN_MARGIN_M = 0.05
 
 
@@ -67,7 +68,7 @@ def stack_legs(scene) -> list[Leg]:
     env = scene.env
     a, b = (scene.data.body(f"{c}_main").xpos.copy() for c in ("cubeA", "cubeB"))
     place = b + (env.cubeA.size[2] + env.cubeB.size[2] + 0.005) * UP
-    return [*_pick(a), *_carry_and_release(a, place)]
+    return [*_pick(a), *_carry_and_release(a, place, STACK_CARRY_M)]
 
 
 def pick_place_can_legs(scene) -> list[Leg]:
