@@ -6,6 +6,9 @@ time-parameterises it and executes it in closed loop (replanning when the hand s
 over the control steps. It writes ``<out>/<task>_seed<seed>.mp4`` (the rollout), ``..._flow.png`` (the first
 predicted flow over its image) and ``..._result.json``.
 
+``run_robosuite_demo`` (``ecflow demo --suite robosuite --task Lift``) runs a robosuite episode with the Panda at
+the joint level (the oracle's flow: no learned robosuite model yet) and writes the same three files.
+
 ``run_synthetic_demo`` (``ecflow demo --synthetic``) needs neither MuJoCo nor torch: it solves a synthetic
 scene built from the robot's own geometry in every mode and compares the solved end-effector path with the
 truth.
@@ -75,6 +78,48 @@ def run_metaworld_demo(task: str = "door-open", seed: int = 0, flow: str = "mode
     record = {**result.to_dict(), "flow": flow, "mode": mode, "perception": perception,
               "checkpoint": str(checkpoint or RELEASED_CHECKPOINT) if flow == "model" else None,
               "checkpoint_sha256": predictor.sha256 if predictor is not None else None,
+              "code_version": code_version()}
+    files["result"] = Path(out) / f"{name}_result.json"
+    files["result"].write_text(json.dumps(record, indent=1) + "\n")
+    record["files"] = {k: str(v) for k, v in files.items()}
+    return record
+
+
+ROBOSUITE_VIDEO_TICKS = 33  # one frame every 33 ms of the 1 kHz control: 30 frames per second
+
+
+def run_robosuite_demo(task: str = "Lift", seed: int = 0, out: str | Path = "demo", video_format: str = "mp4",
+                       progress: bool = True, perception: str = "ideal") -> dict:
+    """One robosuite episode at the joint level with the oracle's flow, saved like the Meta-World demo."""
+    from tqdm import tqdm
+
+    from .sim.joint_executor import JointExecutor, JointExecutorConfig
+    from .sim.oracle import OracleFlow
+    from .sim.recorder import Recorder
+    from .sim.robosuite_scene import RobosuiteScene
+
+    config = JointExecutorConfig()
+    with RobosuiteScene(task, seed, perception=perception) as scene:
+        source = OracleFlow(scene, seed=seed)
+        executor = JointExecutor(scene, source, config)
+        recorder = Recorder(scene, every=ROBOSUITE_VIDEO_TICKS)
+        bar = tqdm(total=int(config.max_seconds / scene.dt), unit="tick", desc=f"{task} seed {seed}",
+                   disable=not progress)
+
+        def tick(controller) -> None:
+            recorder(scene, None, 0)
+            if controller.tracking.ticks % 100 == 0:
+                bar.update(controller.tracking.ticks - bar.n)
+
+        executor.controller.on_tick = tick
+        try:
+            result = executor.run()
+        finally:
+            bar.close()
+            source.twin.close()
+        name = f"{task}_seed{seed}"
+        files = recorder.save(out, name, executor, video_format=video_format)
+    record = {**result, "suite": "robosuite", "flow": "oracle", "perception": perception,
               "code_version": code_version()}
     files["result"] = Path(out) / f"{name}_result.json"
     files["result"].write_text(json.dumps(record, indent=1) + "\n")

@@ -54,3 +54,23 @@ def test_demo_refuses_a_missing_checkpoint(tmp_path, capsys):
 
     with pytest.raises(InvalidInputError, match="flow must be one of"):
         run_metaworld_demo(flow="nearest", out=tmp_path)
+
+
+@pytest.mark.slow
+def test_robosuite_demo_writes_a_joint_level_rollout(tmp_path, capsys):
+    """`ecflow demo --suite robosuite --task Lift`: the Panda lifts the cube at the joint level; the video's
+    first frame is the scene's render, one frame per 33 ticks."""
+    pytest.importorskip("robosuite")
+    from ecflow_opt.data.video import read_video
+    from ecflow_opt.sim.robosuite_scene import RobosuiteScene
+
+    assert cli(["demo", "--suite", "robosuite", "--task", "Lift", "--seed", "2", "--out", str(tmp_path)]) == 0
+    assert "Lift seed 2: success" in capsys.readouterr().out
+    record = json.loads((tmp_path / "Lift_seed2_result.json").read_text())
+    assert record["success"] and record["refused_commands"] == 0 and record["code_version"]
+    frames = read_video(tmp_path / "Lift_seed2.mp4").frames
+    assert len(frames) == 1 + record["ticks"] // 33
+    with RobosuiteScene("Lift", 2) as scene:
+        first = scene.render_rgb()
+    assert np.abs(frames[0].astype(float) - first).mean() < 4.0
+    assert (tmp_path / "Lift_seed2_flow.png").is_file()

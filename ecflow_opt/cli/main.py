@@ -13,7 +13,9 @@ MODES = ("full", "eef", "per_step")
 
 def _add_demo(sub) -> None:
     demo = sub.add_parser("demo", help="one Meta-World episode with the released flow model: video + flow overlay")
-    demo.add_argument("--task", default="door-open", help="Meta-World task (default door-open)")
+    demo.add_argument("--suite", choices=("metaworld", "robosuite"), default="metaworld",
+                      help="robosuite: the Panda at the joint level, with the oracle's flow")
+    demo.add_argument("--task", help="the suite's task (default door-open; robosuite: Lift)")
     demo.add_argument("--seed", type=int, default=0, help="layout seed (0-24 were held out of training)")
     demo.add_argument("--flow", choices=("model", "oracle"), default="model",
                       help="model: the checkpoint's predicted flow; oracle: the scripted expert's")
@@ -66,14 +68,20 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _demo(args) -> int:
-    from ..demo import run_metaworld_demo, run_synthetic_demo
+    from ..demo import run_metaworld_demo, run_robosuite_demo, run_synthetic_demo
 
     if args.synthetic:
         return run_synthetic_demo(args.robot, args.seed)
-    record = run_metaworld_demo(args.task, args.seed, args.flow, args.checkpoint, args.mode, args.out,
-                                args.video_format, args.max_steps, perception=args.perception)
+    if args.suite == "robosuite":
+        record = run_robosuite_demo(args.task or "Lift", args.seed, args.out, args.video_format,
+                                    perception=args.perception)
+        took = f"{record['seconds_simulated']:.1f} s"
+    else:
+        record = run_metaworld_demo(args.task or "door-open", args.seed, args.flow, args.checkpoint, args.mode,
+                                    args.out, args.video_format, args.max_steps, perception=args.perception)
+        took = f"{record['steps']} steps"
     print(f"{record['task']} seed {record['seed']}: {'success' if record['success'] else 'failure'} "
-          f"after {record['steps']} steps, {record['plans']} plan(s) ({record['status']})")
+          f"after {took}, {record['plans']} plan(s) ({record['status']})")
     for kind, path in record["files"].items():
         print(f"  {kind}: {path}")
     return 0

@@ -67,6 +67,7 @@ class JointExecutor:
         self.controller = JointController(scene)
         self.solve_s = self.flow_s = 0.0
         self.solve_status: list[str] = []
+        self.first_flow: Flow | None = None
 
     def _opening(self) -> float:
         return OPEN_M if self.scene.gripper_separation() >= self.config.close_ratio * OPEN_M else CLOSED_M
@@ -77,6 +78,7 @@ class JointExecutor:
         t0 = time.perf_counter()
         flow = self.flow_source(scene)
         t1 = time.perf_counter()
+        self.first_flow = self.first_flow or flow
         sol = solve_horizon(flow, self.robot, mode=cfg.mode, exclude_links=self.fingers)
         self.flow_s, self.solve_s = self.flow_s + t1 - t0, self.solve_s + time.perf_counter() - t1
         self.solve_status.append(sol.status)
