@@ -27,6 +27,9 @@ from .results import summarize
 from .runner import recorded_episode, run_episodes
 from .selection import parse_seeds
 
+EPISODES_PER_WORKER = 1
+"""A fresh worker per episode: a robosuite episode builds two environments (the agent's and the oracle's twin)
+that do not return all their memory (1.2 GB after one episode, 1.6 GB after three, measured)."""
 SUITE_SETTINGS = ("flow", "mode", "camera", "width", "height", "horizon", "points", "perception", "max_seconds",
                   "max_plans")
 
@@ -100,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     settings = {k: getattr(args, k) for k in SUITE_SETTINGS}
     mine = run_episodes(args.out, settings, [(t, s) for t in tasks for s in seeds], run_episode, args.workers,
-                        "robosuite")
+                        "robosuite", episodes_per_worker=EPISODES_PER_WORKER)
     wanted = [r for r in mine if r["task"] in tasks and r["seed"] in seeds]
     summary = {**summarize(wanted, tasks), "tracking": tracking_summary(wanted)}
     if args.json:

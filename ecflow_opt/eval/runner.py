@@ -45,10 +45,12 @@ def recorded_episode(record: dict, opened: list) -> Iterator[None]:
 
 
 def run_episodes(out: Path, settings: dict, episodes: list[tuple[str, int]], run_episode: Callable[[tuple], dict],
-                 workers: int = 1, desc: str = "episodes", extra: Callable[[int], object] | None = None) -> list[dict]:
+                 workers: int = 1, desc: str = "episodes", extra: Callable[[int], object] | None = None,
+                 episodes_per_worker: int = EPISODES_PER_WORKER) -> list[dict]:
     """Run the ``(task, seed)`` episodes not yet in ``out`` with these settings; returns every record of these
     settings in ``out`` (old and new). ``run_episode`` gets ``(task, seed, settings, extra(i))`` and must not
-    raise; ``extra`` gives the i-th new job's extra argument (default None)."""
+    raise; ``extra`` gives the i-th new job's extra argument (default None); a worker process is replaced
+    after ``episodes_per_worker`` episodes."""
     mine = [r for r in read_results(out) if all(setting_of(r, k) == v for k, v in settings.items())]
     done = {(r["task"], r["seed"]) for r in mine}
     todo = [e for e in episodes if e not in done]
@@ -66,10 +68,10 @@ def run_episodes(out: Path, settings: dict, episodes: list[tuple[str, int]], run
             f.write("\n")
         bar = tqdm(total=len(jobs), unit="episode", desc=desc)
         pool = None
-        if workers == 1 and len(jobs) <= EPISODES_PER_WORKER:
+        if workers == 1 and len(jobs) <= episodes_per_worker:
             results = map(run_episode, jobs)
         else:
-            pool = mp.get_context("spawn").Pool(workers, maxtasksperchild=EPISODES_PER_WORKER)
+            pool = mp.get_context("spawn").Pool(workers, maxtasksperchild=episodes_per_worker)
             results = pool.imap_unordered(run_episode, jobs)
         try:
             for record in results:
