@@ -11,6 +11,7 @@ pytest.importorskip("metaworld")
 
 from ecflow_opt.errors import InvalidInputError  # noqa: E402
 from ecflow_opt.eval import metaworld as ev  # noqa: E402
+from ecflow_opt.eval.results import read_results  # noqa: E402
 from ecflow_opt.eval.selection import parse_seeds, parse_tasks  # noqa: E402
 from ecflow_opt.sim.tasks import PAPER_RESULTS, PAPER_TASKS  # noqa: E402
 
@@ -32,7 +33,7 @@ def test_resume_skips_finished_episodes(tmp_path, capsys):
     out = tmp_path / "r.jsonl"
     argv = ["--tasks", "button-press", "--seeds", "0-1", "--max-steps", "10", "--out", str(out), "--json"]
     assert ev.main(argv) == 0
-    first = ev.read_results(out)
+    first = read_results(out)
     assert len(first) == 2 and {r["seed"] for r in first} == {0, 1}
     assert all(not r["success"] and r["steps"] == 10 for r in first)  # 10 steps are too few
     with open(out, "a") as f:
@@ -41,12 +42,12 @@ def test_resume_skips_finished_episodes(tmp_path, capsys):
     assert ev.main(argv) == 0
     err = capsys.readouterr().err
     assert "2 already in" in err and "running 0" in err
-    assert len(ev.read_results(out)) == 2
+    assert len(read_results(out)) == 2
     # other settings are other episodes
     assert ev.main([*argv[:-1], "--mode", "eef", "--json"]) == 0
-    assert len(ev.read_results(out)) == 4
+    assert len(read_results(out)) == 4
     assert ev.main([*argv[:-1], "--point-filter", "off", "--json"]) == 0
-    records = ev.read_results(out)
+    records = read_results(out)
     assert len(records) == 6 and [r["point_filter"] for r in records[-2:]] == ["off", "off"]
 
 
@@ -70,7 +71,7 @@ def test_learned_and_replayed_flows_run_end_to_end(tmp_path, capsys, tiny_model,
     base = ["--tasks", "handle-press", "--seeds", "0", "--max-steps", "40", "--out", str(out), "--json"]
     assert ev.main([*base, "--flow", "model", "--checkpoint", str(tiny_model[0]), "--ddim-steps", "3"]) == 0
     assert ev.main([*base, "--flow", "nearest", "--train-data", str(handle_press_dataset.path)]) == 0
-    model, nearest = ev.read_results(out)
+    model, nearest = read_results(out)
     assert "error" not in model and model["checkpoint"] == str(tiny_model[0]) and model["ddim_steps"] == 3
     assert "error" not in nearest and nearest["plans"] >= 1 and nearest["solve_status"][0] == "solved"
     from ecflow_opt.learn.checkpoint import file_sha256
