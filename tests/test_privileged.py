@@ -14,7 +14,8 @@ import pytest
 pytest.importorskip("metaworld")
 pytest.importorskip("torch")
 
-from ecflow_opt.sim import demos, executor, metaworld_env, oracle  # noqa: E402
+from ecflow_opt.sim import demos, executor, metaworld_env  # noqa: E402
+from ecflow_opt.sim import scene as scene_module  # noqa: E402
 from ecflow_opt.sim.scene import Scene  # noqa: E402
 
 RELEASE = Path(__file__).resolve().parent.parent / "models" / "metaworld_shift" / "model.pt"
@@ -38,7 +39,7 @@ class Locks:
         monkeypatch.setattr(Scene, "step", step)
         for name in ("get_state", "set_state", "expert_observation"):
             monkeypatch.setattr(Scene, name, self.forbidden(f"Scene.{name}"))
-        for module in (metaworld_env, oracle, demos):
+        for module in (metaworld_env, scene_module, demos):  # the oracle's expert runs in Scene.expert_states
             monkeypatch.setattr(module, "expert", self.forbidden("the scripted expert"))
 
     def forbidden(self, what: str, real=None):
