@@ -83,6 +83,7 @@ def test_projection_matches_the_segmentation_render(scene):
         assert scene.is_robot(ideal.body[max(vi - 2, 0): vi + 3, max(ui - 2, 0): ui + 3]).any()
 
 
+@pytest.mark.slow
 def test_layouts_are_seeded():
     with RobosuiteScene("Lift", 5) as a, RobosuiteScene("Lift", 5) as b, RobosuiteScene("Lift", 6) as c:
         cube = a.model.body("cube_main").id
