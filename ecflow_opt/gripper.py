@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
+from scipy.ndimage import median_filter
 
 from .camera import Camera
 from .errors import InvalidInputError
@@ -114,8 +115,6 @@ def closed_waypoints(flow: Flow, solution: Solution, robot: str | Robot, separat
     frame keeping the previous closure and a 3-frame median keeping one bad frame from flipping the gripper;
     closed where it falls below ``close_ratio`` times the robot's open separation. Frame 0 is ``closed_now``.
     """
-    from scipy.ndimage import median_filter
-
     robot = load_robot(robot)
     closure = np.concatenate([[0.0], gripper_closure(flow, solution, robot)])
     seen = np.isfinite(closure)

@@ -127,8 +127,9 @@ class JointController:
         self.success = False
         self.on_tick = None  # called with the controller after every tick (recorders)
 
-    def torque(self, q_c: np.ndarray, v_c: np.ndarray, a_c: np.ndarray) -> np.ndarray:
-        q, v, _ = self.scene.joint_state()
+    def torque(self, q_c: np.ndarray, v_c: np.ndarray, a_c: np.ndarray, state: tuple | None = None) -> np.ndarray:
+        """Computed torque towards the command, from the measured ``state`` (q, q̇, ...; default read now)."""
+        q, v = (state or self.scene.joint_state())[:2]
         a = a_c + self.kp * (q_c - q) + self.kd * (v_c - v)
         return inverse_dynamics(self.robot, q, v, a, self.scene.gripper_joints())
 
@@ -139,12 +140,12 @@ class JointController:
             self.tracking.refused_commands += 1
             self.tracking.refusals.append("+".join(bad))
             return False
-        tau = self.torque(q_c, v_c, a_c)
+        q, v, a = self.scene.joint_state()
+        tau = self.torque(q_c, v_c, a_c, (q, v))
         limit = self.scene.torque_limit
         if np.any(np.abs(tau) > limit):  # the motors' range is physics, not a command: saturate, and count it
             self.tracking.saturated_ticks += 1
             tau = np.clip(tau, -limit, limit)
-        q, v, a = self.scene.joint_state()
         self.tracking.errors.append(q_c - q)
         if self.keep_states:
             self.tracking.states.append(np.stack([q, v, a]))
