@@ -18,9 +18,9 @@ VISIBILITY_THRESHOLD = 0.5  # a point counts as visible in a frame where its vis
 class Flow:
     """Point tracks ``uv`` [N, T+1, 2] in pixels with visibility [N, T+1] in [0, 1]; frame 0 is now.
 
-    A flow may carry the observation it was predicted from (camera, arm state ``q0``, and the frame-0
-    depth image or the points' 3D world coordinates), so that ``solve_horizon(flow, robot=...)`` needs
-    nothing else.
+    A flow may carry the observation it was predicted from (camera, arm state ``q0``, the frame-0
+    depth image or the points' 3D world coordinates, the gripper's joints), so that
+    ``solve_horizon(flow, robot=...)`` needs nothing else.
 
     Attributes:
         uv: pixel coordinates, (N, T+1, 2).
@@ -30,6 +30,8 @@ class Flow:
         depth: frame-0 depth image, (H, W), metres along the optical axis (NaN or <= 0 = invalid).
         points_3d: frame-0 world coordinates of the points, (N, 3), metres (NaN = unknown).
         instruction: the language instruction, if any.
+        gripper0: gripper joint positions at frame 0, (k,), from proprioception: where the fingers stand when
+            points are given to links (None: the robot's reference opening).
     """
 
     uv: np.ndarray
@@ -39,6 +41,7 @@ class Flow:
     depth: np.ndarray | None = None
     points_3d: np.ndarray | None = None
     instruction: str | None = None
+    gripper0: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         uv = as_array(self.uv, "flow.uv", (None, None, 2))
@@ -64,6 +67,8 @@ class Flow:
             object.__setattr__(self, "depth", d)
         if self.points_3d is not None:
             object.__setattr__(self, "points_3d", as_array(self.points_3d, "flow.points_3d", (n, 3), finite=False))
+        if self.gripper0 is not None:
+            object.__setattr__(self, "gripper0", as_array(self.gripper0, "flow.gripper0", (None,)))
 
     @property
     def n_points(self) -> int:

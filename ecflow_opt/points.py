@@ -120,8 +120,10 @@ def assign_points(
     X_world: np.ndarray,
     rule: str = "box_3d",
     margin_m: float = BOX_MARGIN_M,
+    gripper: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Link index (into ``robot.links``) of each point, or ``NO_LINK`` (see the module docstring)."""
+    """Link index (into ``robot.links``) of each point, or ``NO_LINK`` (see the module docstring); the
+    fingers at the reference opening, or at ``gripper``'s when given (``box_3d`` only)."""
     n = len(uv0)
     if rule == "image_box":
         boxes = image_boxes(robot, camera, q0)
@@ -131,7 +133,7 @@ def assign_points(
                 & (uv0[:, None, 1] >= boxes[None, :, 1]) & (uv0[:, None, 1] <= boxes[None, :, 3])
             )
     elif rule == "box_3d":
-        poses = frame_poses(robot, q0)
+        poses = frame_poses(robot, q0) if gripper is None else link_poses(robot, q0, gripper)
         inside = np.zeros((n, len(robot.links)), dtype=bool)
         for j, (link, T) in enumerate(zip(robot.links, poses, strict=True)):
             p = (X_world - T[:3, 3]) @ T[:3, :3]

@@ -50,7 +50,8 @@ def solve_horizon(
     """Joint waypoints that reproduce a predicted EC-Flow (see the module docstring and ``docs/solver.md``).
 
     Args:
-        flow: the flow [N, T+1]; it may carry ``camera``, ``q0``, ``depth`` or ``points_3d``.
+        flow: the flow [N, T+1]; it may carry ``camera``, ``q0``, ``depth`` or ``points_3d``, and ``gripper0``
+            (the fingers' joints, for giving points to links).
         robot: a built-in robot name, a URDF path or a :class:`Robot`.
         camera, q0, depth, points_3d: the observation; each overrides what the flow carries.
             ``points_3d`` (N, 3) world coordinates take precedence over ``depth`` (H, W) metres.
@@ -121,11 +122,14 @@ def _prepare(flow: Flow, robot: Robot, camera: Camera, q0: np.ndarray, depth, po
     X = lift_points(flow, camera, depth, points_3d)
     kept, removed = filter_points(flow.replace(visible=vis), camera, X, options.point_filter)
     link_of = np.full(flow.n_points, NO_LINK)
-    link_of[kept] = assign_points(robot, camera, q0, flow.uv[kept, 0], X[kept], options.assignment)
+    link_of[kept] = assign_points(robot, camera, q0, flow.uv[kept, 0], X[kept], options.assignment,
+                                  gripper=flow.gripper0)
     removed["no_link"] = int(np.sum(kept & (link_of == NO_LINK)))
     kept &= link_of != NO_LINK
     link_of[~kept] = NO_LINK
-    p_link = link_coordinates(robot, q0, X, link_of)  # every assigned point, used in the solve or not
+    # every assigned point, used in the solve or not; at the reference opening, as the solve and the gripper's
+    # closure (gripper.gripper_closure) hold the fingers, so that frame 0 is reproduced exactly
+    p_link = link_coordinates(robot, q0, X, link_of)
     if options.exclude_links:
         excluded = np.isin(link_of, [robot.link_index(name) for name in options.exclude_links])
         removed["excluded_link"] = int(np.sum(kept & excluded))

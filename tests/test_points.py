@@ -96,3 +96,24 @@ def test_link_coordinates_round_trip(franka):
     p = link_coordinates(franka, scene.q_true[0], scene.flow.points_3d, scene.link_true)
     back = link_points_to_world(frame_poses(franka, scene.q_true[0]), scene.link_true, p)
     np.testing.assert_allclose(back, scene.flow.points_3d, atol=1e-12)
+
+
+def test_assign_points_holds_the_fingers_where_proprioception_says(franka):
+    """Points on the fingers of a half-closed gripper are given to the fingers only when the boxes are placed at
+    the measured opening: at the reference (open) opening they fall in the hand's box or nowhere."""
+    from ecflow_opt.gripper import closing_directions, finger_links
+    from ecflow_opt.kinematics import link_poses
+
+    grip = franka.gripper
+    g0 = grip.reference + closing_directions(franka) * 0.02  # each finger 2 cm toward closed
+    q0 = 0.5 * (franka.lower + franka.upper)
+    poses = link_poses(franka, q0, g0)
+    fingers = list(finger_links(franka))
+    X = np.vstack([franka.links[j].surface_points @ poses[j, :3, :3].T + poses[j, :3, 3] for j in fingers])
+    truth = np.repeat(fingers, [len(franka.links[j].surface_points) for j in fingers])
+    tip = poses[fingers[0], :3, 3]
+    cam = Camera.from_fov(60.0, 320, 240, look_at(tip + np.array([0.6, 0.0, 0.3]), tip))
+    uv = cam.project(X)[0]
+    measured = assign_points(franka, cam, q0, uv, X, gripper=g0)
+    assert np.mean(measured == truth) > 0.95
+    assert np.mean(assign_points(franka, cam, q0, uv, X) == truth) < 0.8

@@ -78,6 +78,7 @@ class OracleFlow:
         tracks = follow_attached_points(cam, X0, body_poses(scene.data, body), np.stack(poses), np.stack(depths),
                                         self.depth_tolerance_m)
         uv, vis = tracks[..., :2].astype(float), tracks[..., 2].astype(float)
+        g0 = scene.gripper_joints()
         if scene.perception == "realistic":
-            return Flow(uv, vis, cam, obs.q, scene.observe(rgb=False).depth, None, scene.task.instruction)
-        return Flow(uv, vis, cam, obs.q, obs.depth, X0, scene.task.instruction)
+            return Flow(uv, vis, cam, obs.q, scene.observe(rgb=False).depth, None, scene.task.instruction, g0)
+        return Flow(uv, vis, cam, obs.q, obs.depth, X0, scene.task.instruction, g0)

@@ -43,4 +43,4 @@ class PredictedFlow:
         flow = self.predictor.predict(obs.rgb, scene.task.instruction, q, camera=obs.camera, q0=obs.q,
                                       depth=obs.depth, seed=self.seed + self.calls, samples=self.samples)
         self.calls += 1
-        return flow
+        return flow.replace(gripper0=scene.gripper_joints())  # proprioception, where the fingers stand
