@@ -122,6 +122,7 @@ class JointController:
         self.kp, self.kd = w**2, 2.0 * damping_ratio * w
         n = self.robot.n_dof
         self.q_c, self.v_c, self.a_c = scene.joint_state()[0], np.zeros(n), np.zeros(n)  # the last command
+        self.opening_c: float | None = None  # the last commanded finger opening, m (None: none yet)
         self.tracking = Tracking()
         self.keep_states = keep_states
         self.success = False
@@ -150,7 +151,7 @@ class JointController:
         if self.keep_states:
             self.tracking.states.append(np.stack([q, v, a]))
         self.success = self.scene.step(tau, opening) or self.success
-        self.q_c, self.v_c, self.a_c = q_c, v_c, a_c
+        self.q_c, self.v_c, self.a_c, self.opening_c = q_c, v_c, a_c, float(opening)
         self.tracking.ticks += 1
         if self.on_tick is not None:
             self.on_tick(self)

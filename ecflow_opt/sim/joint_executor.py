@@ -4,10 +4,10 @@ Per plan: ``solve_horizon`` on the scene's robot gives joint waypoints q_0..q_T 
 arm's fit), the flow's finger motion whether the gripper is closed at each of them
 (:func:`ecflow_opt.gripper.closed_waypoints`), TOPP-RA the trajectory and the
 :class:`~ecflow_opt.sim.joint_control.JointController` the torques. Where the gripper must close while it is
-open, a grasp phase runs first: the tool centre point above the grasp point, down to it, close and hold (legs
-as the experts run them), then the rest of the plan. The grasp point is the tool centre point at the last
-waypoint the flow saw open, at the lowest height the plan reaches up to the first closed one (the sparse
-frames rarely catch the bottom of the approach). The episode replans after each plan, up to ``max_plans``.
+open, a grasp phase runs instead: the tool centre point to ``approach_height_m`` short of the grasp point
+(:func:`grasp_point`) along the plan's own way in (:func:`approach_direction`), to it, close and hold, the hand
+as the plan holds it there (legs as the experts run them); the next plan starts from the grasp. The episode
+replans after each plan, up to ``max_plans``.
 """
 
 from __future__ import annotations
@@ -27,6 +27,8 @@ from ..timing import time_parameterize
 from .joint_control import JointController
 from .robosuite_experts import CLOSED_M, GRASP_HOLD_TICKS, OPEN_M, PLAN_SCALE, TCP_FRAME, Leg, run_legs
 
+GRASP_RISE_M = 0.02
+
 
 @dataclass(frozen=True)
 class JointExecutorConfig:
@@ -37,7 +39,7 @@ class JointExecutorConfig:
         plan_scale: fraction of the velocity and acceleration limits the plans use.
         close_ratio: closed below this fraction of the open finger separation (the Panda closed on Lift's
             4 cm cube: 0.70-0.72 of its 8 cm; 0.7 missed 1 of 10 grasps on validation seeds 25-34, 0.8 none).
-        approach_height_m: grasp phase: the approach point's height above the grasp point.
+        approach_height_m: grasp phase: how far short of the grasp point the approach starts (m).
         settle_ticks: ticks held still after each plan before the next flow is asked for.
     """
 
@@ -56,6 +58,27 @@ class JointExecutorConfig:
             raise InvalidInputError("max_plans >= 1, max_seconds > 0 and plan_scale in (0, 1] are required")
 
 
+def grasp_point(tcps: np.ndarray, last_open: int, first_closed: int, rise_m: float = GRASP_RISE_M) -> np.ndarray:
+    """Where the fingers closed, from the tool centre points of a plan whose gripper is open at waypoint
+    ``last_open`` and closed at ``first_closed``: the sparse frames rarely catch the moment, so at the lowest
+    height between the two, under the first closed waypoint, or, where the hand had already risen by more than
+    ``rise_m`` there (a lift or carry under way), under the last open one."""
+    low = tcps[last_open: first_closed + 1, 2].min()
+    point = (tcps[first_closed] if tcps[first_closed, 2] - low <= rise_m else tcps[last_open]).copy()
+    point[2] = low
+    return point
+
+
+def approach_direction(path: np.ndarray, point: np.ndarray, min_m: float = 0.02) -> np.ndarray:
+    """Unit direction from the grasp ``point`` back along the plan's own ``path`` of tool centre points up to
+    it: towards the last of them at least ``min_m`` away (straight up when none is)."""
+    away = path - point
+    far = np.flatnonzero(np.linalg.norm(away, axis=1) >= min_m)
+    if len(far) == 0:
+        return np.array([0.0, 0.0, 1.0])
+    return away[far[-1]] / np.linalg.norm(away[far[-1]])
+
+
 class JointExecutor:
     """Runs one episode in a torque-driven scene, asking ``flow_source(scene)`` for a flow at every plan."""
 
@@ -70,7 +93,10 @@ class JointExecutor:
         self.first_flow: Flow | None = None
 
     def _opening(self) -> float:
-        return OPEN_M if self.scene.gripper_separation() >= self.config.close_ratio * OPEN_M else CLOSED_M
+        """The fingers' state now: as last commanded (a robot knows what it told its gripper), open before any
+        command (the Panda starts half open, holding nothing)."""
+        last = self.controller.opening_c
+        return OPEN_M if last is None else last
 
     def plan_and_run(self) -> bool:
         """One plan, executed; False when its solve failed or a command was refused."""
@@ -92,14 +118,15 @@ class JointExecutor:
         if not closed[0] and closed.any():  # grasp phase, then the rest of the plan closed
             w = int(np.argmax(closed))
             last_open = max(1, int(np.flatnonzero(seen[:w])[-1])) if seen[:w].any() else max(w - 1, 1)
-            tcps = frame_poses(self.robot, waypoints, [TCP_FRAME])[:, 0, :3, 3]
-            point = tcps[last_open].copy()
-            point[2] = tcps[last_open: w + 1, 2].min()
-            above = point + np.array([0.0, 0.0, cfg.approach_height_m])
-            if not run_legs(c, [Leg(above, OPEN_M), Leg(point, OPEN_M), Leg(point, CLOSED_M, GRASP_HOLD_TICKS)],
-                            cfg.plan_scale):
-                return False
-            waypoints, closed = waypoints[w:], closed[w:]
+            poses = frame_poses(self.robot, waypoints, [TCP_FRAME])[:, 0]
+            tcps, hand = poses[:, :3, 3], poses[last_open, :3, :3]
+            point = grasp_point(tcps, last_open, w)
+            start = point + cfg.approach_height_m * approach_direction(tcps[: last_open + 1], point)
+            legs = [Leg(start, OPEN_M, rotation=hand), Leg(point, OPEN_M, rotation=hand),
+                    Leg(point, CLOSED_M, GRASP_HOLD_TICKS, rotation=hand)]
+            ok = run_legs(c, legs, cfg.plan_scale)
+            c.hold(cfg.settle_ticks, CLOSED_M)
+            return ok  # holding something changes what comes next: plan again from here
         path = np.vstack([c.q_c, waypoints[1:]]) if len(waypoints) > 1 else np.stack([c.q_c, c.q_c])
         traj = time_parameterize(np.clip(path, self.robot.lower, self.robot.upper), self.robot, cfg.plan_scale,
                                  cfg.plan_scale)

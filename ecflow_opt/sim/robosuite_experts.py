@@ -1,8 +1,8 @@
 """Scripted experts for robosuite tasks, executed at the joint level like every other motion.
 
 An expert is a list of legs, each a target for the tool centre point (``gripper0_right_eef``, between the
-fingertips) at the hand's current orientation with a finger opening and a hold. Each leg's joint goal comes
-from inverse kinematics (:func:`ecflow_opt.ik.solve_ik`), its motion from TOPP-RA, and the
+fingertips), at the hand's current orientation or a given one, with a finger opening and a hold. Each leg's
+joint goal comes from inverse kinematics (:func:`ecflow_opt.ik.solve_ik`), its motion from TOPP-RA, and the
 :class:`~ecflow_opt.sim.joint_control.JointController` runs it. The legs read the objects' poses: privileged
 state, for experts only.
 """
@@ -32,17 +32,25 @@ LIFT_APPROACH_M, LIFT_HEIGHT_M, GRASP_HOLD_TICKS = 0.10, 0.20, 300
 @dataclass(frozen=True)
 class Leg:
     """Move the tool centre point to ``target`` (m, world) with the fingers at ``opening`` (m), then hold
-    ``hold_ticks``."""
+    ``hold_ticks``; the hand turned to ``rotation`` (3x3, world), or kept as it is (None)."""
 
     target: np.ndarray
     opening: float
     hold_ticks: int = 0
+    rotation: np.ndarray | None = None
 
 
 UP = np.array([0.0, 0.0, 1.0])
 CARRY_HEIGHT_M, RELEASE_HOLD_TICKS = 0.15, 200
 STACK_CARRY_M = 0.08  # low enough that the arm stays in agentview's image (0.15: 0 of 3 validation seeds)
 BIN_MARGIN_M = 0.05
+DOOR_GRASP_LOCAL_M = np.array([0.11, -0.10, 0.0])  # on the lever, in the latch's frame (the lever: x 0..0.15)
+# the lever turned up: the latch clears the frame past ±1.2 rad; turned down, the wrist meets its limit
+DOOR_UNLATCH_RAD = -1.25
+DOOR_UNLATCH_STEP_RAD = 0.45
+DOOR_STEP_RAD, DOOR_OPEN_RAD = 0.1, 0.45  # robosuite's success: the hinge past 0.3 rad (its stop: 0.4)
+DOOR_OPENED_RAD = 0.05  # past this the latch is clear of the frame
+HOLD_RADIUS_M, HOLD_SEPARATION_RATIO = 0.03, 0.8
 
 
 def _pick(at: np.ndarray) -> list[Leg]:
@@ -57,10 +65,22 @@ def _carry_and_release(start: np.ndarray, place: np.ndarray, lift_m: float = CAR
             Leg(place, CLOSED_M), Leg(place, OPEN_M, RELEASE_HOLD_TICKS), Leg(place + LIFT_APPROACH_M * UP, OPEN_M)]
 
 
+def _tcp(scene) -> np.ndarray:
+    return frame_poses(scene.robot, scene.joint_state()[0], [TCP_FRAME])[0]
+
+
+def holding(scene, point: np.ndarray) -> bool:
+    """Whether the fingers are closed on something at ``point`` (within ``HOLD_RADIUS_M`` of the tool centre
+    point and short of the open separation): an expert restarted mid-task goes on from its grasp."""
+    near = np.linalg.norm(_tcp(scene)[:3, 3] - point) < HOLD_RADIUS_M
+    return bool(near and scene.gripper_separation() < HOLD_SEPARATION_RATIO * OPEN_M)
+
+
 def lift_legs(scene) -> list[Leg]:
     """Lift: pick the cube, lift it 20 cm."""
     cube = scene.data.body("cube_main").xpos.copy()
-    return [*_pick(cube), Leg(cube + LIFT_HEIGHT_M * UP, CLOSED_M)]
+    pick = [] if holding(scene, cube) else _pick(cube)
+    return [*pick, Leg(cube + LIFT_HEIGHT_M * UP, CLOSED_M)]
 
 
 def stack_legs(scene) -> list[Leg]:
@@ -68,7 +88,7 @@ def stack_legs(scene) -> list[Leg]:
     env = scene.env
     a, b = (scene.data.body(f"{c}_main").xpos.copy() for c in ("cubeA", "cubeB"))
     place = b + (env.cubeA.size[2] + env.cubeB.size[2] + 0.005) * UP
-    return [*_pick(a), *_carry_and_release(a, place, STACK_CARRY_M)]
+    return [*([] if holding(scene, a) else _pick(a)), *_carry_and_release(a, place, STACK_CARRY_M)]
 
 
 def pick_place_can_legs(scene) -> list[Leg]:
@@ -82,10 +102,63 @@ def pick_place_can_legs(scene) -> list[Leg]:
     base = scene.data.body("robot0_base").xpos[:2]
     corner = spot[:2] - np.sign(spot[:2] - base) * (half - BIN_MARGIN_M)
     place = np.array([*corner, spot[2] + (can[2] - env.bin1_pos[2]) + 0.02])  # both bins at one height
-    return [*_pick(can), *_carry_and_release(can, place)]
+    return [*([] if holding(scene, can) else _pick(can)), *_carry_and_release(can, place)]
 
 
-EXPERTS = {"Lift": lift_legs, "Stack": stack_legs, "PickPlaceCan": pick_place_can_legs}
+def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rotation by ``angle`` (rad) about the unit ``axis`` (Rodrigues)."""
+    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * K @ K
+
+
+def _about(point: np.ndarray, anchor: np.ndarray, axis: np.ndarray, angle: float) -> np.ndarray:
+    return anchor + _rotation(axis, angle) @ (point - anchor)
+
+
+def door_legs(scene) -> list[Leg]:
+    """Door: the hand level, pointing into the door, its fingers closing vertically on the lever near its free
+    end (a vertical hand across the lever would press its palm into the panel); turn the lever
+    ``DOOR_UNLATCH_RAD`` (up) about the latch's axis, the wrist rolling with it, then pull the door open about
+    its hinge in ``DOOR_STEP_RAD`` steps to ``DOOR_OPEN_RAD``, the hand turning with the door."""
+    d = scene.data
+    latch, hinge = d.joint("Door_latch_joint"), d.joint("Door_hinge")
+    lever = d.body("Door_latch")
+    frame = lever.xmat.reshape(3, 3)
+    grasp = lever.xpos + frame @ DOOR_GRASP_LOCAL_M
+    into = frame[:, 1]  # from the lever towards the panel
+    tcp = _tcp(scene)
+    if holding(scene, grasp):  # restarted mid-task: on from the lever's and the door's angles now
+        return _unlatch_and_pull(scene, grasp, tcp[:3, :3], float(latch.qpos[0]), float(hinge.qpos[0]))
+    # the fingers slide along the TCP frame's x axis: up or down, whichever turns the hand less
+    r_grasp = max((np.column_stack([f, np.cross(into, f), into]) for f in (UP, -UP)),
+                  key=lambda r: np.trace(tcp[:3, :3].T @ r))
+    before = grasp - LIFT_APPROACH_M * into
+    legs = [Leg(np.append(tcp[:2, 3], before[2]), OPEN_M, rotation=r_grasp), Leg(before, OPEN_M, rotation=r_grasp),
+            Leg(grasp, OPEN_M, rotation=r_grasp), Leg(grasp, CLOSED_M, GRASP_HOLD_TICKS, rotation=r_grasp)]
+    return legs + _unlatch_and_pull(scene, grasp, r_grasp, 0.0, 0.0)
+
+
+def _unlatch_and_pull(scene, grasp: np.ndarray, hand: np.ndarray, latch_rad: float, hinge_rad: float) -> list[Leg]:
+    """From the lever held at ``grasp`` with the hand at ``hand`` (3x3), the lever at ``latch_rad`` and the door
+    at ``hinge_rad``: the rest of the lever's turn in steps of at most ``DOOR_UNLATCH_STEP_RAD`` (the wrist rolls
+    with it), then the door's."""
+    d = scene.data
+    latch, hinge = d.joint("Door_latch_joint"), d.joint("Door_hinge")
+    legs, point = [], grasp
+    if hinge_rad < DOOR_OPENED_RAD:  # the latch still holds the door: turn the lever
+        rest = DOOR_UNLATCH_RAD - latch_rad
+        for theta in np.linspace(0.0, rest, int(np.ceil(abs(rest) / DOOR_UNLATCH_STEP_RAD)) + 1)[1:]:
+            legs.append(Leg(_about(grasp, latch.xanchor, latch.xaxis, theta), CLOSED_M,
+                            rotation=_rotation(latch.xaxis, theta) @ hand))
+        if legs:
+            point, hand = legs[-1].target, legs[-1].rotation
+    for phi in np.arange(DOOR_STEP_RAD, DOOR_OPEN_RAD - hinge_rad + 1e-9, DOOR_STEP_RAD):
+        legs.append(Leg(_about(point, hinge.xanchor, hinge.xaxis, phi), CLOSED_M,
+                        rotation=_rotation(hinge.xaxis, phi) @ hand))
+    return legs
+
+
+EXPERTS = {"Lift": lift_legs, "Door": door_legs, "Stack": stack_legs, "PickPlaceCan": pick_place_can_legs}
 
 
 def _reach(robot, T: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -106,6 +179,8 @@ def run_legs(controller: JointController, legs: list[Leg], scale: float = PLAN_S
         q = controller.q_c
         T = frame_poses(robot, q, [TCP_FRAME])[0]
         T[:3, 3] = leg.target
+        if leg.rotation is not None:
+            T[:3, :3] = leg.rotation
         q_goal = _reach(robot, T, q)
         if np.linalg.norm(q_goal - q) > 1e-6:
             if not controller.follow(time_parameterize(np.stack([q, q_goal]), robot, scale, scale), leg.opening):
