@@ -83,6 +83,13 @@ class Flow:
         """A copy with some fields replaced (validated again)."""
         return dataclasses.replace(self, **changes)
 
+    def truncated(self, horizon: int) -> Flow:
+        """The flow up to future frame ``horizon`` (1 <= horizon <= T)."""
+        if not 1 <= int(horizon) <= self.horizon:
+            raise InvalidInputError(f"horizon must lie in [1, {self.horizon}], got {horizon}")
+        k = int(horizon) + 1
+        return self.replace(uv=self.uv[:, :k], visible=self.visible[:, :k])
+
     def subset(self, index: np.ndarray) -> Flow:
         """The flow of a subset of points (boolean mask or indices)."""
         idx = np.asarray(index)

@@ -62,21 +62,21 @@ class PreparedPoints:
     def T(self) -> int:
         return self.flow.horizon
 
-    def precheck(self, min_points: int) -> str | None:
-        """Why a solve would not be trustworthy before it starts (too few points, flow leaving the image), or None."""
+    def precheck(self, min_points: int) -> tuple[str | None, int | None]:
+        """Why a solve would not be trustworthy before it starts (too few points, too few seen at a frame, flow
+        leaving the image), or None; and the first future frame that fails, where one does."""
         n_kept = int(self.kept.sum())
         if n_kept < min_points:
-            return f"too few points on visible links: {n_kept} kept, at least {min_points} needed ({self.removed})"
-        seen = self.seen[self.kept, 1:]
+            return (f"too few points on visible links: {n_kept} kept, at least {min_points} needed "
+                    f"({self.removed})", None)
+        seen = self.seen[self.kept, 1:].sum(axis=0)
+        outside = 1.0 - self.camera.in_image(self.flow.uv[self.kept, 1:]).mean(axis=0)
         for t in range(self.T):
-            if seen[:, t].sum() < min_points:
-                return f"too few visible points at frame {t + 1}: {int(seen[:, t].sum())} < {min_points}"
-        inside = self.camera.in_image(self.flow.uv[self.kept, 1:])
-        outside = 1.0 - inside.mean(axis=0)
-        if np.any(outside > self.options.max_outside_fraction):
-            t = int(np.argmax(outside)) + 1
-            return f"flow leaves the image: {outside.max():.0%} of the kept points are outside at frame {t}"
-        return None
+            if seen[t] < min_points:
+                return f"too few visible points at frame {t + 1}: {int(seen[t])} < {min_points}", t + 1
+            if outside[t] > self.options.max_outside_fraction:
+                return f"flow leaves the image: {outside[t]:.0%} of the kept points are outside at frame {t + 1}", t + 1
+        return None, None
 
     def residuals(self, q: np.ndarray) -> np.ndarray:
         """Per frame robust mean reprojection error (mean of the best 90% visible kept points), (T,)."""
@@ -102,11 +102,12 @@ class PreparedPoints:
                                 f"exceeds max_residual_px={self.options.max_residual_px}"
         return self._solution(ok, status, q, eef_pose(self.robot, q), res, mode, stats)
 
-    def failed(self, status: str, mode: str) -> Solution:
-        """The :class:`Solution` of a solve that could not run or gave up: not ok, q0 held."""
+    def failed(self, status: str, mode: str, frame: int | None = None) -> Solution:
+        """The :class:`Solution` of a solve that could not run or gave up: not ok, q0 held; ``stats`` names the
+        first failing ``frame`` (``first_bad_frame``) where one did."""
         q = np.tile(self.q0, (self.T, 1))
         eef = np.tile(eef_pose(self.robot, self.q0), (self.T, 1, 1))
-        stats = {"iterations": 0, "solve_time_s": 0.0, "build_time_s": 0.0}
+        stats = {"iterations": 0, "solve_time_s": 0.0, "build_time_s": 0.0, "first_bad_frame": frame}
         return self._solution(False, status, q, eef, np.full(self.T, np.nan), mode, stats)
 
     def _solution(self, ok: bool, status: str, q: np.ndarray, eef_poses: np.ndarray, residual_px: np.ndarray,

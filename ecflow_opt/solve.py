@@ -77,9 +77,9 @@ def solve_horizon(
     robot = load_robot(robot)
     camera, q0, depth, points_3d = _observation(flow, robot, camera, q0, depth, points_3d)
     prep = _prepare(flow, robot, camera, q0, depth, points_3d, mode, options)
-    failure = prep.precheck(min_points=PNP_MIN_POINTS if mode == "eef" else options.min_points)
+    failure, frame = prep.precheck(min_points=PNP_MIN_POINTS if mode == "eef" else options.min_points)
     if failure:
-        return prep.failed(failure, mode)
+        return prep.failed(failure, mode, frame)
     if mode == "full":
         return solve_full(prep, q_init)
     if mode == "eef":

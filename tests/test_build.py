@@ -75,6 +75,33 @@ def test_collect_metaworld(tmp_path, capsys):
     assert again.names == ["handle-press_seed100"]
 
 
+@pytest.mark.slow
+def test_collect_robosuite_with_the_realistic_tracker(tmp_path, capsys):
+    """A Lift demo at the joint level, masked and tracked from what a camera and the arm's own model give."""
+    pytest.importorskip("robosuite")
+    import numpy as np
+
+    from ecflow_opt.cli import main
+
+    rc = main(["data", "collect-robosuite", "--tasks", "Lift", "--episodes", "1", "--points", "64",
+               "--small-size", "40x30", "--out", str(tmp_path / "rs"), "--keep-videos", str(tmp_path / "videos")])
+    assert rc == 0 and "1 episodes in" in capsys.readouterr().out
+    ep = open_dataset(tmp_path / "rs", verify=True).load("Lift_seed100")
+    assert ep.meta["success"] and ep.instruction == "lift the red cube"
+    assert (ep.tracker, ep.mask) == ("lk+kinematic", "kinematic")
+    assert ep.q0.shape == (7,) and ep.gripper0.shape == (2,)
+    from ecflow_opt.data.video import read_video
+
+    video = read_video(tmp_path / "videos" / "Lift_seed100.npz")
+    assert video.fps == pytest.approx(10.0) and video.n_frames == ep.frames.shape[0]
+    # the tracks start on the robot and follow it: where the simulator says a tracked point is seen on the robot
+    seen = ep.tracks[:, :, 2] > 0.5
+    u, v = np.rint(ep.tracks[..., 0]).astype(int), np.rint(ep.tracks[..., 1]).astype(int)
+    inside = seen & (u >= 0) & (u < 320) & (v >= 0) & (v < 240)
+    on_robot = video.robot_mask[np.nonzero(inside)[1], v[inside], u[inside]]
+    assert on_robot.mean() > 0.9
+
+
 def test_config_errors():
     with pytest.raises(InvalidInputError, match="tracker"):
         BuildConfig(tracker="sift")

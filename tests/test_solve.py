@@ -128,7 +128,12 @@ def test_flow_leaving_the_image_is_reported(franka):
     sol = solve_horizon(scene.flow.replace(uv=uv), robot=franka)
     assert not sol.ok
     assert "too few visible points" in sol.status or "leaves the image" in sol.status
+    assert sol.stats["first_bad_frame"] == 4
     assert _within_limits(franka, sol.q)
+    before = solve_horizon(scene.flow.replace(uv=uv).truncated(3), robot=franka)  # what is left in view
+    assert before.ok and before.q.shape == (3, franka.n_dof)
+    with pytest.raises(InvalidInputError, match="horizon"):
+        scene.flow.truncated(scene.flow.horizon + 1)
 
 
 def test_depth_image_lifting_matches_given_points(franka):

@@ -1,6 +1,7 @@
 """``ecflow data``: build flow datasets.
 
     ecflow data collect-metaworld --tasks paper --episodes 5 --out data/metaworld
+    ecflow data collect-robosuite --tasks Lift,Door,Stack,PickPlaceCan --episodes 5 --out data/robosuite
     ecflow data build VIDEOS --tracker lk --mask simulator --out DATASET
     ecflow data info DATASET [--verify]
 """
@@ -43,20 +44,29 @@ def _common(p: argparse.ArgumentParser, tracker: str, mask: str) -> None:
     p.add_argument("--sam2-config", help="for --mask sam2: the SAM 2 model config name")
 
 
+def _collect_options(p: argparse.ArgumentParser, camera: str, workers: int) -> None:
+    p.add_argument("--episodes", type=int, default=5, help="episodes per task (seeds first-seed ...)")
+    p.add_argument("--first-seed", type=int, default=100,
+                   help="seed of the first episode (default 100: training layouts apart from evaluation seeds 0-49)")
+    p.add_argument("--camera", default=camera)
+    p.add_argument("--width", type=int, default=320)
+    p.add_argument("--height", type=int, default=240)
+    p.add_argument("--workers", type=int, default=workers)
+    p.add_argument("--keep-videos", help="also save the recorded videos (.npz) in this folder")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="ecflow data", description="flow datasets from videos")
     sub = parser.add_subparsers(dest="command", required=True)
     mw = sub.add_parser("collect-metaworld", help="record Meta-World expert videos and build them into a dataset")
     mw.add_argument("--tasks", default="paper", help="comma-separated tasks, or 'paper' for the paper's nine")
-    mw.add_argument("--episodes", type=int, default=5, help="episodes per task (seeds first-seed ...)")
-    mw.add_argument("--first-seed", type=int, default=100,
-                    help="seed of the first episode (default 100: training layouts apart from evaluation seeds 0-24)")
-    mw.add_argument("--camera", default="corner")
-    mw.add_argument("--width", type=int, default=320)
-    mw.add_argument("--height", type=int, default=240)
-    mw.add_argument("--workers", type=int, default=2)
-    mw.add_argument("--keep-videos", help="also save the recorded videos (.npz) in this folder")
+    _collect_options(mw, camera="corner", workers=2)
     _common(mw, tracker="oracle", mask="simulator")
+    rs = sub.add_parser("collect-robosuite", help="record robosuite's joint-level Panda experts and build them into "
+                                                  "a dataset (the kinematic robot: the simulator's Panda)")
+    rs.add_argument("--tasks", default="Lift,Door,Stack,PickPlaceCan", help="comma-separated robosuite tasks")
+    _collect_options(rs, camera="agentview", workers=1)
+    _common(rs, tracker="lk+kinematic", mask="kinematic")
     b = sub.add_parser("build", help="build a dataset from a folder of videos (.npz, .mp4, ..., image folders)")
     b.add_argument("videos", help="folder of videos")
     b.add_argument("--instruction", help="instruction for videos that carry none")
@@ -85,6 +95,13 @@ def main(argv: list[str] | None = None) -> int:
 
             seeds = list(range(args.first_seed, args.first_seed + args.episodes))
             ds = collect_metaworld(parse_tasks(args.tasks), seeds, args.out, _config(args), workers=args.workers,
+                                   videos_dir=args.keep_videos, command=command, camera=args.camera,
+                                   width=args.width, height=args.height)
+        elif args.command == "collect-robosuite":
+            from ..sim.robosuite_demos import collect_robosuite
+
+            seeds = list(range(args.first_seed, args.first_seed + args.episodes))
+            ds = collect_robosuite(args.tasks.split(","), seeds, args.out, _config(args), workers=args.workers,
                                    videos_dir=args.keep_videos, command=command, camera=args.camera,
                                    width=args.width, height=args.height)
         elif args.command == "build":

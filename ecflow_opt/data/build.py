@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InvalidInputError
+from ..robot import Robot
 from .masks import MASK_SOURCES, Sam2Masker, frame0_mask
 from .sampling import SPREADS, sample_points
 from .store import DEFAULT_SMALL_SIZE, Episode, FlowDataset, downsample
@@ -33,7 +34,8 @@ class BuildConfig:
         spread: ``"links"`` or ``"uniform"``; ``"links"`` falls back to uniform for masks without labels.
         seed: seeds the point sampling (per episode it is combined with the episode's name).
         small_size: (w, h) of the model's copy of the frames.
-        robot: robot for kinematic masks and the ``lk+kinematic`` tracker. mask_dir: folder of ``<name>.png`` masks.
+        robot: robot (name, URDF or :class:`~ecflow_opt.robot.Robot`) for kinematic masks and the ``lk+kinematic``
+            tracker. mask_dir: folder of ``<name>.png`` masks.
         checkpoint: CoTracker checkpoint. sam2_checkpoint, sam2_config: SAM 2 weights and config.
     """
 
@@ -43,7 +45,7 @@ class BuildConfig:
     spread: str = "links"
     seed: int = 0
     small_size: tuple[int, int] = DEFAULT_SMALL_SIZE
-    robot: str | None = None
+    robot: str | Robot | None = None
     mask_dir: str | None = None
     checkpoint: str | None = None
     sam2_checkpoint: str | None = None

@@ -22,6 +22,40 @@ def demo_name(task: str, seed: int) -> str:
     return f"{task}_seed{int(seed)}"
 
 
+class DemoRecorder:
+    """Keeps a scene's frames and its simulator truth (see the module docstring) and makes the video."""
+
+    COLUMNS = ("frames", "depth", "robot_mask", "body_index", "body_pose", "q", "gripper", "step")
+
+    def __init__(self, scene):
+        self.scene = scene
+        self.body_of = np.full(scene.model.nbody + 1, -1, dtype=np.int16)  # MuJoCo body id (or -1) -> robot body
+        self.body_of[scene.robot_bodies] = np.arange(len(scene.robot_bodies))
+        self.cols: dict[str, list] = {k: [] for k in self.COLUMNS}
+
+    def keep(self) -> None:
+        scene = self.scene
+        obs = scene.observe(rgb=True, perception="ideal")
+        for key, val in (("frames", obs.rgb), ("depth", obs.depth.astype(np.float32)),
+                         ("robot_mask", obs.robot_mask), ("body_index", self.body_of[obs.body]),
+                         ("body_pose", scene.body_poses()), ("q", obs.q), ("gripper", scene.gripper_joints()),
+                         ("step", obs.step)):
+            self.cols[key].append(val)
+
+    @property
+    def last_step(self) -> int:
+        return int(self.cols["step"][-1])
+
+    def video(self, fps: float, success: bool, source: str) -> Video:
+        scene = self.scene
+        arrays = {k: np.stack(v) for k, v in self.cols.items() if k != "step"}
+        body_names = tuple(scene.model.body(int(b)).name for b in scene.robot_bodies)
+        meta = {"task": scene.task.name, "seed": int(scene.seed), "success": bool(success),
+                "camera_name": scene.camera_name, "steps": [int(s) for s in self.cols["step"]], "source": source}
+        return Video(fps=fps, instruction=scene.task.instruction, name=demo_name(scene.task.name, scene.seed),
+                     camera=scene.camera(), body_names=body_names, meta=meta, **arrays)
+
+
 def record_demo(task: str, seed: int, camera: str = "corner", width: int = 320, height: int = 240,
                 every: int = 1, max_steps: int = 500, extra_steps: int = 10) -> Video:
     """Run the scripted expert from the seeded start until success (plus ``extra_steps``), keeping every
@@ -29,36 +63,18 @@ def record_demo(task: str, seed: int, camera: str = "corner", width: int = 320, 
     step of each frame."""
     with Scene(task, seed, camera, width, height) as scene:
         policy = expert(scene.task.policy_class)
-        body_of = np.full(scene.model.nbody + 1, -1, dtype=np.int16)  # MuJoCo body id (or -1) -> robot body
-        body_of[scene.robot_bodies] = np.arange(len(scene.robot_bodies))
-        cols: dict[str, list] = {k: [] for k in ("frames", "depth", "robot_mask", "body_index", "body_pose",
-                                                 "q", "gripper", "step")}
-
-        def keep() -> None:
-            obs = scene.observe(rgb=True)
-            for key, val in (("frames", obs.rgb), ("depth", obs.depth.astype(np.float32)),
-                             ("robot_mask", obs.robot_mask), ("body_index", body_of[obs.body]),
-                             ("body_pose", scene.body_poses()), ("q", obs.q), ("gripper", scene.gripper_joints()),
-                             ("step", obs.step)):
-                cols[key].append(val)
-
-        keep()
+        rec = DemoRecorder(scene)
+        rec.keep()
         success, after = False, 0
         while scene.steps < max_steps and after <= extra_steps:
             done, _ = scene.step(policy.get_action(scene.expert_observation()))
             success |= done
             after += int(success)
             if scene.steps % every == 0:
-                keep()
-        if cols["step"][-1] != scene.steps:
-            keep()
-        arrays = {k: np.stack(v) for k, v in cols.items() if k != "step"}
-        body_names = tuple(scene.model.body(int(b)).name for b in scene.robot_bodies)
-        meta = {"task": scene.task.name, "seed": int(seed), "success": bool(success), "camera_name": camera,
-                "steps": [int(s) for s in cols["step"]], "source": "metaworld scripted expert"}
-        return Video(fps=1.0 / (scene.dt * every), instruction=scene.task.instruction,
-                     name=demo_name(scene.task.name, seed), camera=scene.camera(), body_names=body_names,
-                     meta=meta, **arrays)
+                rec.keep()
+        if rec.last_step != scene.steps:
+            rec.keep()
+        return rec.video(1.0 / (scene.dt * every), success, "metaworld scripted expert")
 
 
 def collect_demos(tasks: list[str], seeds: list[int], folder: str | Path, **record_options) -> list[Path]:

@@ -1,7 +1,8 @@
 """Closed-loop execution of EC-Flow at the joint level: flow -> joint plan -> TOPP-RA -> torques at 1 kHz.
 
 Per plan: ``solve_horizon`` on the scene's robot gives joint waypoints q_0..q_T (the fingers kept out of the
-arm's fit), the flow's finger motion whether the gripper is closed at each of them
+arm's fit; only up to the frame before the robot leaves the view, where it does), the flow's finger motion
+whether the gripper is closed at each of them
 (:func:`ecflow_opt.gripper.closed_waypoints`), TOPP-RA the trajectory and the
 :class:`~ecflow_opt.sim.joint_control.JointController` the torques. Where the gripper must close while it is
 open, a grasp phase runs instead: the tool centre point to ``approach_height_m`` short of the grasp point
@@ -27,7 +28,7 @@ from ..timing import time_parameterize
 from .joint_control import JointController
 from .robosuite_experts import CLOSED_M, GRASP_HOLD_TICKS, OPEN_M, PLAN_SCALE, TCP_FRAME, Leg, run_legs
 
-GRASP_RISE_M = 0.02
+GRASP_RISE_M = 0.05  # the pick experts rise 8-15 cm before they move over; a lever turns up 2-3 cm
 
 
 @dataclass(frozen=True)
@@ -106,6 +107,10 @@ class JointExecutor:
         t1 = time.perf_counter()
         self.first_flow = self.first_flow or flow
         sol = solve_horizon(flow, self.robot, mode=cfg.mode, exclude_links=self.fingers)
+        bad = sol.stats.get("first_bad_frame")
+        if not sol.ok and bad is not None and bad > 1:  # the robot leaves the view at frame `bad`: plan up to it
+            flow = flow.truncated(bad - 1)
+            sol = solve_horizon(flow, self.robot, mode=cfg.mode, exclude_links=self.fingers)
         self.flow_s, self.solve_s = self.flow_s + t1 - t0, self.solve_s + time.perf_counter() - t1
         self.solve_status.append(sol.status)
         if not sol.ok:

@@ -26,6 +26,7 @@ PLAN_SCALE = 0.3
 (5 kg·m² at joint 1), so faster plans saturate its ±80 / ±12 N·m motors."""
 IK_TOLERANCE_M = 1e-3
 REACH_ROTATION_WEIGHTS = (1.0, 0.3, 0.1)
+IK_TURN_STEP_RAD = 0.3
 LIFT_APPROACH_M, LIFT_HEIGHT_M, GRASP_HOLD_TICKS = 0.10, 0.20, 300
 
 
@@ -162,9 +163,21 @@ EXPERTS = {"Lift": lift_legs, "Door": door_legs, "Stack": stack_legs, "PickPlace
 
 
 def _reach(robot, T: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """IK for the tool centre point at ``T``; where the hand cannot keep its orientation there (the arm's
-    edge of reach), the orientation counts less (weights ``REACH_ROTATION_WEIGHTS``) but the position
-    must still be met to ``IK_TOLERANCE_M``."""
+    """IK for the tool centre point at ``T``, by continuation from ``q``: the pose is approached in turns of at
+    most ``IK_TURN_STEP_RAD`` (slerp), each solved from the last, so that the arm stays on its branch (one
+    jump to a far turn can land on a wrapped-around elbow that strikes the scene). Where the hand cannot keep
+    its orientation (the arm's edge of reach), the orientation counts less (weights
+    ``REACH_ROTATION_WEIGHTS``) but the position must still be met to ``IK_TOLERANCE_M``."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    start = frame_poses(robot, q, [TCP_FRAME])[0]
+    ends = Rotation.from_matrix(np.stack([start[:3, :3], T[:3, :3]]))
+    turn = float((ends[0].inv() * ends[1]).magnitude())
+    for s in np.linspace(0.0, 1.0, int(np.ceil(turn / IK_TURN_STEP_RAD)) + 1)[1:-1]:
+        T_s = np.eye(4)
+        T_s[:3, :3] = Slerp([0.0, 1.0], ends)(s).as_matrix()
+        T_s[:3, 3] = (1.0 - s) * start[:3, 3] + s * T[:3, 3]
+        q = solve_ik(robot, T_s, q, TCP_FRAME, max_iter=100)[0]
     for weight in REACH_ROTATION_WEIGHTS:
         q_goal, _ = solve_ik(robot, T, q, TCP_FRAME, rotation_weight=weight, max_iter=300)
         if np.linalg.norm(frame_poses(robot, q_goal, [TCP_FRAME])[0][:3, 3] - T[:3, 3]) < IK_TOLERANCE_M:
