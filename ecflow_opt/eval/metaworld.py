@@ -20,52 +20,15 @@ from pathlib import Path
 from ..errors import InvalidInputError
 from ..provenance import code_version
 from ..sim.scene import PERCEPTIONS
+from .flow_sources import add_flow_arguments, checkpoint_sha256, flow_source
 from .report import format_text, measured_row, paper_rows
 from .results import SETTINGS, summarize
 from .runner import recorded_episode, run_episodes
 from .selection import parse_seeds, parse_tasks
 
-FLOW_SOURCES = ("oracle", "model", "nearest")
-
 
 def settings_of(args: argparse.Namespace) -> dict:
     return {k: getattr(args, k) for k in SETTINGS}
-
-
-def _flow_source(settings: dict, scene, seed: int):
-    if settings["flow"] == "oracle":
-        from ..sim.oracle import OracleFlow
-
-        return OracleFlow(scene, horizon=settings["horizon"], n_points=settings["points"], seed=seed,
-                          spread=settings["sampling"])
-    from ..sim.predicted_flow import PredictedFlow
-
-    return PredictedFlow(_predictor(settings), n_points=settings["points"], spread=settings["sampling"], seed=seed,
-                         samples=settings.get("samples", 1))
-
-
-_PREDICTORS: dict[tuple, object] = {}  # per worker process: a model loads once, not per episode
-
-
-def _predictor(settings: dict):
-    key = (settings["flow"], settings["checkpoint"], settings["train_data"], settings["ddim_steps"])
-    if key not in _PREDICTORS:
-        if settings["flow"] == "model":
-            if not settings["checkpoint"]:
-                raise InvalidInputError("--flow model needs --checkpoint PATH (a model.pt from `ecflow train`)")
-            import torch
-
-            from ..learn.predictor import FlowPredictor
-
-            torch.set_num_threads(1)  # the workers are the parallelism: more threads only contend for the cores
-            _PREDICTORS[key] = FlowPredictor.from_checkpoint(settings["checkpoint"], steps=settings["ddim_steps"])
-        else:
-            if not settings["train_data"]:
-                raise InvalidInputError("--flow nearest needs --train-data DATASET (the demos to copy from)")
-            from ..learn.nearest import NearestDemoFlow
-
-            _PREDICTORS[key] = NearestDemoFlow(settings["train_data"], settings["horizon"])
-    return _PREDICTORS[key]
 
 
 def solve_options(settings: dict) -> dict:
@@ -91,10 +54,9 @@ def run_episode(job: tuple[str, int, dict, str | None]) -> dict:
         scene = Scene(task, seed, settings["camera"], settings["width"], settings["height"],
                       perception=settings["perception"])
         opened.append(scene)
-        source = _flow_source(settings, scene, seed)
+        source = flow_source(settings, scene, seed)
         opened.append(getattr(source, "twin", None))
-        if settings["flow"] == "model":
-            record["checkpoint_sha256"] = _predictor(settings).sha256
+        record["checkpoint_sha256"] = checkpoint_sha256(settings)
         config = ExecutorConfig(mode=settings["mode"], gripper=settings["gripper"], max_steps=settings["max_steps"],
                                 snap_grasp_m=settings.get("snap_grasp", 0.0), solve_options=solve_options(settings))
         recorder = Recorder(scene) if media_dir else None
@@ -117,11 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--camera", default="corner")
     p.add_argument("--width", type=int, default=320)
     p.add_argument("--height", type=int, default=240)
-    p.add_argument("--flow", choices=FLOW_SOURCES, default="oracle")
-    p.add_argument("--checkpoint", help="--flow model: a model.pt from `ecflow train`")
-    p.add_argument("--train-data", dest="train_data", help="--flow nearest: the training dataset to copy from")
-    p.add_argument("--ddim-steps", dest="ddim_steps", type=int, default=5, help="--flow model: DDIM steps")
-    p.add_argument("--samples", type=int, default=1, help="--flow model: plan on the mean of this many sampled flows")
+    add_flow_arguments(p)
     p.add_argument("--mode", choices=("full", "eef", "per_step"), default="full")
     p.add_argument("--gripper", choices=("flow", "paper"), default="flow")
     p.add_argument("--horizon", type=int, default=8, help="T, future frames per flow")

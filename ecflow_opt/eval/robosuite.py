@@ -1,7 +1,10 @@
 """robosuite evaluation with the Franka Panda, executed at the joint level: episodes in worker processes,
 results appended as JSON lines, a per-task table.
 
-    python -m ecflow_opt.eval.robosuite --tasks Lift --seeds 0-24 --flow oracle --workers 2 --out results.jsonl
+    python -m ecflow_opt.eval.robosuite --tasks Lift,Door,Stack,PickPlaceCan --seeds 0-24 --flow oracle \
+        --workers 2 --out results.jsonl
+    python -m ecflow_opt.eval.robosuite ... --flow model --checkpoint models/robosuite/model.pt --perception realistic
+    python -m ecflow_opt.eval.robosuite ... --flow nearest --train-data data/robosuite
 
 Each episode: the flow from the scene's camera, ``solve_horizon`` for the Panda, TOPP-RA, and computed torque
 at 1 kHz through the arm's torque actuators (:mod:`ecflow_opt.sim.joint_executor`). A record holds the
@@ -23,6 +26,7 @@ from ..errors import InvalidInputError
 from ..provenance import code_version
 from ..sim.mujoco_scene import PERCEPTIONS
 from ..sim.robosuite_env import ROBOSUITE_TASKS
+from .flow_sources import add_flow_arguments, checkpoint_sha256, flow_source
 from .results import summarize
 from .runner import recorded_episode, run_episodes
 from .selection import parse_seeds
@@ -30,26 +34,26 @@ from .selection import parse_seeds
 EPISODES_PER_WORKER = 1
 """A fresh worker per episode: a robosuite episode builds two environments (the agent's and the oracle's twin)
 that do not return all their memory (1.2 GB after one episode, 1.6 GB after three, measured)."""
-SUITE_SETTINGS = ("flow", "mode", "camera", "width", "height", "horizon", "points", "perception", "max_seconds",
-                  "max_plans")
+SUITE_SETTINGS = ("flow", "checkpoint", "train_data", "ddim_steps", "samples", "mode", "camera", "width", "height",
+                  "horizon", "points", "perception", "max_seconds", "max_plans")
 
 
 def run_episode(job: tuple[str, int, dict, object]) -> dict:
     """Worker: one episode; never raises (a failure is a record with ``error``)."""
     task, seed, settings, _ = job
     record = {"task": task, "seed": seed, **settings, "success": False, "code_version": code_version(),
-              "suite": "robosuite"}
+              "checkpoint_sha256": None, "suite": "robosuite"}
     opened: list = []
     with recorded_episode(record, opened):
         from ..sim.joint_executor import JointExecutor, JointExecutorConfig
-        from ..sim.oracle import OracleFlow
         from ..sim.robosuite_scene import RobosuiteScene
 
         scene = RobosuiteScene(task, seed, settings["camera"], settings["width"], settings["height"],
                                perception=settings["perception"])
         opened.append(scene)
-        source = OracleFlow(scene, horizon=settings["horizon"], n_points=settings["points"], seed=seed)
-        opened.append(source.twin)
+        source = flow_source(settings, scene, seed)
+        opened.append(getattr(source, "twin", None))
+        record["checkpoint_sha256"] = checkpoint_sha256(settings)
         config = JointExecutorConfig(mode=settings["mode"], max_plans=settings["max_plans"],
                                      max_seconds=settings["max_seconds"])
         record.update(JointExecutor(scene, source, config).run())
@@ -74,8 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--camera", default="agentview")
     p.add_argument("--width", type=int, default=320)
     p.add_argument("--height", type=int, default=240)
-    p.add_argument("--flow", choices=("oracle",), default="oracle",
-                   help="the flow source (learned flows for robosuite need its dataset: not yet)")
+    add_flow_arguments(p)
     p.add_argument("--mode", choices=("full", "eef", "per_step"), default="full")
     p.add_argument("--horizon", type=int, default=8, help="T, future frames per flow")
     p.add_argument("--points", type=int, default=400, help="N, points per flow")
