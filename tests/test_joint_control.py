@@ -105,6 +105,32 @@ def test_a_plan_beyond_the_limits_is_refused_and_the_arm_stops(lift):
     assert np.all(q >= robot.lower) and np.all(q <= robot.upper)
 
 
+def test_a_plan_into_the_table_trips_the_reflex_and_the_arm_yields(lift):
+    """The hand driven 15 cm below the table top: the tracking error passes the reflex threshold, the plan
+    stops (not refused: no limit was broken) and the command comes to rest where the arm is."""
+    from ecflow_opt.ik import solve_ik
+    from ecflow_opt.kinematics import frame_poses
+    from ecflow_opt.sim.joint_control import REFLEX_ERROR_RAD, JointController
+    from ecflow_opt.sim.robosuite_experts import TCP_FRAME
+
+    robot = lift.robot
+    state = lift.get_state()
+    q0 = lift.joint_state()[0]
+    T = frame_poses(robot, q0, [TCP_FRAME])[0]
+    table_z = lift.data.body("cube_main").xpos[2] - 0.02  # the cube's bottom rests on the table
+    T[2, 3] = table_z - 0.15
+    goal, _ = solve_ik(robot, T, q0, TCP_FRAME, max_iter=300)
+    control = JointController(lift)
+    try:
+        assert not control.follow(time_parameterize(np.stack([q0, goal]), robot, 0.3, 0.3), 0.08)
+        assert control.tracking.reflexes == 1 and control.tracking.refused_commands == 0
+        assert np.allclose(control.v_c, 0.0, atol=1e-6)
+        assert np.abs(control.q_c - lift.joint_state()[0]).max() < REFLEX_ERROR_RAD  # rested where the arm is
+        assert frame_poses(robot, lift.joint_state()[0], [TCP_FRAME])[0][2, 3] > table_z - 0.03
+    finally:
+        lift.set_state(state)
+
+
 @pytest.mark.slow
 def test_an_oracle_lift_episode_succeeds_at_the_joint_level():
     """The oracle's flow of the scripted Lift expert, solved for the Panda, timed by TOPP-RA and run by

@@ -31,6 +31,10 @@ LIMIT_TOLERANCE = 1e-6
 """Relative slack on the limit checks (floating-point rounding of commands computed exactly at a limit)."""
 NATURAL_FREQUENCY_HZ = 10.0
 DAMPING_RATIO = 1.0
+REFLEX_ERROR_RAD = 0.015
+"""A tracking error this large on any joint means the arm is pressed against something (free-space plans track
+within 0.006 rad, turning Door's spring lever within 0.012): the plan stops, as a Franka's collision reflex
+stops it, and the command then returns (jerk-limited) to where the arm is instead of pressing on."""
 
 
 def limit_violations(robot: Robot, q: np.ndarray, v: np.ndarray, a: np.ndarray, a_prev: np.ndarray,
@@ -66,11 +70,16 @@ def jerk_limited(trajectory: JointTrajectory, robot: Robot, dt: float) -> tuple[
     return tuple(np.apply_along_axis(np.convolve, 0, x, box, mode="valid") for x in (q, v, a))  # type: ignore
 
 
-def _stop_move(robot: Robot, dt: float, q: np.ndarray, v: np.ndarray, a: np.ndarray):
-    """Ruckig's time-optimal jerk-limited stop (q̇ = q̈ = 0) from a command state, sampled at ``dt``."""
+def _stop_move(robot: Robot, dt: float, q: np.ndarray, v: np.ndarray, a: np.ndarray,
+               at: np.ndarray | None = None):
+    """Ruckig's time-optimal jerk-limited stop (q̇ = q̈ = 0) from a command state, sampled at ``dt``: wherever it
+    comes to rest, or at the position ``at``."""
     n = robot.n_dof
     inp = ruckig.InputParameter(n)
-    inp.control_interface = ruckig.ControlInterface.Velocity
+    if at is None:
+        inp.control_interface = ruckig.ControlInterface.Velocity
+    else:
+        inp.target_position = np.clip(at, robot.lower, robot.upper).tolist()
     inp.current_position, inp.current_velocity, inp.current_acceleration = q.tolist(), v.tolist(), a.tolist()
     inp.target_velocity, inp.target_acceleration = [0.0] * n, [0.0] * n
     inp.max_velocity, inp.max_acceleration = robot.velocity_limit.tolist(), robot.acceleration_limit.tolist()
@@ -91,6 +100,7 @@ class Tracking:
     refused_commands: int = 0
     refusals: list[str] = field(default_factory=list)
     saturated_ticks: int = 0
+    reflexes: int = 0
     ticks: int = 0
     states: list[np.ndarray] = field(default_factory=list)
 
@@ -125,6 +135,7 @@ class JointController:
         self.opening_c: float | None = None  # the last commanded finger opening, m (None: none yet)
         self.tracking = Tracking()
         self.keep_states = keep_states
+        self.reflex_rad = REFLEX_ERROR_RAD
         self.success = False
         self.on_tick = None  # called with the controller after every tick (recorders)
 
@@ -163,17 +174,29 @@ class JointController:
         for _ in range(int(ticks)):
             self.send(self.q_c, zero, zero, opening)
 
+    def _stop(self, opening: float, yield_: bool) -> None:
+        """Ruckig's jerk-limited stop from the last command; pressed against something (``yield_``), the command
+        then moves, jerk-limited, back to where the arm is, so that it stops pressing."""
+        for state in _stop_move(self.robot, self.dt, self.q_c, self.v_c, self.a_c):
+            self.send(*state, opening)
+        if yield_:
+            for state in _stop_move(self.robot, self.dt, self.q_c, self.v_c, self.a_c, self.scene.joint_state()[0]):
+                self.send(*state, opening)
+
     def follow(self, trajectory: JointTrajectory, opening) -> bool:
         """Execute ``trajectory`` (from the last command, at rest) as jerk-limited commands (:func:`jerk_limited`),
         ``opening`` the finger opening, m, a number or a function of the time into the trajectory. False when
-        a command was refused: the arm is then stopped by Ruckig's jerk-limited stop."""
+        a command was refused or the tracking error passed ``reflex_rad`` (``Tracking.reflexes``): the arm is
+        then stopped by Ruckig's jerk-limited stop."""
         if tuple(trajectory.joint_names) != tuple(self.robot.joint_names):
             raise InvalidInputError("the trajectory's joints differ from the robot's")
         grip = opening if callable(opening) else (lambda _t, o=float(opening): o)
         q, v, a = jerk_limited(trajectory, self.robot, self.dt)
         for k in range(len(q)):
-            if not self.send(q[k], v[k], a[k], grip(k * self.dt)):
-                for state in _stop_move(self.robot, self.dt, self.q_c, self.v_c, self.a_c):
-                    self.send(*state, grip(k * self.dt))
+            sent = self.send(q[k], v[k], a[k], grip(k * self.dt))
+            pressed = sent and np.max(np.abs(self.tracking.errors[-1])) > self.reflex_rad
+            if not sent or pressed:
+                self.tracking.reflexes += int(pressed)
+                self._stop(grip(k * self.dt), yield_=pressed)
                 return False
         return True

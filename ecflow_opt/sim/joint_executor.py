@@ -164,6 +164,6 @@ class JointExecutor:
         return {"task": scene.task.name, "seed": scene.seed, "success": success, "status": status, "plans": plans,
                 "failed_plans": failed, "ticks": t.ticks, "seconds_simulated": t.ticks * scene.dt,
                 "tracking_rms_rad": t.rms_rad(), "tracking_max_rad": t.max_rad(),
-                "refused_commands": t.refused_commands, "saturated_ticks": t.saturated_ticks,
+                "refused_commands": t.refused_commands, "saturated_ticks": t.saturated_ticks, "reflexes": t.reflexes,
                 "wall_s": time.perf_counter() - t_start, "solve_s": self.solve_s, "flow_s": self.flow_s,
                 "solve_status": self.solve_status}

@@ -43,7 +43,7 @@ class Leg:
 
 UP = np.array([0.0, 0.0, 1.0])
 CARRY_HEIGHT_M, RELEASE_HOLD_TICKS = 0.15, 200
-STACK_CARRY_M = 0.08  # low enough that the arm stays in agentview's image (0.15: 0 of 3 validation seeds)
+STACK_CARRY_M = 0.05  # the arm stays in agentview's image (validation: 0.15 lost it on 3 of 3 seeds, 0.08 on 29, 31)
 BIN_MARGIN_M = 0.05
 DOOR_GRASP_LOCAL_M = np.array([0.11, -0.10, 0.0])  # on the lever, in the latch's frame (the lever: x 0..0.15)
 # the lever turned up: the latch clears the frame past ±1.2 rad; turned down, the wrist meets its limit
