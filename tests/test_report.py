@@ -122,3 +122,21 @@ def test_new_records_carry_code_version_and_checkpoint_hash(tmp_path):
     assert record["code_version"] == code_version() and record["checkpoint_sha256"] is None
     assert not record["success"] and "no flow model" in record["status"]
     assert code_version().startswith(("git:", "ecflow-opt "))
+
+
+def test_avdc_protocol_rows_beside_ours():
+    """`--tasks avdc`: AVDC's eleven tasks, and the published rows of AVDC's Table 1 and LangToMo."""
+    import math
+
+    from ecflow_opt.eval.report import format_markdown, paper_rows
+    from ecflow_opt.eval.selection import parse_tasks
+    from ecflow_opt.sim.tasks import AVDC_TASKS
+
+    tasks = parse_tasks("avdc")
+    assert tasks == list(AVDC_TASKS) and len(tasks) == 11
+    rows = {r.label: r for r in paper_rows(tasks)}
+    assert rows["AVDC"].average == 0.431 and rows["AVDC"].per_task["door-open"] == 0.72
+    assert rows["AVDC"].per_task["assembly"] == 0.067
+    assert rows["LangToMo"].average == 0.536 and math.isnan(rows["LangToMo"].per_task["hammer"])
+    table = format_markdown(list(rows.values()), tasks)
+    assert "| *LangToMo* | **0.536** |" in table and "—" in table

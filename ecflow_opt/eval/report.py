@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InvalidInputError
-from ..sim.tasks import PAPER_RESULTS, PAPER_TASKS
+from ..sim.tasks import AVDC_RESULTS, AVDC_TASKS, PAPER_RESULTS, PAPER_TASKS
 from .results import SETTINGS, read_results, setting_of, summarize
 from .selection import parse_tasks
 
@@ -54,7 +54,12 @@ def measured_row(label: str, summary: dict, tasks: list[str]) -> Row:
 
 
 def paper_rows(tasks: list[str]) -> list[Row]:
-    """The paper's Table 1 rows over ``tasks`` (the published average when all nine are asked for)."""
+    """The published rows over ``tasks``: the EC-Flow paper's Table 1 (the published average when all nine are
+    asked for), or, for AVDC's eleven tasks, AVDC's Table 1 and LangToMo (tasks without a published figure:
+    NaN)."""
+    if list(tasks) == list(AVDC_TASKS):
+        return [Row(name, overall, dict(zip(tasks, per_task or [float("nan")] * len(tasks), strict=True)))
+                for name, (per_task, overall) in AVDC_RESULTS.items()]
     if not set(tasks) <= set(PAPER_TASKS):
         return []
     rows = []
@@ -77,6 +82,10 @@ def format_text(rows: list[Row], tasks: list[str]) -> str:
     return "\n".join(lines)
 
 
+def _cell(value: float) -> str:
+    return "—" if np.isnan(value) else f"{value:.2f}"
+
+
 def format_markdown(rows: list[Row], tasks: list[str]) -> str:
     """Markdown table in the paper's layout, the best average in bold, plus episodes and s/episode."""
     head = ["method", "avg", *[SHORT_NAMES.get(t, t) for t in tasks], "episodes", "s / episode"]
@@ -85,7 +94,7 @@ def format_markdown(rows: list[Row], tasks: list[str]) -> str:
     for r in rows:
         avg = f"**{r.average:.3f}**" if r.average == best else f"{r.average:.3f}"
         label = r.label if r.episodes is not None else f"*{r.label}*"
-        cells = [label, avg, *[f"{r.per_task[t]:.2f}" for t in tasks],
+        cells = [label, avg, *[_cell(r.per_task[t]) for t in tasks],
                  str(r.episodes) if r.episodes is not None else "",
                  f"{r.seconds_per_episode:.1f}" if r.seconds_per_episode is not None else ""]
         lines.append("| " + " | ".join(cells) + " |")

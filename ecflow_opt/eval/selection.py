@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ..errors import InvalidInputError
-from ..sim.tasks import PAPER_TASKS, task_info
+from ..sim.tasks import AVDC_TASKS, PAPER_TASKS, task_info
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -22,6 +22,7 @@ def parse_seeds(text: str) -> list[int]:
 
 
 def parse_tasks(text: str) -> list[str]:
-    """Comma-separated task names, or ``"paper"`` for the paper's nine."""
-    names = list(PAPER_TASKS) if text == "paper" else [t.strip() for t in text.split(",") if t.strip()]
+    """Comma-separated task names, ``"paper"`` for the EC-Flow paper's nine or ``"avdc"`` for AVDC's eleven."""
+    named = {"paper": PAPER_TASKS, "avdc": AVDC_TASKS}
+    names = list(named[text]) if text in named else [t.strip() for t in text.split(",") if t.strip()]
     return [task_info(n).name for n in names]  # validates, strips "-v3"

@@ -1,4 +1,5 @@
-"""Meta-World tasks: names, language instructions, the paper's push-or-grasp rule and its published results.
+"""Meta-World tasks: names, language instructions, the paper's push-or-grasp rule, and the published results of
+the EC-Flow paper's nine tasks and of AVDC's eleven.
 
 Any Meta-World 3 task works (``metaworld.env_dict.ALL_V3_ENVIRONMENTS``); the nine of the EC-Flow paper's
 Table 1 carry hand-written instructions, other tasks get one made from their name.
@@ -13,6 +14,11 @@ from ..errors import InvalidInputError
 PAPER_TASKS = ("door-open", "door-close", "shelf-place", "button-press", "button-press-topdown",
                "faucet-close", "faucet-open", "handle-press", "hammer")
 
+# AVDC's Meta-World protocol (Ko et al., ICLR 2024, Table 1): 11 tasks, each from 3 cameras.
+AVDC_TASKS = ("door-open", "door-close", "basketball", "shelf-place", "button-press", "button-press-topdown",
+              "faucet-close", "faucet-open", "handle-press", "hammer", "assembly")
+AVDC_CAMERAS = ("corner", "corner2", "corner3")
+
 _INSTRUCTIONS = {
     "door-open": "open the door",
     "door-close": "close the door",
@@ -23,6 +29,8 @@ _INSTRUCTIONS = {
     "faucet-open": "open the faucet",
     "handle-press": "press the handle down",
     "hammer": "hammer the nail",
+    "basketball": "put the ball in the basket",
+    "assembly": "put the ring on the peg",
 }
 
 # Tasks where the object must be held (the paper's "grasp" rule, from AVDC), with the MuJoCo bodies whose
@@ -54,6 +62,18 @@ PAPER_RESULTS = {
     "AVDC": (0.72, 0.92, 0.20, 0.60, 0.24, 0.56, 0.24, 0.84, 0.08, 0.489),
     "Track2Act": (0.88, 0.76, 0.04, 0.56, 0.40, 0.48, 0.88, 0.76, 0.24, 0.556),
     "EC-Flow (paper)": (0.96, 1.00, 0.04, 0.64, 1.00, 0.44, 1.00, 0.52, 0.88, 0.720),
+}
+
+
+# Published success on AVDC's protocol over the 3 cameras (fractions): per task in AVDC_TASKS order where the
+# paper gives it (None where only the overall figure is published), then the overall. LangToMo: arXiv 2505.07817.
+AVDC_RESULTS = {
+    "BC-Scratch": (None, 0.162),
+    "BC-R3M": (None, 0.154),
+    "UniPi": (None, 0.061),
+    "AVDC-Flow": (None, 0.137),
+    "AVDC": ((0.720, 0.893, 0.373, 0.187, 0.600, 0.240, 0.533, 0.240, 0.813, 0.080, 0.067), 0.431),
+    "LangToMo": (None, 0.536),
 }
 
 
