@@ -77,7 +77,7 @@ def test_computed_torque_tracks_a_plan_within_the_limits(lift):
     control = JointController(lift, keep_states=True)
     assert control.follow(traj, 0.08)
     control.hold(100, 0.08)
-    assert control.tracking.refused_commands == 0
+    assert control.tracking.refused_commands == 0 and control.tracking.state_violations == 0
     assert np.max(control.tracking.rms_rad()) <= 0.005 and np.max(control.tracking.max_rad()) <= 0.02
     states = np.asarray(control.tracking.states)
     assert len(states) == control.tracking.ticks >= traj.duration / DT
@@ -144,3 +144,16 @@ def test_an_oracle_lift_episode_succeeds_at_the_joint_level():
         record = JointExecutor(scene, OracleFlow(scene, seed=3)).run()
     assert record["success"] and record["refused_commands"] == 0, record["status"]
     assert max(record["tracking_rms_rad"]) <= 0.005 and max(record["tracking_max_rad"]) <= 0.02
+
+
+def test_a_measured_state_outside_the_limits_is_caught(franka):
+    from ecflow_opt.sim.joint_control import _outside_limits
+
+    mid, zero = 0.5 * (franka.lower + franka.upper), np.zeros(franka.n_dof)
+    assert not _outside_limits(franka, mid, zero)
+    past = mid.copy()
+    past[1] = franka.upper[1] + 0.01
+    assert _outside_limits(franka, past, zero)
+    fast = zero.copy()
+    fast[3] = 1.01 * franka.velocity_limit[3]
+    assert _outside_limits(franka, mid, fast)

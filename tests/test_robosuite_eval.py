@@ -16,10 +16,12 @@ def test_unknown_tasks_are_refused(tmp_path, capsys):
 
 def test_tracking_summary_takes_the_worst_joint_per_episode():
     records = [{"tracking_rms_rad": [0.001, 0.003], "tracking_max_rad": [0.01, 0.002], "refused_commands": 1},
-               {"tracking_rms_rad": [0.002, 0.001], "tracking_max_rad": [0.004, 0.003], "saturated_ticks": 7}]
+               {"tracking_rms_rad": [0.002, 0.001], "tracking_max_rad": [0.004, 0.003], "saturated_ticks": 7,
+                "reflexes": 1, "state_violations": 3}]
     s = tracking_summary(records)
     assert s["median_rms_rad"] == pytest.approx(0.0025) and s["max_error_rad"] == 0.01
     assert s["refused_commands"] == 1 and s["saturated_ticks"] == 7
+    assert s["reflexes"] == 1 and s["state_violations"] == 3
 
 
 @pytest.mark.slow

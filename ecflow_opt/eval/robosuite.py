@@ -62,12 +62,14 @@ def run_episode(job: tuple[str, int, dict, object]) -> dict:
 
 def tracking_summary(records: list[dict]) -> dict:
     """Over episodes: the median and max of each episode's worst-joint RMS and max tracking error (rad), the
-    refused commands and saturated ticks in all."""
+    refused commands, saturated ticks, reflexes and ticks with the measured state outside the limits in all."""
     rms = [max(r["tracking_rms_rad"]) for r in records if r.get("tracking_rms_rad")]
     peak = [max(r["tracking_max_rad"]) for r in records if r.get("tracking_max_rad")]
     return {"median_rms_rad": float(np.median(rms)) if rms else float("nan"),
             "max_error_rad": float(np.max(peak)) if peak else float("nan"),
             "refused_commands": int(sum(r.get("refused_commands", 0) for r in records)),
+            "state_violations": int(sum(r.get("state_violations", 0) for r in records)),
+            "reflexes": int(sum(r.get("reflexes", 0) for r in records)),
             "saturated_ticks": int(sum(r.get("saturated_ticks", 0) for r in records))}
 
 
@@ -120,7 +122,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\n{summary['episodes']} episodes, {summary['errors']} with errors; "
               f"{summary['wall_s_per_episode']:.1f} s per episode; peak worker memory {summary['peak_rss_mb']:.0f} MB; "
               f"tracking: median RMS {tr['median_rms_rad']:.2e} rad, max {tr['max_error_rad']:.2e} rad; "
-              f"{tr['refused_commands']} refused commands, {tr['saturated_ticks']} saturated ticks")
+              f"{tr['refused_commands']} refused commands, {tr['saturated_ticks']} saturated ticks, "
+              f"{tr['reflexes']} reflexes, {tr['state_violations']} ticks with the measured state outside the limits")
     return 0
 
 

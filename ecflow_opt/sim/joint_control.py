@@ -90,17 +90,24 @@ def _stop_move(robot: Robot, dt: float, q: np.ndarray, v: np.ndarray, a: np.ndar
     return [tuple(np.array(x) for x in s) for s in states]
 
 
+def _outside_limits(robot: Robot, q: np.ndarray, v: np.ndarray) -> bool:
+    """Whether a measured state (q, q̇) lies outside the position or velocity limits."""
+    return bool(np.any(q < robot.lower) or np.any(q > robot.upper) or np.any(np.abs(v) > robot.velocity_limit))
+
+
 @dataclass
 class Tracking:
     """What joint-level execution did: per-joint tracking error between command and measured state, the
     refused commands (and which limits they broke), the ticks whose torque the motors' range saturated, the
-    ticks run, and the executed states (for limit checks)."""
+    reflexes, the ticks whose measured state (q, q̇) lay outside the position or velocity limits
+    (``state_violations``, checked at every tick), the ticks run, and the executed states (``keep_states``)."""
 
     errors: list[np.ndarray] = field(default_factory=list)
     refused_commands: int = 0
     refusals: list[str] = field(default_factory=list)
     saturated_ticks: int = 0
     reflexes: int = 0
+    state_violations: int = 0
     ticks: int = 0
     states: list[np.ndarray] = field(default_factory=list)
 
@@ -159,6 +166,7 @@ class JointController:
             self.tracking.saturated_ticks += 1
             tau = np.clip(tau, -limit, limit)
         self.tracking.errors.append(q_c - q)
+        self.tracking.state_violations += int(_outside_limits(self.robot, q, v))
         if self.keep_states:
             self.tracking.states.append(np.stack([q, v, a]))
         self.success = self.scene.step(tau, opening) or self.success

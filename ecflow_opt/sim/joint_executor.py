@@ -165,5 +165,6 @@ class JointExecutor:
                 "failed_plans": failed, "ticks": t.ticks, "seconds_simulated": t.ticks * scene.dt,
                 "tracking_rms_rad": t.rms_rad(), "tracking_max_rad": t.max_rad(),
                 "refused_commands": t.refused_commands, "saturated_ticks": t.saturated_ticks, "reflexes": t.reflexes,
+                "state_violations": t.state_violations,
                 "wall_s": time.perf_counter() - t_start, "solve_s": self.solve_s, "flow_s": self.flow_s,
                 "solve_status": self.solve_status}
