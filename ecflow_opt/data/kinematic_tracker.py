@@ -198,6 +198,7 @@ class KinematicRefinedTracker:
         for t, q in enumerate(window, start=start + 1):
             prev = align_to_outline(self.robot, video.camera, prev + (q - prev_fit), g0,
                                     colours.probability(video.frames[t]), links)
+            prev = np.clip(prev, self.robot.lower, self.robot.upper)  # the outline may not carry a joint past it
             prev_fit = q
             out.append(prev)
         return out
