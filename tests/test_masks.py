@@ -122,3 +122,20 @@ def test_rasterize_keeps_the_nearest_surface_with_its_exact_depth():
         n = np.cross(tri[1] - tri[0], tri[2] - tri[0])
         np.testing.assert_allclose(zbuf[sel], (n @ tri[0]) / (rays[sel] @ n), rtol=1e-5)
     assert np.all(labels[np.isinf(zbuf)] == -1)
+
+
+def test_a_kinematic_render_loses_the_pixels_the_depth_shows_hidden():
+    from ecflow_opt.data.masks import OCCLUDER_MARGIN_M, drop_occluded
+
+    labels = np.full((4, 6), -1)
+    labels[1:3, 1:5] = 2
+    z_robot = np.full((4, 6), np.inf)
+    z_robot[1:3, 1:5] = 1.0
+    depth = np.full((4, 6), 1.0)
+    depth[:, 3:] = 1.0 - 2 * OCCLUDER_MARGIN_M  # a table edge in front of the right half
+    depth[1, 1] = 0.0  # the sensor reports nothing here: its nearest pixel (at the robot's depth) stands in
+    out = drop_occluded(labels, z_robot, depth)
+    assert np.all(out[1:3, 1:3] == 2) and np.all(out[1:3, 3:5] == -1) and np.all(out[0] == -1)
+    # within the margin (sensor noise) nothing is dropped
+    assert np.all(drop_occluded(labels, z_robot, np.full((4, 6), 1.0 - 0.5 * OCCLUDER_MARGIN_M)) == labels)
+    assert labels[1, 4] == 2  # the input is left as it was

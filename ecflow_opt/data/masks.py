@@ -42,8 +42,38 @@ def simulator_mask(video: Video, frame: int = 0) -> tuple[np.ndarray, np.ndarray
     return video.robot_mask[frame].astype(bool), labels
 
 
+OCCLUDER_MARGIN_M = 0.01
+"""How far in front of the rendered robot, beyond 3σ of the sensor's noise, a measured surface must lie to hide
+it, m."""
+
+
+def fill_missing(depth: np.ndarray) -> np.ndarray:
+    """``depth`` with each missing (0 or NaN) pixel given its nearest valid pixel's value."""
+    from scipy.ndimage import distance_transform_edt
+
+    missing = ~(depth > 0.0)
+    if not missing.any() or missing.all():
+        return depth
+    _, (rows, cols) = distance_transform_edt(missing, return_indices=True)
+    return depth[rows, cols]
+
+
+def drop_occluded(labels: np.ndarray, z_robot: np.ndarray, depth: np.ndarray, sigma=None) -> np.ndarray:
+    """``labels`` (a kinematic render) less the pixels where the measured ``depth`` lies in front of the rendered
+    robot ``z_robot`` by more than ``OCCLUDER_MARGIN_M`` + 3σ(z) (a table or an object between the camera and
+    the arm; ``sigma(z)`` the sensor's axial noise, m, default none); missing depth takes its nearest reported
+    pixel. A render knows no occluders; the sensor does."""
+    seen = labels >= 0
+    margin = OCCLUDER_MARGIN_M + (0.0 if sigma is None else 3.0 * sigma(z_robot[seen]))
+    hidden = np.zeros_like(seen)
+    hidden[seen] = fill_missing(depth)[seen] < z_robot[seen] - margin
+    out = labels.copy()
+    out[hidden] = -1
+    return out
+
+
 def kinematic_mask(robot: str | Robot, camera: Camera, q: np.ndarray, gripper: np.ndarray | None = None,
-                   near: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
+                   near: float = 0.01, depth: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Render the robot's silhouette from its kinematics.
 
     Args:
@@ -52,11 +82,15 @@ def kinematic_mask(robot: str | Robot, camera: Camera, q: np.ndarray, gripper: n
         q: arm joint positions at the frame (rad or m), (n,).
         gripper: gripper joint positions, default the robot's reference opening.
         near: triangles with a vertex closer than this to the camera plane (m) are skipped.
+        depth: the frame's measured depth (H, W), m: where given, pixels it shows hidden behind something
+            are dropped (:func:`drop_occluded`).
 
     Returns:
         (mask, labels): (H, W) bool, and (H, W) int index into ``robot.links`` (-1 off the robot).
     """
-    labels, _ = kinematic_render(robot, camera, q, gripper, near)
+    labels, z_robot = kinematic_render(robot, camera, q, gripper, near, depth=True)
+    if depth is not None:
+        labels = drop_occluded(labels, z_robot, np.asarray(depth, dtype=float))
     return labels >= 0, labels
 
 
@@ -251,4 +285,5 @@ def _video_kinematic_mask(video: Video, robot: str | Robot | None) -> tuple[np.n
     if robot is None or video.camera is None or video.q is None:
         raise InvalidInputError(f"video {video.name!r}: a kinematic mask needs the robot, the camera and the "
                                 "frame-0 joint state")
-    return kinematic_mask(robot, video.camera, video.q[0], None if video.gripper is None else video.gripper[0])
+    return kinematic_mask(robot, video.camera, video.q[0], None if video.gripper is None else video.gripper[0],
+                          depth=None if video.depth is None else video.depth[0])

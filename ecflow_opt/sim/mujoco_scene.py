@@ -15,30 +15,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import distance_transform_edt
 
 from ..camera import Camera
-from ..data.masks import kinematic_render
+from ..data.masks import drop_occluded, kinematic_render
 from ..errors import InvalidInputError, RenderingError
 from ..optional import require_mujoco
 from ..robot import Robot
 from .depth_noise import DepthSensor
 
 PERCEPTIONS = ("ideal", "realistic")
-OCCLUDER_MARGIN_M = 0.01
-"""How far in front of the rendered robot, beyond 3σ of the sensor's noise, a measured surface must lie to hide
-it, m."""
-
-
-def _fill_missing(depth: np.ndarray) -> np.ndarray:
-    """``depth`` with each missing (0) pixel given its nearest valid pixel's value."""
-    missing = depth <= 0.0
-    if not missing.any() or missing.all():
-        return depth
-    _, (rows, cols) = distance_transform_edt(missing, return_indices=True)
-    return depth[rows, cols]
-
-
 def check_perception(perception: str) -> str:
     if perception not in PERCEPTIONS:
         raise InvalidInputError(f"perception must be one of {PERCEPTIONS}, got {perception!r}")
@@ -220,17 +205,10 @@ class MujocoScene:
 
     def visible_labels(self, camera: Camera, q: np.ndarray, depth: np.ndarray) -> np.ndarray:
         """The robot's link labels rendered from its model at ``q`` (:func:`kinematic_render`), less the pixels
-        where the sensor sees something in front of it: measured depth below the rendered one by more than
-        ``OCCLUDER_MARGIN_M`` + 3σ(z) (a table or an object between the camera and the arm); where the sensor
-        reports nothing, its nearest reported pixel stands in."""
+        where the sensor sees something in front of it (:func:`ecflow_opt.data.masks.drop_occluded`, with the
+        sensor model's σ(z))."""
         labels, z_robot = kinematic_render(self.robot, camera, q, self.gripper_joints(), depth=True)
-        seen = labels >= 0
-        margin = OCCLUDER_MARGIN_M + 3.0 * self.sensor.sigma(z_robot[seen])
-        measured = _fill_missing(depth)[seen]
-        hidden = np.zeros_like(seen)
-        hidden[seen] = measured < z_robot[seen] - margin
-        labels[hidden] = -1
-        return labels
+        return drop_occluded(labels, z_robot, depth, self.sensor.sigma)
 
     def _close_renderer(self) -> None:
         if self._renderer is not None:
