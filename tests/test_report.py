@@ -140,3 +140,24 @@ def test_avdc_protocol_rows_beside_ours():
     assert rows["LangToMo"].average == 0.536 and math.isnan(rows["LangToMo"].per_task["hammer"])
     table = format_markdown(list(rows.values()), tasks)
     assert "| *LangToMo* | **0.536** |" in table and "—" in table
+
+
+def test_robosuite_rows_have_their_own_settings_and_endings(tmp_path):
+    """`--suite robosuite`: robosuite's tasks and settings, its episodes' endings, no published rows."""
+    tasks = ["Lift", "Door"]
+    base = {"flow": "oracle", "mode": "full", "camera": "agentview", "max_seconds": 20.0, "max_plans": 3,
+            "wall_s": 30.0, "plans": 2, "failed_plans": 0}
+    path = tmp_path / "rs.jsonl"
+    ended = {("Lift", 0): "success", ("Lift", 1): "success", ("Door", 0): "out of plans",
+             ("Door", 1): "time limit reached"}
+    path.write_text("".join(json.dumps({"task": t, "seed": s, **base, "success": e == "success", "status": e}) + "\n"
+                            for (t, s), e in ended.items()))
+    text = report.build_report([f"oracle={path}"], tasks, "cmd", suite="robosuite")
+    assert text.startswith("# robosuite results") and "paper" not in text
+    assert "| oracle | **0.500** | 1.00 | 0.00 | 4 |" in text
+    assert "max_seconds=20.0, max_plans=3" in text
+    assert "| oracle | 2 | 1 | 1 | 0 | 8 | 0 |" in text  # failures, time limit, out of plans, error, plans
+    (tmp_path / "mixed.jsonl").write_text(path.read_text().replace('"max_plans": 3,', '"max_plans": 5,', 1))
+    with pytest.raises(InvalidInputError, match="max_plans"):
+        report.build_report([f"x={tmp_path / 'mixed.jsonl'}"], tasks, "cmd", suite="robosuite")
+    assert report.main(["--suite", "robosuite", "--tasks", "Lift,Nope", f"x={path}"]) == 2

@@ -1,8 +1,9 @@
-"""The Meta-World results table: our rows from JSONL results files beside the paper's Table 1.
+"""The results table: our rows from JSONL results files, on Meta-World beside the paper's Table 1.
 
     python -m ecflow_opt.eval.report --out results/metaworld.md \\
         "EC-Flow, ours (learned flow)=results/model_full_flow.jsonl" \\
         "nearest demo=results/nearest_full_flow.jsonl" ...
+    python -m ecflow_opt.eval.report --suite robosuite "oracle=results/robosuite/oracle_4tasks_s0-24.jsonl" ...
 
 Each ``LABEL=FILE`` is one row: the success rate per task over the episodes of that file (one setting per
 file; a file holding several settings is refused) and the average over the tasks; ``LABEL=A.jsonl,B.jsonl``
@@ -28,13 +29,36 @@ import numpy as np
 
 from ..errors import InvalidInputError
 from ..sim.tasks import AVDC_RESULTS, AVDC_TASKS, PAPER_RESULTS, PAPER_TASKS
-from .results import SETTINGS, read_results, setting_of, summarize
-from .selection import parse_tasks
+from .results import ROBOSUITE_SETTINGS, SETTINGS, read_results, setting_of, summarize
+from .selection import parse_robosuite_tasks, parse_tasks
 
 NOT_RECORDED = "not recorded"
 SHA_SHOWN = 16  # hex digits of a checkpoint's SHA-256 shown in a report
 SHORT_NAMES = {"button-press-topdown": "btn-top", "button-press": "btn", "faucet-close": "fct-close",
                "faucet-open": "fct-open", "handle-press": "handle", "shelf-place": "shelf"}
+
+
+@dataclass(frozen=True)
+class Suite:
+    """What differs between the suites' reports: the title, what success means, the settings a row must hold
+    fixed, the task parser and its default, and the statuses that end a failed episode (status -> column)."""
+
+    title: str
+    success: str
+    settings: tuple[str, ...]
+    parse_tasks: object
+    default_tasks: str
+    endings: dict[str, str]
+
+
+SUITES = {
+    "metaworld": Suite("Meta-World results", "Success within 500 steps", SETTINGS, parse_tasks, "paper",
+                       {"step limit reached": "step limit", "out of replans": "out of replans"}),
+    "robosuite": Suite("robosuite results (the Franka Panda, executed at the joint level)",
+                       "Success by the task's own check within the simulated time and plans of each row's settings",
+                       ROBOSUITE_SETTINGS, parse_robosuite_tasks, "Lift,Door,Stack,PickPlaceCan",
+                       {"time limit reached": "time limit", "out of plans": "out of plans"}),
+}
 
 
 @dataclass(frozen=True)
@@ -101,16 +125,15 @@ def format_markdown(rows: list[Row], tasks: list[str]) -> str:
     return "\n".join(lines)
 
 
-def failure_counts(records: list[dict]) -> dict[str, int]:
-    """How the failed episodes ended: ``step limit`` (still acting at 500 steps), ``out of replans``,
-    ``error`` (an exception or a typed failure), and the plans whose solve was refused over all episodes."""
-    failed = [r for r in records if not r["success"]]
-    ended = [r.get("status", "") for r in failed]
-    return {"failures": len(failed), "step limit": sum(e == "step limit reached" for e in ended),
-            "out of replans": sum(e == "out of replans" for e in ended),
-            "error": sum(e not in ("step limit reached", "out of replans") for e in ended),
-            "plans": sum(r.get("plans", 0) for r in records),
-            "refused solves": sum(r.get("failed_solves", 0) for r in records)}
+def failure_counts(records: list[dict], endings: dict[str, str] = SUITES["metaworld"].endings) -> dict[str, int]:
+    """How the failed episodes ended: one column per status of ``endings`` (Meta-World: ``step limit``, still
+    acting at 500 steps, and ``out of replans``), ``error`` (an exception or a typed failure), and the plans made
+    and those whose solve was refused over all episodes."""
+    ended = [r.get("status", "") for r in records if not r["success"]]
+    counts = {"failures": len(ended)} | {column: sum(e == status for e in ended) for status, column in endings.items()}
+    return counts | {"error": sum(e not in endings for e in ended),
+                     "plans": sum(r.get("plans", 0) for r in records),
+                     "refused solves": sum(r.get("failed_solves", r.get("failed_plans", 0)) for r in records)}
 
 
 def provenance(records: list[dict]) -> tuple[str, str]:
@@ -125,16 +148,17 @@ def provenance(records: list[dict]) -> tuple[str, str]:
     return counted("code_version", None), counted("checkpoint_sha256", SHA_SHOWN)
 
 
-def load_row(spec: str, tasks: list[str]) -> tuple[Row, dict, list[dict]]:
-    """``"LABEL=FILE"`` -> the row, the file's settings (the same in every record, else refused), the records."""
+def load_row(spec: str, tasks: list[str], keys: tuple[str, ...] = SETTINGS) -> tuple[Row, dict, list[dict]]:
+    """``"LABEL=FILE"`` -> the row, the file's settings ``keys`` (the same in every record, else refused), the
+    records."""
     label, sep, path = spec.rpartition("=")
     if not sep or not label or not path:
         raise InvalidInputError(f"a row is LABEL=FILE.jsonl, got {spec!r}")
     records = [r for f in path.split(",") for r in read_results(Path(f)) if r["task"] in tasks]
     if not records:
         raise InvalidInputError(f"{path}: no results for the tasks {', '.join(tasks)}")
-    settings = {k: setting_of(records[0], k) for k in SETTINGS}
-    mixed = [k for k in SETTINGS if any(setting_of(r, k) != settings[k] for r in records)]
+    settings = {k: setting_of(records[0], k) for k in keys}
+    mixed = [k for k in keys if any(setting_of(r, k) != settings[k] for r in records)]
     if mixed:
         raise InvalidInputError(f"{path} mixes settings ({', '.join(mixed)} differ): one setting per row")
     episodes = [(r["task"], r["seed"]) for r in records]
@@ -160,25 +184,29 @@ def paired_counts(records: list[dict], reference: list[dict]) -> dict[str, float
             "McNemar p": mcnemar_exact(only_a, only_b)}
 
 
-def build_report(specs: list[str], tasks: list[str], command: str, paired_with: str | None = None) -> str:
+def build_report(specs: list[str], tasks: list[str], command: str, paired_with: str | None = None,
+                 suite: str = "metaworld") -> str:
     """The Markdown report: the table, each row's file and settings, how failures ended and, with
     ``paired_with`` (a row's label), every other row against that one episode by episode."""
-    loaded = [load_row(s, tasks) for s in specs]
-    rows = [row for row, _, _ in loaded] + paper_rows(tasks)
-    parts = ["# Meta-World results", "",
-             f"Generated by `{command}`. Success within 500 steps; our rows are measured on this machine, "
-             "the *italic* rows are the EC-Flow paper's Table 1.", "", format_markdown(rows, tasks), "",
+    kind = SUITES[suite]
+    loaded = [load_row(s, tasks, kind.settings) for s in specs]
+    published = paper_rows(tasks) if suite == "metaworld" else []
+    source = ", the *italic* rows are the EC-Flow paper's Table 1" if published else ""
+    rows = [row for row, _, _ in loaded] + published
+    parts = [f"# {kind.title}", "",
+             f"Generated by `{command}`. {kind.success}; our rows are measured on this machine{source}.", "",
+             format_markdown(rows, tasks), "",
              "| row | file | settings | code | checkpoint SHA-256 |", "|---|---|---|---|---|"]
     for spec, (_, settings, records) in zip(specs, loaded, strict=True):
         label, _, path = spec.rpartition("=")
         shown = ", ".join(f"{k}={v}" for k, v in settings.items() if v is not None)
         code, sha = provenance(records)
         parts.append(f"| {label} | `{path}` | {shown} | {code} | {sha} |")
-    keys = list(failure_counts([]))
+    keys = list(failure_counts([], kind.endings))
     parts += ["", "How the failed episodes ended, and the plans made over all episodes:", "",
               "| row | " + " | ".join(keys) + " |", "|---|" + "---|" * len(keys)]
     for row, _, records in loaded:
-        counts = failure_counts(records)
+        counts = failure_counts(records, kind.endings)
         parts.append(f"| {row.label} | " + " | ".join(str(counts[k]) for k in keys) + " |")
     if paired_with is not None:
         reference = {row.label: records for row, _, records in loaded}.get(paired_with)
@@ -198,15 +226,18 @@ def build_report(specs: list[str], tasks: list[str], command: str, paired_with: 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m ecflow_opt.eval.report", description=__doc__.split("\n\n")[0])
     p.add_argument("rows", nargs="+", help="LABEL=FILE.jsonl, one per row, in order")
-    p.add_argument("--tasks", default="paper")
+    p.add_argument("--suite", choices=sorted(SUITES), default="metaworld")
+    p.add_argument("--tasks", help="Meta-World: names, paper or avdc (default paper); robosuite: names "
+                                   "(default Lift,Door,Stack,PickPlaceCan)")
     p.add_argument("--paired-with", metavar="LABEL", help="compare every row with this one, episode by episode")
     p.add_argument("--out", type=Path, help="write the Markdown here (default: print it)")
     argv = sys.argv[1:] if argv is None else list(argv)
     args = p.parse_args(argv)
     try:
-        tasks = parse_tasks(args.tasks)
+        suite = SUITES[args.suite]
+        tasks = suite.parse_tasks(args.tasks or suite.default_tasks)
         report = build_report(args.rows, tasks, "python -m ecflow_opt.eval.report " + shlex.join(argv),
-                              args.paired_with)
+                              args.paired_with, args.suite)
     except InvalidInputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -1,4 +1,4 @@
-"""Results files of the Meta-World evaluation: one JSON line per episode, with the settings it ran with."""
+"""Results files of the evaluations: one JSON line per episode, with the settings it ran with."""
 
 from __future__ import annotations
 
@@ -9,6 +9,10 @@ import numpy as np
 
 SETTINGS = ("flow", "mode", "gripper", "camera", "width", "height", "horizon", "points", "max_steps", "sampling",
             "checkpoint", "train_data", "ddim_steps", "point_filter", "samples", "snap_grasp", "perception")
+"""A Meta-World episode's settings."""
+ROBOSUITE_SETTINGS = ("flow", "checkpoint", "train_data", "ddim_steps", "samples", "mode", "camera", "width",
+                      "height", "horizon", "points", "perception", "max_seconds", "max_plans")
+"""A robosuite episode's settings."""
 # settings added after results were first written: what records without them ran with
 _SETTING_DEFAULTS = {"sampling": "links", "checkpoint": None, "train_data": None, "ddim_steps": 5,
                      "point_filter": "on", "samples": 1,

@@ -27,15 +27,13 @@ from ..provenance import code_version
 from ..sim.mujoco_scene import PERCEPTIONS
 from ..sim.robosuite_env import ROBOSUITE_TASKS
 from .flow_sources import add_flow_arguments, checkpoint_sha256, flow_source
-from .results import summarize
+from .results import ROBOSUITE_SETTINGS, summarize
 from .runner import recorded_episode, run_episodes
-from .selection import parse_seeds
+from .selection import parse_robosuite_tasks, parse_seeds
 
 EPISODES_PER_WORKER = 1
 """A fresh worker per episode: a robosuite episode builds two environments (the agent's and the oracle's twin)
 that do not return all their memory (1.2 GB after one episode, 1.6 GB after three, measured)."""
-SUITE_SETTINGS = ("flow", "checkpoint", "train_data", "ddim_steps", "samples", "mode", "camera", "width", "height",
-                  "horizon", "points", "perception", "max_seconds", "max_plans")
 
 
 def run_episode(job: tuple[str, int, dict, object]) -> dict:
@@ -96,17 +94,14 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        tasks = [t.strip() for t in args.tasks.split(",") if t.strip()]
-        unknown = [t for t in tasks if t not in ROBOSUITE_TASKS]
-        if unknown or not tasks:
-            raise InvalidInputError(f"unknown robosuite tasks {unknown}; choose from {ROBOSUITE_TASKS}")
+        tasks = parse_robosuite_tasks(args.tasks)
         seeds = parse_seeds(args.seeds)
         if args.workers < 1:
             raise InvalidInputError("--workers must be >= 1")
     except InvalidInputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    settings = {k: getattr(args, k) for k in SUITE_SETTINGS}
+    settings = {k: getattr(args, k) for k in ROBOSUITE_SETTINGS}
     mine = run_episodes(args.out, settings, [(t, s) for t in tasks for s in seeds], run_episode, args.workers,
                         "robosuite", episodes_per_worker=EPISODES_PER_WORKER)
     wanted = [r for r in mine if r["task"] in tasks and r["seed"] in seeds]

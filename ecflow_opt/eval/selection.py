@@ -1,8 +1,9 @@
-"""Which episodes to run: seeds and Meta-World task names as the command lines take them."""
+"""Which episodes to run: seeds and Meta-World or robosuite task names as the command lines take them."""
 
 from __future__ import annotations
 
 from ..errors import InvalidInputError
+from ..sim.robosuite_env import ROBOSUITE_TASKS
 from ..sim.tasks import AVDC_TASKS, PAPER_TASKS, task_info
 
 
@@ -26,3 +27,12 @@ def parse_tasks(text: str) -> list[str]:
     named = {"paper": PAPER_TASKS, "avdc": AVDC_TASKS}
     names = list(named[text]) if text in named else [t.strip() for t in text.split(",") if t.strip()]
     return [task_info(n).name for n in names]  # validates, strips "-v3"
+
+
+def parse_robosuite_tasks(text: str) -> list[str]:
+    """Comma-separated robosuite task names (``"Lift,Door"``), each one of ``ROBOSUITE_TASKS``."""
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    unknown = [t for t in names if t not in ROBOSUITE_TASKS]
+    if unknown or not names:
+        raise InvalidInputError(f"unknown robosuite tasks {unknown}; choose from {', '.join(ROBOSUITE_TASKS)}")
+    return names
