@@ -7,7 +7,8 @@ over the control steps. It writes ``<out>/<task>_seed<seed>.mp4`` (the rollout),
 predicted flow over its image) and ``..._result.json``.
 
 ``run_robosuite_demo`` (``ecflow demo --suite robosuite --task Lift``) runs a robosuite episode with the Panda at
-the joint level (the oracle's flow: no learned robosuite model yet) and writes the same three files.
+the joint level, with the robosuite flow model's flow (``--flow oracle``: the scripted expert's) under the
+realistic perception by default, and writes the same three files.
 
 ``run_synthetic_demo`` (``ecflow demo --synthetic``) needs neither MuJoCo nor torch: it solves a synthetic
 scene built from the robot's own geometry in every mode and compares the solved end-effector path with the
@@ -24,16 +25,34 @@ import numpy as np
 from .errors import InvalidInputError
 from .provenance import code_version
 
-RELEASED_CHECKPOINT = Path(__file__).resolve().parent.parent / "models" / "metaworld_shift" / "model.pt"
+MODELS = Path(__file__).resolve().parent.parent / "models"
+RELEASED_CHECKPOINT = MODELS / "metaworld_shift" / "model.pt"
+ROBOSUITE_CHECKPOINT = MODELS / "robosuite" / "model.pt"
 DEMO_FLOWS = ("model", "oracle")
 
 
-def released_checkpoint() -> Path:
-    """The released Meta-World flow model of the source tree (``models/metaworld_shift/model.pt``)."""
-    if not RELEASED_CHECKPOINT.is_file():
-        raise InvalidInputError(f"the released checkpoint is not at {RELEASED_CHECKPOINT} (it ships with the source "
+def released_checkpoint(path: Path = RELEASED_CHECKPOINT) -> Path:
+    """A released flow model of the source tree (default the Meta-World release, ``models/metaworld_shift``)."""
+    if not path.is_file():
+        raise InvalidInputError(f"the released checkpoint is not at {path} (it ships with the source "
                                 "tree: install with `pip install -e .` from a clone, or pass --checkpoint PATH)")
-    return RELEASED_CHECKPOINT
+    return path
+
+
+def demo_flow_source(scene, flow: str, checkpoint: str | Path, seed: int):
+    """The demo's flow: the checkpoint's prediction (``model``) or the scripted expert's (``oracle``), and the
+    predictor (None for the oracle)."""
+    if flow not in DEMO_FLOWS:
+        raise InvalidInputError(f"flow must be one of {DEMO_FLOWS}, got {flow!r}")
+    if flow == "oracle":
+        from .sim.oracle import OracleFlow
+
+        return OracleFlow(scene, seed=seed), None
+    from .learn.predictor import FlowPredictor
+    from .sim.predicted_flow import PredictedFlow
+
+    predictor = FlowPredictor.from_checkpoint(checkpoint)
+    return PredictedFlow(predictor, seed=seed), predictor
 
 
 def run_metaworld_demo(task: str = "door-open", seed: int = 0, flow: str = "model", checkpoint: str | None = None,
@@ -50,18 +69,9 @@ def run_metaworld_demo(task: str = "door-open", seed: int = 0, flow: str = "mode
     if flow not in DEMO_FLOWS:
         raise InvalidInputError(f"flow must be one of {DEMO_FLOWS}, got {flow!r}")
     config = ExecutorConfig(mode=mode, max_steps=max_steps)
-    predictor = None
     with Scene(task, seed, perception=perception) as scene:
-        if flow == "model":
-            from .learn.predictor import FlowPredictor
-            from .sim.predicted_flow import PredictedFlow
-
-            predictor = FlowPredictor.from_checkpoint(checkpoint or released_checkpoint())
-            source = PredictedFlow(predictor, seed=seed)
-        else:
-            from .sim.oracle import OracleFlow
-
-            source = OracleFlow(scene, seed=seed)
+        source, predictor = demo_flow_source(scene, flow, checkpoint or (flow == "model" and released_checkpoint()),
+                                             seed)
         bar = tqdm(total=config.max_steps, unit="step", desc=f"{scene.task.name} seed {seed}", disable=not progress)
 
         recorder = Recorder(scene, then=lambda scene, plan, i: bar.update(scene.steps - bar.n))
@@ -89,18 +99,22 @@ ROBOSUITE_VIDEO_TICKS = 33  # one frame every 33 ms of the 1 kHz control: 30 fra
 
 
 def run_robosuite_demo(task: str = "Lift", seed: int = 0, out: str | Path = "demo", video_format: str = "mp4",
-                       progress: bool = True, perception: str = "ideal") -> dict:
-    """One robosuite episode at the joint level with the oracle's flow, saved like the Meta-World demo."""
+                       progress: bool = True, perception: str = "realistic", flow: str = "model",
+                       checkpoint: str | None = None) -> dict:
+    """One robosuite episode at the joint level, saved like the Meta-World demo: the flow of ``checkpoint``
+    (default the robosuite release, ``models/robosuite/model.pt``) or the oracle's."""
     from tqdm import tqdm
 
     from .sim.joint_executor import JointExecutor, JointExecutorConfig
-    from .sim.oracle import OracleFlow
     from .sim.recorder import Recorder
     from .sim.robosuite_scene import RobosuiteScene
 
+    if flow not in DEMO_FLOWS:
+        raise InvalidInputError(f"flow must be one of {DEMO_FLOWS}, got {flow!r}")
+    checkpoint = checkpoint or (flow == "model" and released_checkpoint(ROBOSUITE_CHECKPOINT))
     config = JointExecutorConfig()
     with RobosuiteScene(task, seed, perception=perception) as scene:
-        source = OracleFlow(scene, seed=seed)
+        source, predictor = demo_flow_source(scene, flow, checkpoint, seed)
         executor = JointExecutor(scene, source, config)
         recorder = Recorder(scene, every=ROBOSUITE_VIDEO_TICKS)
         bar = tqdm(total=int(config.max_seconds / scene.dt), unit="tick", desc=f"{task} seed {seed}",
@@ -116,11 +130,13 @@ def run_robosuite_demo(task: str = "Lift", seed: int = 0, out: str | Path = "dem
             result = executor.run()
         finally:
             bar.close()
-            source.twin.close()
+            if predictor is None:
+                source.twin.close()
         name = f"{task}_seed{seed}"
         files = recorder.save(out, name, executor, video_format=video_format)
-    record = {**result, "suite": "robosuite", "flow": "oracle", "perception": perception,
-              "code_version": code_version()}
+    record = {**result, "suite": "robosuite", "flow": flow, "perception": perception,
+              "checkpoint": str(checkpoint) if predictor is not None else None,
+              "checkpoint_sha256": predictor.sha256 if predictor is not None else None, "code_version": code_version()}
     files["result"] = Path(out) / f"{name}_result.json"
     files["result"].write_text(json.dumps(record, indent=1) + "\n")
     record["files"] = {k: str(v) for k, v in files.items()}

@@ -14,18 +14,20 @@ MODES = ("full", "eef", "per_step")
 def _add_demo(sub) -> None:
     demo = sub.add_parser("demo", help="one Meta-World episode with the released flow model: video + flow overlay")
     demo.add_argument("--suite", choices=("metaworld", "robosuite"), default="metaworld",
-                      help="robosuite: the Panda at the joint level, with the oracle's flow")
+                      help="robosuite: the Panda at the joint level, with models/robosuite/model.pt's flow")
     demo.add_argument("--task", help="the suite's task (default door-open; robosuite: Lift)")
     demo.add_argument("--seed", type=int, default=0, help="layout seed (0-24 were held out of training)")
     demo.add_argument("--flow", choices=("model", "oracle"), default="model",
                       help="model: the checkpoint's predicted flow; oracle: the scripted expert's")
-    demo.add_argument("--checkpoint", help="a model.pt (default: the released models/metaworld_shift/model.pt)")
+    demo.add_argument("--checkpoint", help="a model.pt (default: the suite's release, models/metaworld_shift/model.pt "
+                                           "or models/robosuite/model.pt)")
     demo.add_argument("--mode", choices=MODES, default="full")
     demo.add_argument("--out", default="demo", help="output folder (default demo/)")
     demo.add_argument("--format", dest="video_format", choices=("mp4", "gif"), default="mp4")
     demo.add_argument("--max-steps", dest="max_steps", type=int, default=500, help="episode step limit")
-    demo.add_argument("--perception", choices=("ideal", "realistic"), default="ideal",
-                      help="realistic: a depth sensor model and the robot's kinematic mask, no segmentation")
+    demo.add_argument("--perception", choices=("ideal", "realistic"),
+                      help="realistic: a depth sensor model and the robot's kinematic mask, no segmentation "
+                           "(default: ideal on Meta-World, realistic on robosuite)")
     demo.add_argument("--synthetic", action="store_true",
                       help="instead: solve a synthetic scene in every mode (no MuJoCo, no torch)")
     demo.add_argument("--robot", default="franka", help="--synthetic: franka, sawyer or a URDF path")
@@ -74,11 +76,13 @@ def _demo(args) -> int:
         return run_synthetic_demo(args.robot, args.seed)
     if args.suite == "robosuite":
         record = run_robosuite_demo(args.task or "Lift", args.seed, args.out, args.video_format,
-                                    perception=args.perception)
+                                    perception=args.perception or "realistic", flow=args.flow,
+                                    checkpoint=args.checkpoint)
         took = f"{record['seconds_simulated']:.1f} s"
     else:
         record = run_metaworld_demo(args.task or "door-open", args.seed, args.flow, args.checkpoint, args.mode,
-                                    args.out, args.video_format, args.max_steps, perception=args.perception)
+                                    args.out, args.video_format, args.max_steps,
+                                    perception=args.perception or "ideal")
         took = f"{record['steps']} steps"
     print(f"{record['task']} seed {record['seed']}: {'success' if record['success'] else 'failure'} "
           f"after {took}, {record['plans']} plan(s) ({record['status']})")

@@ -128,8 +128,8 @@ def door_legs(scene) -> list[Leg]:
     grasp = lever.xpos + frame @ DOOR_GRASP_LOCAL_M
     into = frame[:, 1]  # from the lever towards the panel
     tcp = _tcp(scene)
-    if holding(scene, grasp):  # restarted mid-task: on from the lever's and the door's angles now
-        return _unlatch_and_pull(scene, grasp, tcp[:3, :3], float(latch.qpos[0]), float(hinge.qpos[0]))
+    if holding(scene, grasp):  # restarted mid-task: on from where the fingers hold the lever, at its angles now
+        return _unlatch_and_pull(scene, tcp[:3, 3], tcp[:3, :3], float(latch.qpos[0]), float(hinge.qpos[0]))
     # the fingers slide along the TCP frame's x axis: up or down, whichever turns the hand less
     r_grasp = max((np.column_stack([f, np.cross(into, f), into]) for f in (UP, -UP)),
                   key=lambda r: np.trace(tcp[:3, :3].T @ r))
@@ -140,9 +140,11 @@ def door_legs(scene) -> list[Leg]:
 
 
 def _unlatch_and_pull(scene, grasp: np.ndarray, hand: np.ndarray, latch_rad: float, hinge_rad: float) -> list[Leg]:
-    """From the lever held at ``grasp`` with the hand at ``hand`` (3x3), the lever at ``latch_rad`` and the door
-    at ``hinge_rad``: the rest of the lever's turn in steps of at most ``DOOR_UNLATCH_STEP_RAD`` (the wrist rolls
-    with it), then the door's."""
+    """From the lever held at ``grasp`` (the tool centre point, m) with the hand at ``hand`` (3x3), the lever at
+    ``latch_rad`` and the door at ``hinge_rad``: the rest of the lever's turn in steps of at most
+    ``DOOR_UNLATCH_STEP_RAD`` (the wrist rolls with it), then the door's. The held point turns rigidly with
+    the lever: a target that pulls it towards any other point of the lever (the nominal grasp, 5 mm away after
+    the executor's own grasp) presses the hand against the lever's spring."""
     d = scene.data
     latch, hinge = d.joint("Door_latch_joint"), d.joint("Door_hinge")
     legs, point = [], grasp
