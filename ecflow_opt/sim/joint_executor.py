@@ -7,7 +7,9 @@ whether the gripper is closed at each of them
 :class:`~ecflow_opt.sim.joint_control.JointController` the torques. Where the gripper must close while it is
 open, a grasp phase runs instead: the tool centre point to ``approach_height_m`` short of the grasp point
 (:func:`grasp_point`) along the plan's own way in (:func:`approach_direction`), to it, close and hold, the hand
-as the plan holds it there (legs as the experts run them); the next plan starts from the grasp. The episode
+as the plan holds it there (legs as the experts run them); the next plan starts from the grasp. From above,
+the grasp is placed on the axis of the object the depth sensor shows there, halfway up
+(:func:`ecflow_opt.grasp.grasp_on_object`), and approached straight down. The episode
 replans after each plan, up to ``max_plans``.
 """
 
@@ -21,6 +23,7 @@ import numpy as np
 
 from ..errors import ECFlowError, InvalidInputError
 from ..flow import Flow
+from ..grasp import grasp_on_object, world_points
 from ..gripper import closed_waypoints, finger_links
 from ..kinematics import frame_poses
 from ..solve import MODES, solve_horizon
@@ -41,6 +44,8 @@ class JointExecutorConfig:
         close_ratio: closed below this fraction of the open finger separation (the Panda closed on Lift's
             4 cm cube: 0.70-0.72 of its 8 cm; 0.7 missed 1 of 10 grasps on validation seeds 25-34, 0.8 none).
         approach_height_m: grasp phase: how far short of the grasp point the approach starts (m).
+        from_above_cos: grasp phase: a way in whose direction has at least this upward component comes from
+            above, and the grasp is placed on the object the depth image shows there.
         settle_ticks: ticks held still after each plan before the next flow is asked for.
     """
 
@@ -50,6 +55,7 @@ class JointExecutorConfig:
     plan_scale: float = PLAN_SCALE
     close_ratio: float = 0.8
     approach_height_m: float = 0.10
+    from_above_cos: float = 0.7
     settle_ticks: int = 100
 
     def __post_init__(self) -> None:
@@ -99,6 +105,16 @@ class JointExecutor:
         last = self.controller.opening_c
         return OPEN_M if last is None else last
 
+    def _on_object(self, point: np.ndarray, way_in: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Where the hand coming in along ``way_in`` comes from above: the grasp moved onto the axis of the
+        object under ``point``, halfway up, as the depth sensor shows it now (the robot's own pixels left out),
+        and approached straight down. As they are otherwise, or where the depth shows no object there."""
+        if way_in[2] < self.config.from_above_cos:
+            return point, way_in
+        obs = self.scene.observe(rgb=False)
+        found = grasp_on_object(world_points(obs.camera, obs.depth, ~obs.robot_mask), point[:2])
+        return (point, way_in) if found is None else (found, np.array([0.0, 0.0, 1.0]))
+
     def plan_and_run(self) -> bool:
         """One plan, executed; False when its solve failed or a command was refused."""
         scene, cfg, c = self.scene, self.config, self.controller
@@ -126,7 +142,9 @@ class JointExecutor:
             poses = frame_poses(self.robot, waypoints, [TCP_FRAME])[:, 0]
             tcps, hand = poses[:, :3, 3], poses[last_open, :3, :3]
             point = grasp_point(tcps, last_open, w)
-            start = point + cfg.approach_height_m * approach_direction(tcps[: last_open + 1], point)
+            way_in = approach_direction(tcps[: last_open + 1], point)
+            point, way_in = self._on_object(point, way_in)
+            start = point + cfg.approach_height_m * way_in
             legs = [Leg(start, OPEN_M, rotation=hand), Leg(point, OPEN_M, rotation=hand),
                     Leg(point, CLOSED_M, GRASP_HOLD_TICKS, rotation=hand)]
             ok = run_legs(c, legs, cfg.plan_scale)

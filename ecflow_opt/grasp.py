@@ -1,0 +1,71 @@
+"""Where to close the fingers on an object grasped from above, from a depth image.
+
+A flow's sparse frames rarely catch the moment the fingers close: the hand descends to an object between two
+frames and rises after, and both frames show it high above the grasp, a centimetre or so to the side. The
+depth sensor shows the object. Back-projected to world points X = T_wc (z K⁻¹ [u, v, 1]ᵀ), the object's top is
+the highest of them near the vertical through the grasp (within ``COLUMN_M``), its top face the points within
+``TOP_BAND_M`` of that height and ``FACE_M`` of the axis, whose centroid is the new axis; its support (a table,
+a bin's floor) the low heights of a ring around the axis no more than ``MAX_HEIGHT_M`` below the top (what
+lies deeper, a floor seen past the support's edge, holds nothing up). The fingers close on the axis, halfway
+up: z_grasp = (z_top + z_support) / 2.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .camera import Camera
+from .errors import InvalidInputError
+
+COLUMN_M = 0.02
+"""Radius about the vertical through the grasp in which the object's top is looked for, m."""
+SUPPORT_RING_M = (0.07, 0.14)
+"""Radii between which the object's support is looked for, m (clear of a can's 3.3 cm radius)."""
+FACE_M, TOP_BAND_M = 0.04, 0.006
+"""The top face: points within FACE_M of the axis and TOP_BAND_M of the top's height, m."""
+TOP_PERCENTILE, SUPPORT_PERCENTILE = 95.0, 20.0
+MIN_POINTS = 5
+MIN_HEIGHT_M, MAX_HEIGHT_M = 0.01, 0.25
+"""An object lower than MIN_HEIGHT_M above its support is no object (no grasp height is given); one taller
+than MAX_HEIGHT_M is not grasped from above by a hand with 8 cm fingers' reach."""
+
+
+def world_points(camera: Camera, depth: np.ndarray, keep: np.ndarray | None = None) -> np.ndarray:
+    """(M, 3) world points of the pixels with a depth reading (``depth > 0``), and ``keep`` where given."""
+    depth = np.asarray(depth, dtype=float)
+    valid = np.isfinite(depth) & (depth > 0)
+    if keep is not None:
+        if keep.shape != depth.shape:
+            raise InvalidInputError(f"keep must have the depth's shape {depth.shape}, got {keep.shape}")
+        valid &= keep
+    v, u = np.nonzero(valid)
+    return camera.unproject(np.column_stack([u, v]).astype(float), depth[v, u])
+
+
+def _top(points: np.ndarray, xy: np.ndarray) -> tuple[float, np.ndarray] | None:
+    """The height of the top under ``xy`` and the centroid (x, y) of its face, or None (too few points)."""
+    r = np.linalg.norm(points[:, :2] - xy, axis=1)
+    column = points[r < COLUMN_M, 2]
+    if len(column) < MIN_POINTS:
+        return None
+    top = float(np.percentile(column, TOP_PERCENTILE))
+    face = points[(r < FACE_M) & (np.abs(points[:, 2] - top) < TOP_BAND_M), :2]
+    return top, face.mean(axis=0)
+
+
+def grasp_on_object(points: np.ndarray, xy: np.ndarray) -> np.ndarray | None:
+    """The grasp (x, y, z), m, world, on the object standing under ``xy`` in the world ``points`` (N, 3): on
+    the axis of its top face, halfway up; None when too few points show it or it rises less than
+    ``MIN_HEIGHT_M`` above its support."""
+    found = _top(points, np.asarray(xy, dtype=float)[:2])
+    if found is None:
+        return None
+    found = _top(points, found[1]) or found  # once more about the face's centre
+    top, axis = found
+    r = np.linalg.norm(points[:, :2] - axis, axis=1)
+    ring = points[(r > SUPPORT_RING_M[0]) & (r < SUPPORT_RING_M[1]), 2]
+    ring = ring[ring > top - MAX_HEIGHT_M]
+    if len(ring) < MIN_POINTS:
+        return None
+    support = float(np.percentile(ring, SUPPORT_PERCENTILE))
+    return np.array([*axis, 0.5 * (top + support)]) if top - support >= MIN_HEIGHT_M else None

@@ -1,0 +1,65 @@
+"""The grasp placed on an object from a depth image: ray-cast scenes of a box on a table, seen obliquely."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ecflow_opt.camera import Camera
+from ecflow_opt.grasp import grasp_on_object, world_points
+
+TABLE_Z, TABLE_HALF_M = 0.8, 0.3  # a table top 0.6 m square at 0.8 m, the floor at 0 beyond its edge
+
+
+def _camera(eye=(0.9, 0.1, 1.45), target=(0.0, 0.0, TABLE_Z)) -> Camera:
+    """A 320x240 camera at ``eye`` looking at ``target`` (OpenCV axes: z forward, y down)."""
+    eye, target = np.asarray(eye, float), np.asarray(target, float)
+    z = (target - eye) / np.linalg.norm(target - eye)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = np.column_stack([x, np.cross(z, x), z]), eye
+    return Camera.from_fov(45.0, 320, 240, T)
+
+
+def _depth(camera: Camera, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Depth (along the optical axis) of the nearest of: the box [lo, hi], the table top, the floor."""
+    v, u = np.mgrid[0 : camera.height, 0 : camera.width]
+    uv = np.stack([u, v], axis=-1).reshape(-1, 2).astype(float)
+    origin = camera.T_world_camera[:3, 3]
+    rays = camera.unproject(uv, np.ones(len(uv))) - origin  # world direction of unit optical depth
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1, t2 = (lo - origin) / rays, (hi - origin) / rays
+        t_box = np.where(np.max(np.minimum(t1, t2), axis=1) <= np.min(np.maximum(t1, t2), axis=1),
+                         np.max(np.minimum(t1, t2), axis=1), np.inf)
+        t_table = (TABLE_Z - origin[2]) / rays[:, 2]
+        on_table = np.all(np.abs((origin + t_table[:, None] * rays)[:, :2]) < TABLE_HALF_M, axis=1)
+        t_table = np.where(on_table & (t_table > 0), t_table, np.inf)
+        t_floor = np.where(rays[:, 2] < 0, -origin[2] / rays[:, 2], np.inf)
+    t = np.minimum(np.minimum(t_box, t_table), t_floor)
+    return np.where(np.isfinite(t), t, 0.0).reshape(camera.height, camera.width)
+
+
+@pytest.mark.parametrize(("centre", "half", "offset"), [((0.0, 0.0), (0.02, 0.02, 0.02), (0.01, -0.008)),
+                                                       ((-0.1, 0.15), (0.033, 0.033, 0.06), (-0.012, 0.0)),
+                                                       ((0.2, -0.25), (0.025, 0.025, 0.025), (0.0, 0.012))])
+def test_the_grasp_lands_on_the_box_axis_halfway_up(centre, half, offset):
+    """From a point 1-1.5 cm off the axis (as a sparse flow gives it), the grasp lands within 6 mm of the
+    box's axis and 2 mm of its mid-height, even with the floor showing past the table's edge."""
+    half = np.asarray(half)
+    mid = np.array([*centre, TABLE_Z + half[2]])
+    camera = _camera()
+    points = world_points(camera, _depth(camera, mid - half, mid + half))
+    grasp = grasp_on_object(points, mid[:2] + np.asarray(offset))
+    assert grasp is not None
+    assert np.linalg.norm(grasp[:2] - mid[:2]) < 0.006 and abs(grasp[2] - mid[2]) < 0.002
+
+
+def test_no_object_no_grasp_and_masked_pixels_are_left_out():
+    camera = _camera()
+    lo, hi = np.array([0.0, 0.0, TABLE_Z]) - 0.02, np.array([0.0, 0.0, TABLE_Z]) + 0.02
+    lo[2] = TABLE_Z
+    depth = _depth(camera, lo, hi)
+    assert grasp_on_object(world_points(camera, depth), np.array([0.15, 0.1])) is None  # bare table
+    assert grasp_on_object(world_points(camera, depth), np.array([0.0, 0.0])) is not None
+    assert grasp_on_object(world_points(camera, depth, np.zeros(depth.shape, bool)), np.zeros(2)) is None
