@@ -7,7 +7,8 @@ the highest of them near the vertical through the grasp (within ``COLUMN_M``), i
 ``TOP_BAND_M`` of that height and ``FACE_M`` of the axis, whose centroid is the new axis; its support (a table,
 a bin's floor) the low heights of a ring around the axis no more than ``MAX_HEIGHT_M`` below the top (what
 lies deeper, a floor seen past the support's edge, holds nothing up). The fingers close on the axis, halfway
-up: z_grasp = (z_top + z_support) / 2.
+up but no deeper than ``FINGER_DEPTH_M`` below the top: z_grasp = max((z_top + z_support) / 2,
+z_top − FINGER_DEPTH_M).
 """
 
 from __future__ import annotations
@@ -25,6 +26,9 @@ FACE_M, TOP_BAND_M = 0.04, 0.006
 """The top face: points within FACE_M of the axis and TOP_BAND_M of the top's height, m."""
 TOP_PERCENTILE, SUPPORT_PERCENTILE = 95.0, 20.0
 MIN_POINTS = 5
+FINGER_DEPTH_M = 0.03
+"""The Panda's fingers close at most this far below an object's top: its palm's collision box lies 4 cm above
+the tool centre point (grasped 4 cm deep, it pressed on PickPlaceCan's lid: validation seed 47)."""
 MIN_HEIGHT_M, MAX_HEIGHT_M = 0.01, 0.25
 """An object lower than MIN_HEIGHT_M above its support is no object (no grasp height is given); one taller
 than MAX_HEIGHT_M is not grasped from above by a hand with 8 cm fingers' reach."""
@@ -55,8 +59,8 @@ def _top(points: np.ndarray, xy: np.ndarray) -> tuple[float, np.ndarray] | None:
 
 def grasp_on_object(points: np.ndarray, xy: np.ndarray) -> np.ndarray | None:
     """The grasp (x, y, z), m, world, on the object standing under ``xy`` in the world ``points`` (N, 3): on
-    the axis of its top face, halfway up; None when too few points show it or it rises less than
-    ``MIN_HEIGHT_M`` above its support."""
+    the axis of its top face, halfway up (at most ``FINGER_DEPTH_M`` deep); None when too few points show it
+    or it rises less than ``MIN_HEIGHT_M`` above its support."""
     found = _top(points, np.asarray(xy, dtype=float)[:2])
     if found is None:
         return None
@@ -68,4 +72,6 @@ def grasp_on_object(points: np.ndarray, xy: np.ndarray) -> np.ndarray | None:
     if len(ring) < MIN_POINTS:
         return None
     support = float(np.percentile(ring, SUPPORT_PERCENTILE))
-    return np.array([*axis, 0.5 * (top + support)]) if top - support >= MIN_HEIGHT_M else None
+    if top - support < MIN_HEIGHT_M:
+        return None
+    return np.array([*axis, max(0.5 * (top + support), top - FINGER_DEPTH_M)])

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from ecflow_opt.camera import Camera
-from ecflow_opt.grasp import grasp_on_object, world_points
+from ecflow_opt.grasp import FINGER_DEPTH_M, grasp_on_object, world_points
 
 TABLE_Z, TABLE_HALF_M = 0.8, 0.3  # a table top 0.6 m square at 0.8 m, the floor at 0 beyond its edge
 
@@ -45,14 +45,16 @@ def _depth(camera: Camera, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
                                                        ((0.2, -0.25), (0.025, 0.025, 0.025), (0.0, 0.012))])
 def test_the_grasp_lands_on_the_box_axis_halfway_up(centre, half, offset):
     """From a point 1-1.5 cm off the axis (as a sparse flow gives it), the grasp lands within 6 mm of the
-    box's axis and 2 mm of its mid-height, even with the floor showing past the table's edge."""
+    box's axis and 2 mm of its mid-height (of FINGER_DEPTH_M below its top, for the 12 cm box), even with
+    the floor showing past the table's edge."""
     half = np.asarray(half)
     mid = np.array([*centre, TABLE_Z + half[2]])
     camera = _camera()
     points = world_points(camera, _depth(camera, mid - half, mid + half))
     grasp = grasp_on_object(points, mid[:2] + np.asarray(offset))
     assert grasp is not None
-    assert np.linalg.norm(grasp[:2] - mid[:2]) < 0.006 and abs(grasp[2] - mid[2]) < 0.002
+    height = max(mid[2], mid[2] + half[2] - FINGER_DEPTH_M)
+    assert np.linalg.norm(grasp[:2] - mid[:2]) < 0.006 and abs(grasp[2] - height) < 0.002
 
 
 def test_no_object_no_grasp_and_masked_pixels_are_left_out():

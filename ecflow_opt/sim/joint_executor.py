@@ -45,7 +45,9 @@ class JointExecutorConfig:
             4 cm cube: 0.70-0.72 of its 8 cm; 0.7 missed 1 of 10 grasps on validation seeds 25-34, 0.8 none).
         approach_height_m: grasp phase: how far short of the grasp point the approach starts (m).
         from_above_cos: grasp phase: a way in whose direction has at least this upward component comes from
-            above, and the grasp is placed on the object the depth image shows there.
+            above, and the grasp is placed on the object the depth image shows there (the sparse frames
+            blend the last 10 cm straight down with the travel before: 0.67 on PickPlaceCan validation seed
+            48; a lever's way in is level).
         settle_ticks: ticks held still after each plan before the next flow is asked for.
     """
 
@@ -55,7 +57,7 @@ class JointExecutorConfig:
     plan_scale: float = PLAN_SCALE
     close_ratio: float = 0.8
     approach_height_m: float = 0.10
-    from_above_cos: float = 0.7
+    from_above_cos: float = 0.5
     settle_ticks: int = 100
 
     def __post_init__(self) -> None:

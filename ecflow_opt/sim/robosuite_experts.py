@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ECFlowError
+from ..grasp import FINGER_DEPTH_M
 from ..ik import solve_ik
 from ..kinematics import frame_poses
 from ..timing import time_parameterize
@@ -54,8 +55,16 @@ DOOR_OPENED_RAD = 0.05  # past this the latch is clear of the frame
 HOLD_RADIUS_M, HOLD_SEPARATION_RATIO = 0.03, 0.8
 
 
+def _grasp(scene, body: str, obj) -> np.ndarray:
+    """Where the fingers close on the robosuite object ``obj`` (its body ``body``): at the body's position,
+    raised to at most ``FINGER_DEPTH_M`` below the object's top (``top_offset``)."""
+    at = scene.data.body(body).xpos.copy()
+    at[2] = max(at[2], at[2] + float(obj.top_offset[2]) - FINGER_DEPTH_M)
+    return at
+
+
 def _pick(at: np.ndarray) -> list[Leg]:
-    """Above the object, down to it, close and hold."""
+    """Above the grasp, down to it, close and hold."""
     return [Leg(at + LIFT_APPROACH_M * UP, OPEN_M), Leg(at, OPEN_M), Leg(at, CLOSED_M, GRASP_HOLD_TICKS)]
 
 
@@ -79,7 +88,7 @@ def holding(scene, point: np.ndarray) -> bool:
 
 def lift_legs(scene) -> list[Leg]:
     """Lift: pick the cube, lift it 20 cm."""
-    cube = scene.data.body("cube_main").xpos.copy()
+    cube = _grasp(scene, "cube_main", scene.env.cube)
     pick = [] if holding(scene, cube) else _pick(cube)
     return [*pick, Leg(cube + LIFT_HEIGHT_M * UP, CLOSED_M)]
 
@@ -87,7 +96,7 @@ def lift_legs(scene) -> list[Leg]:
 def stack_legs(scene) -> list[Leg]:
     """Stack: pick cube A, set it on cube B (their half heights apart, plus 5 mm), let go."""
     env = scene.env
-    a, b = (scene.data.body(f"{c}_main").xpos.copy() for c in ("cubeA", "cubeB"))
+    a, b = _grasp(scene, "cubeA_main", env.cubeA), scene.data.body("cubeB_main").xpos.copy()
     place = b + (env.cubeA.size[2] + env.cubeB.size[2] + 0.005) * UP
     return [*([] if holding(scene, a) else _pick(a)), *_carry_and_release(a, place, STACK_CARRY_M)]
 
@@ -97,7 +106,7 @@ def pick_place_can_legs(scene) -> list[Leg]:
     arm (``BIN_MARGIN_M`` inside: the far spots lie beyond a down-pointing hand's reach), lower it to 2 cm
     above its resting height there, let go."""
     env = scene.env
-    can = scene.data.body("Can_main").xpos.copy()
+    can = _grasp(scene, "Can_main", env.objects[env.object_to_id["can"]])
     spot = env.target_bin_placements[env.object_to_id["can"]]
     half = np.asarray(env.bin_size[:2]) / 4.0  # a quadrant's half extent
     base = scene.data.body("robot0_base").xpos[:2]
