@@ -128,25 +128,25 @@ class RobosuiteScene(MujocoScene):
 
     def expert_states(self, max_steps: int, overshoot_steps: int) -> list[dict]:
         """States of the scripted expert's joint-level motion from now, one every ``EXPERT_RECORD_TICKS``
-        ticks: [now, ...], until ``overshoot_steps`` records after its first success, at most ``max_steps``
-        records, or its last leg."""
+        ticks: [now, ...] to the end of its last leg, at most ``max_steps`` records. robosuite's experts end,
+        and the whole rest of the demonstration is what a demo video shows; ``overshoot_steps`` (records after
+        the first success, for experts that never end) is not used: cut there, Stack's flow ended while the
+        fingers were still opening on the placed cube, and the plan never let go (validation seed 25)."""
         from .joint_control import JointController
         from .robosuite_experts import EXPERTS, run_legs
 
         if self.task.name not in EXPERTS:
             raise InvalidInputError(f"robosuite task {self.task.name!r} has no scripted expert yet")
-        states, first_success = [self.get_state()], []
+        states = [self.get_state()]
         controller = JointController(self)
 
         def record(c: JointController) -> None:
             if c.tracking.ticks % EXPERT_RECORD_TICKS == 0 and len(states) <= max_steps:
                 states.append(self.get_state())
-                if c.success and not first_success:
-                    first_success.append(len(states) - 1)
 
         controller.on_tick = record
         run_legs(controller, EXPERTS[self.task.name](self))
-        return states[: first_success[0] + overshoot_steps + 1] if first_success else states
+        return states
 
     def close(self) -> None:
         self._close_renderer()
