@@ -87,3 +87,17 @@ def test_the_committed_checkpoints_load_and_predict(path):
     flow = pred.predict(rgb, "open the door", q, seed=1)
     assert flow.uv.shape == (50, 9, 2) and np.all(np.isfinite(flow.uv))
     assert np.abs(flow.uv - flow.uv[:, :1]).max() < 320  # displacements stay on the scale of the image
+
+
+@pytest.mark.slow
+def test_a_release_carries_its_training_instructions(tiny_model, inputs):
+    """The vectors of the training's instructions travel with the release: predicting for them needs no
+    encoder weights, and they equal what the encoder gives."""
+    from ecflow_opt.learn.text import make_text_encoder
+
+    path, _ = tiny_model
+    pred = FlowPredictor.from_checkpoint(path)
+    known = pred.text_encoder.known
+    assert inputs[1] in known
+    fresh = make_text_encoder(pred.text_encoder.name)
+    np.testing.assert_allclose(known[inputs[1]], fresh([inputs[1]])[0], atol=1e-6)

@@ -67,8 +67,9 @@ def init_chain(path: str | Path, release: dict) -> list[dict]:
 
 
 def write_release(path: Path, config: dict, text_encoder, state_dict: dict, trained: dict) -> Path:
-    """Write a release: the EMA weights, the config, the text encoder's name and width, the training facts."""
+    """Write a release: the EMA weights, the config, the text encoder's name and width and the vectors of the
+    instructions it encoded (where it keeps them), the training facts."""
     atomic_save({"format": MODEL_FORMAT, "version": MODEL_VERSION, "config": config,
                  "text_encoder": text_encoder.name, "text_dim": text_encoder.dim, "state_dict": state_dict,
-                 "trained": trained}, path)
+                 "instructions": getattr(text_encoder, "known", {}), "trained": trained}, path)
     return path

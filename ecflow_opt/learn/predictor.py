@@ -45,6 +45,8 @@ class FlowPredictor:
         ckpt = read_release(path)
         config = Config.from_dict(ckpt["config"])
         encoder = make_text_encoder(ckpt["text_encoder"])
+        if hasattr(encoder, "remember"):
+            encoder.remember(ckpt.get("instructions", {}))
         model = FlowModel(config.model, ckpt["text_dim"])
         model.load_state_dict(ckpt["state_dict"])
         return cls(model, config, encoder, steps, ckpt.get("trained"), file_sha256(release_path(path)))
