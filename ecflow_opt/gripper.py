@@ -111,17 +111,31 @@ def closed_waypoints(flow: Flow, solution: Solution, robot: str | Robot, separat
                      closed_now: bool, close_ratio: float) -> tuple[np.ndarray, np.ndarray]:
     """Whether the gripper is closed at waypoints 0..T, and whether the flow saw the fingers there.
 
-    The separation at frame t is the measured one less the flow's closure (:func:`gripper_closure`), an unseen
-    frame keeping the previous closure and a 3-frame median keeping one bad frame from flipping the gripper;
-    closed where it falls below ``close_ratio`` times the robot's open separation. Frame 0 is ``closed_now``.
+    The flow's closure (:func:`gripper_closure`) read as states by :func:`closed_states`.
     """
     robot = load_robot(robot)
     closure = np.concatenate([[0.0], gripper_closure(flow, solution, robot)])
     seen = np.isfinite(closure)
+    closed = closed_states(closure, separation_now, closed_now, close_ratio * finger_separation(robot))
+    return closed, seen
+
+
+def closed_states(closure: np.ndarray, separation_now: float, closed_now: bool, closed_below_m: float) -> np.ndarray:
+    """Closed at frames 0..T, from the flow's ``closure`` there (m, 0 at frame 0, NaN where unseen).
+
+    The separation at frame t is the measured one less the closure, an unseen frame keeping the previous
+    closure and a 3-frame median keeping one bad frame from flipping the gripper; closed where it falls below
+    ``closed_below_m``. Frame 0 is ``closed_now``. A gripper commanded open that is not open (the Panda starts
+    half open, 4.2 cm) stays open until the flow has shown it open: at 4.2 cm, a frame before the fingers
+    opened read as closed and started a grasp there (robosuite Door, validation seed 33).
+    """
+    closure = np.array(closure, dtype=float)
     for t in range(1, len(closure)):  # an unseen gripper keeps its state
-        if not seen[t]:
+        if not np.isfinite(closure[t]):
             closure[t] = closure[t - 1]
     closure = median_filter(closure, size=3, mode="nearest")
-    closed = separation_now - closure < close_ratio * finger_separation(robot)
+    closed = separation_now - closure < closed_below_m
+    if not closed_now:
+        closed &= np.logical_or.accumulate(~closed)
     closed[0] = closed_now
-    return closed, seen
+    return closed

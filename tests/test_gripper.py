@@ -56,3 +56,16 @@ def test_closure_from_flow_tracks_the_hammer_grasp():
     assert truth.max() > 0.04  # the grasp closes the fingers by more than 4 cm
     ok = np.isfinite(est)
     assert np.median(np.abs(est[ok] - truth[ok])) < 0.012
+
+
+def test_a_half_open_gripper_commanded_open_stays_open_until_the_flow_shows_it_open():
+    """The Panda starts half open (4.2 cm, below the 6.4 cm that reads as closed): a frame before the flow's
+    fingers open is no grasp; the closing after it is."""
+    from ecflow_opt.gripper import closed_states
+
+    closure = np.array([0.0, 0.001, -0.038, -0.038, 0.0, 0.002, 0.002])  # open to 8 cm, then close on a cube
+    closed = closed_states(closure, 0.042, False, 0.064)
+    np.testing.assert_array_equal(closed, [False, False, False, False, True, True, True])
+    assert closed_states(closure, 0.042, True, 0.064)[1]  # commanded closed: what it reads
+    np.testing.assert_array_equal(closed_states(np.array([0.0, np.nan, 0.03, 0.03]), 0.08, False, 0.064),
+                                  [False, False, True, True])  # open at the start: closes when it closes

@@ -28,6 +28,11 @@ FINGER_BODIES = ("gripper0_right_leftfinger", "gripper0_right_rightfinger")
 PHYSICS_HZ = 1000.0
 EXPERT_RECORD_TICKS = 20
 """The expert's motion is recorded every 20 ticks (50 Hz at 1 kHz) for the oracle's frames."""
+SUCCESS_OVERSHOOT_TICKS = 500
+"""Expert motion an oracle flow keeps after the first success, at least: Stack succeeds as the fingers begin to
+open on the placed cube (the release holds 200 ticks); cut 200 ticks after, the flow ended with them half open
+and the plan never let go (validation seed 25). The whole rest of the demonstration spaced a Door flow's
+frames so far apart that the grasp's frame was lost (validation seed 33)."""
 
 
 class RobosuiteScene(MujocoScene):
@@ -128,25 +133,26 @@ class RobosuiteScene(MujocoScene):
 
     def expert_states(self, max_steps: int, overshoot_steps: int) -> list[dict]:
         """States of the scripted expert's joint-level motion from now, one every ``EXPERT_RECORD_TICKS``
-        ticks: [now, ...] to the end of its last leg, at most ``max_steps`` records. robosuite's experts end,
-        and the whole rest of the demonstration is what a demo video shows; ``overshoot_steps`` (records after
-        the first success, for experts that never end) is not used: cut there, Stack's flow ended while the
-        fingers were still opening on the placed cube, and the plan never let go (validation seed 25)."""
+        ticks: [now, ...], until ``overshoot_steps`` records (at least ``SUCCESS_OVERSHOOT_TICKS``) after its
+        first success, at most ``max_steps`` records, or its last leg."""
         from .joint_control import JointController
         from .robosuite_experts import EXPERTS, run_legs
 
         if self.task.name not in EXPERTS:
             raise InvalidInputError(f"robosuite task {self.task.name!r} has no scripted expert yet")
-        states = [self.get_state()]
+        states, first_success = [self.get_state()], []
         controller = JointController(self)
 
         def record(c: JointController) -> None:
             if c.tracking.ticks % EXPERT_RECORD_TICKS == 0 and len(states) <= max_steps:
                 states.append(self.get_state())
+                if c.success and not first_success:
+                    first_success.append(len(states) - 1)
 
         controller.on_tick = record
         run_legs(controller, EXPERTS[self.task.name](self))
-        return states
+        keep = max(overshoot_steps, SUCCESS_OVERSHOOT_TICKS // EXPERT_RECORD_TICKS)
+        return states[: first_success[0] + keep + 1] if first_success else states
 
     def close(self) -> None:
         self._close_renderer()
