@@ -17,7 +17,7 @@ LAYERS = [
     ["kinematics", "flow", "compiled", "ik"],
     ["points", "losses", "synthetic", "plots", "tabletop", "dynamics"],
     ["solve_options", "solution", "prepared", "horizon_problem", "eef_mode", "per_step_mode", "solve"],
-    ["timing", "gripper"],
+    ["timing", "gripper", "grasp"],
     ["data"],
     ["learn", "sim"],
     ["eval", "demo", "cli", "__init__"],
