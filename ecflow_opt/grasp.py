@@ -29,6 +29,10 @@ MIN_POINTS = 5
 FINGER_DEPTH_M = 0.03
 """The Panda's fingers close at most this far below an object's top: its palm's collision box lies 4 cm above
 the tool centre point (grasped 4 cm deep, it pressed on PickPlaceCan's lid: validation seed 47)."""
+ABOVE_ESTIMATE_M = 0.06
+"""The object's top lies at most this far above the flow's grasp estimate, m (whose frames show the hand at
+the grasp or above it): the edge of the fingers, past the robot's mask, stood 17 cm above Stack's cube and was
+taken for its top (validation seed 27)."""
 MIN_HEIGHT_M, MAX_HEIGHT_M = 0.01, 0.25
 """An object lower than MIN_HEIGHT_M above its support is no object (no grasp height is given); one taller
 than MAX_HEIGHT_M is not grasped from above by a hand with 8 cm fingers' reach."""
@@ -57,11 +61,14 @@ def _top(points: np.ndarray, xy: np.ndarray) -> tuple[float, np.ndarray] | None:
     return top, face.mean(axis=0)
 
 
-def grasp_on_object(points: np.ndarray, xy: np.ndarray) -> np.ndarray | None:
-    """The grasp (x, y, z), m, world, on the object standing under ``xy`` in the world ``points`` (N, 3): on
-    the axis of its top face, halfway up (at most ``FINGER_DEPTH_M`` deep); None when too few points show it
-    or it rises less than ``MIN_HEIGHT_M`` above its support."""
-    found = _top(points, np.asarray(xy, dtype=float)[:2])
+def grasp_on_object(points: np.ndarray, estimate: np.ndarray) -> np.ndarray | None:
+    """The grasp (x, y, z), m, world, on the object standing under the grasp ``estimate`` (3,) in the world
+    ``points`` (N, 3): on the axis of its top face, halfway up (at most ``FINGER_DEPTH_M`` deep); None when too
+    few points show it or it rises less than ``MIN_HEIGHT_M`` above its support. Points more than
+    ``ABOVE_ESTIMATE_M`` above the estimate are not the object (a fingertip's edge beyond the robot's mask)."""
+    estimate = np.asarray(estimate, dtype=float)
+    points = points[points[:, 2] < estimate[2] + ABOVE_ESTIMATE_M]
+    found = _top(points, estimate[:2])
     if found is None:
         return None
     found = _top(points, found[1]) or found  # once more about the face's centre

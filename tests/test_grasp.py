@@ -51,7 +51,7 @@ def test_the_grasp_lands_on_the_box_axis_halfway_up(centre, half, offset):
     mid = np.array([*centre, TABLE_Z + half[2]])
     camera = _camera()
     points = world_points(camera, _depth(camera, mid - half, mid + half))
-    grasp = grasp_on_object(points, mid[:2] + np.asarray(offset))
+    grasp = grasp_on_object(points, np.array([*(mid[:2] + np.asarray(offset)), mid[2] + 0.09]))  # 9 cm high
     assert grasp is not None
     height = max(mid[2], mid[2] + half[2] - FINGER_DEPTH_M)
     assert np.linalg.norm(grasp[:2] - mid[:2]) < 0.006 and abs(grasp[2] - height) < 0.002
@@ -62,6 +62,8 @@ def test_no_object_no_grasp_and_masked_pixels_are_left_out():
     lo, hi = np.array([0.0, 0.0, TABLE_Z]) - 0.02, np.array([0.0, 0.0, TABLE_Z]) + 0.02
     lo[2] = TABLE_Z
     depth = _depth(camera, lo, hi)
-    assert grasp_on_object(world_points(camera, depth), np.array([0.15, 0.1])) is None  # bare table
-    assert grasp_on_object(world_points(camera, depth), np.array([0.0, 0.0])) is not None
-    assert grasp_on_object(world_points(camera, depth, np.zeros(depth.shape, bool)), np.zeros(2)) is None
+    above = np.array([0.0, 0.0, TABLE_Z + 0.05])
+    assert grasp_on_object(world_points(camera, depth), above + [0.15, 0.1, 0.0]) is None  # bare table
+    assert grasp_on_object(world_points(camera, depth), above) is not None
+    assert grasp_on_object(world_points(camera, depth, np.zeros(depth.shape, bool)), above) is None
+    assert grasp_on_object(world_points(camera, depth), above - [0.0, 0.0, 0.12]) is None  # all above the estimate

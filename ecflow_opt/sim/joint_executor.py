@@ -114,7 +114,7 @@ class JointExecutor:
         if way_in[2] < self.config.from_above_cos:
             return point, way_in
         obs = self.scene.observe(rgb=False)
-        found = grasp_on_object(world_points(obs.camera, obs.depth, ~obs.robot_mask), point[:2])
+        found = grasp_on_object(world_points(obs.camera, obs.depth, ~obs.robot_mask), point)
         return (point, way_in) if found is None else (found, np.array([0.0, 0.0, 1.0]))
 
     def plan_and_run(self) -> bool:
