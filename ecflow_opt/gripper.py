@@ -133,9 +133,10 @@ def closed_states(closure: np.ndarray, separation_now: float, closed_now: bool, 
     for t in range(1, len(closure)):  # an unseen gripper keeps its state
         if not np.isfinite(closure[t]):
             closure[t] = closure[t - 1]
+    shown_open = np.logical_or.accumulate(separation_now - closure >= closed_below_m)
     closure = median_filter(closure, size=3, mode="nearest")
     closed = separation_now - closure < closed_below_m
-    if not closed_now:
-        closed &= np.logical_or.accumulate(~closed)
+    if not closed_now:  # shown open before the median: the opening of a half-open start may last one frame
+        closed &= shown_open
     closed[0] = closed_now
     return closed

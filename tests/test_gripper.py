@@ -69,3 +69,7 @@ def test_a_half_open_gripper_commanded_open_stays_open_until_the_flow_shows_it_o
     assert closed_states(closure, 0.042, True, 0.064)[1]  # commanded closed: what it reads
     np.testing.assert_array_equal(closed_states(np.array([0.0, np.nan, 0.03, 0.03]), 0.08, False, 0.064),
                                   [False, False, True, True])  # open at the start: closes when it closes
+    # PickPlaceCan's can (validation seed 34): open for one frame only, which the median smooths away
+    one_frame_open = np.array([0.0, -0.037, -0.008, -0.008, -0.008, 0.0, -0.036])
+    np.testing.assert_array_equal(closed_states(one_frame_open, 0.042, False, 0.064),
+                                  [False, True, True, True, True, True, False])
