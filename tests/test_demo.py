@@ -75,3 +75,19 @@ def test_robosuite_demo_writes_a_joint_level_rollout(tmp_path, capsys):
         first = scene.render_rgb()
     assert np.abs(frames[0].astype(float) - first).mean() < 4.0
     assert (tmp_path / "Lift_seed2_flow.png").is_file()
+
+
+@pytest.mark.slow
+def test_robosuite_demo_runs_the_released_robosuite_model(tmp_path):
+    """`ecflow demo --suite robosuite` defaults to the robosuite release and realistic perception: the record
+    names the checkpoint's SHA-256, and the rollout and the predicted flow are written."""
+    pytest.importorskip("robosuite")
+    pytest.importorskip("torch")
+    from ecflow_opt.demo import ROBOSUITE_CHECKPOINT
+    from ecflow_opt.learn.checkpoint import file_sha256
+
+    assert cli(["demo", "--suite", "robosuite", "--task", "Lift", "--seed", "1", "--out", str(tmp_path)]) == 0
+    record = json.loads((tmp_path / "Lift_seed1_result.json").read_text())
+    assert record["flow"] == "model" and record["perception"] == "realistic"
+    assert record["checkpoint_sha256"] == file_sha256(ROBOSUITE_CHECKPOINT) and record["refused_commands"] == 0
+    assert (tmp_path / "Lift_seed1.mp4").is_file() and (tmp_path / "Lift_seed1_flow.png").is_file()
