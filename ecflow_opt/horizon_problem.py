@@ -246,7 +246,7 @@ class HorizonProblem:
         return q, bool(st["success"]), str(st["return_status"]), int(st.get("iter_count", 0))
 
 
-_PROBLEMS: dict[tuple, list[HorizonProblem]] = {}
+_PROBLEMS: dict[tuple, HorizonProblem] = {}
 
 
 def slot_capacity(counts: np.ndarray, floor: np.ndarray | None = None) -> tuple[int, ...]:
@@ -259,17 +259,18 @@ def slot_capacity(counts: np.ndarray, floor: np.ndarray | None = None) -> tuple[
 
 
 def horizon_problem(robot: Robot, T: int, counts: np.ndarray, options: SolveOptions) -> tuple[HorizonProblem, bool]:
-    """The cached problem for this set-up with room for ``counts`` points per joint (the smallest that
-    fits), and whether this call built it."""
+    """The cached problem for this set-up with room for ``counts`` points per joint, and whether this call
+    built it. One problem is kept per set-up: a new one has room for every count the last had (its capacity is
+    at least the last one's), so it replaces it. Each holds its solver (a robosuite worker kept two, 50-130 MB
+    apart, and its peak passed 1.5 GB)."""
     key = (id(robot), robot.name, T, options.loss, options.loss_scale_px, options.max_step, options.max_iter,
            options.tol, options.hessian, options.jit)
-    cached = _PROBLEMS.setdefault(key, [])
-    fitting = [p for p in cached if p.fits(counts)]
-    if fitting:
-        return min(fitting, key=lambda p: p.budget), False
-    floor = np.max([p.capacity for p in cached], axis=0) if cached else None
+    cached = _PROBLEMS.get(key)
+    if cached is not None and cached.fits(counts):
+        return cached, False
+    floor = cached.capacity if cached is not None else None
     problem = HorizonProblem(robot, T, slot_capacity(counts, floor), options)
-    cached.append(problem)
+    _PROBLEMS[key] = problem
     return problem, True
 
 

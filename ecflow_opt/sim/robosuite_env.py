@@ -7,6 +7,8 @@ MuJoCo directly with joint torques (:mod:`ecflow_opt.sim.robosuite_scene`).
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import logging
 
 from ..errors import InvalidInputError, MissingDependencyError
@@ -31,4 +33,15 @@ def make_env(task: str, seed: int):
     env = robosuite.make(task, robots="Panda", has_renderer=False, has_offscreen_renderer=False,
                          use_camera_obs=False, ignore_done=True, hard_reset=False, seed=int(seed))
     env.reset()
+    release_freed_memory()
     return env
+
+
+def release_freed_memory() -> None:
+    """Hand the C heap's freed pages back to the system (glibc's ``malloc_trim``; elsewhere nothing): building a
+    robosuite environment frees about 120 MB of transient allocations that stay resident otherwise, and a
+    worker's peak memory is the sum of what stays."""
+    name = ctypes.util.find_library("c")
+    libc = ctypes.CDLL(name) if name else None
+    if libc is not None and hasattr(libc, "malloc_trim"):
+        libc.malloc_trim(0)
