@@ -193,7 +193,7 @@ def _reach(robot, T: np.ndarray, q: np.ndarray) -> np.ndarray:
         q_goal, _ = solve_ik(robot, T, q, TCP_FRAME, rotation_weight=weight, max_iter=300)
         if np.linalg.norm(frame_poses(robot, q_goal, [TCP_FRAME])[0][:3, 3] - T[:3, 3]) < IK_TOLERANCE_M:
             return q_goal
-    raise ECFlowError(f"the expert's target {np.round(T[:3, 3], 3)} is out of the arm's reach")
+    raise ECFlowError(f"the tool centre point's target {np.round(T[:3, 3], 3)} is out of the arm's reach")
 
 
 def run_legs(controller: JointController, legs: list[Leg], scale: float = PLAN_SCALE) -> bool:
