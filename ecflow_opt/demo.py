@@ -7,8 +7,9 @@ over the control steps. It writes ``<out>/<task>_seed<seed>.mp4`` (the rollout),
 predicted flow over its image) and ``..._result.json``.
 
 ``run_robosuite_demo`` (``ecflow demo --suite robosuite --task Lift``) runs a robosuite episode with the Panda at
-the joint level, with the robosuite flow model's flow (``--flow oracle``: the scripted expert's) under the
-realistic perception by default, and writes the same three files.
+the joint level, with the scripted expert's flow (the oracle), or with ``--flow model`` the robosuite flow
+model's under the realistic perception (it does not succeed yet: docs/robosuite.md), and writes the same
+three files.
 
 ``run_synthetic_demo`` (``ecflow demo --synthetic``) needs neither MuJoCo nor torch: it solves a synthetic
 scene built from the robot's own geometry in every mode and compares the solved end-effector path with the
@@ -99,7 +100,7 @@ ROBOSUITE_VIDEO_TICKS = 33  # one frame every 33 ms of the 1 kHz control: 30 fra
 
 
 def run_robosuite_demo(task: str = "Lift", seed: int = 0, out: str | Path = "demo", video_format: str = "mp4",
-                       progress: bool = True, perception: str = "realistic", flow: str = "model",
+                       progress: bool = True, perception: str = "ideal", flow: str = "oracle",
                        checkpoint: str | None = None) -> dict:
     """One robosuite episode at the joint level, saved like the Meta-World demo: the flow of ``checkpoint``
     (default the robosuite release, ``models/robosuite/model.pt``) or the oracle's."""

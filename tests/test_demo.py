@@ -58,14 +58,13 @@ def test_demo_refuses_a_missing_checkpoint(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_robosuite_demo_writes_a_joint_level_rollout(tmp_path, capsys):
-    """`ecflow demo --suite robosuite --task Lift --flow oracle`: the Panda lifts the cube at the joint level;
-    the video's first frame is the scene's render, one frame per 33 ticks."""
+    """`ecflow demo --suite robosuite --task Lift` (the oracle's flow by default): the Panda lifts the cube at
+    the joint level; the video's first frame is the scene's render, one frame per 33 ticks."""
     pytest.importorskip("robosuite")
     from ecflow_opt.data.video import read_video
     from ecflow_opt.sim.robosuite_scene import RobosuiteScene
 
-    assert cli(["demo", "--suite", "robosuite", "--task", "Lift", "--seed", "2", "--flow", "oracle",
-                "--out", str(tmp_path)]) == 0
+    assert cli(["demo", "--suite", "robosuite", "--task", "Lift", "--seed", "2", "--out", str(tmp_path)]) == 0
     assert "Lift seed 2: success" in capsys.readouterr().out
     record = json.loads((tmp_path / "Lift_seed2_result.json").read_text())
     assert record["success"] and record["refused_commands"] == 0 and record["code_version"]
@@ -79,14 +78,15 @@ def test_robosuite_demo_writes_a_joint_level_rollout(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_robosuite_demo_runs_the_released_robosuite_model(tmp_path):
-    """`ecflow demo --suite robosuite` defaults to the robosuite release and realistic perception: the record
-    names the checkpoint's SHA-256, and the rollout and the predicted flow are written."""
+    """`ecflow demo --suite robosuite --flow model` runs the robosuite release under realistic perception: the
+    record names the checkpoint's SHA-256, and the rollout and the predicted flow are written."""
     pytest.importorskip("robosuite")
     pytest.importorskip("torch")
     from ecflow_opt.demo import ROBOSUITE_CHECKPOINT
     from ecflow_opt.learn.checkpoint import file_sha256
 
-    assert cli(["demo", "--suite", "robosuite", "--task", "Lift", "--seed", "1", "--out", str(tmp_path)]) == 0
+    assert cli(["demo", "--suite", "robosuite", "--task", "Lift", "--seed", "1", "--flow", "model",
+                "--out", str(tmp_path)]) == 0
     record = json.loads((tmp_path / "Lift_seed1_result.json").read_text())
     assert record["flow"] == "model" and record["perception"] == "realistic"
     assert record["checkpoint_sha256"] == file_sha256(ROBOSUITE_CHECKPOINT) and record["refused_commands"] == 0

@@ -14,11 +14,13 @@ MODES = ("full", "eef", "per_step")
 def _add_demo(sub) -> None:
     demo = sub.add_parser("demo", help="one Meta-World episode with the released flow model: video + flow overlay")
     demo.add_argument("--suite", choices=("metaworld", "robosuite"), default="metaworld",
-                      help="robosuite: the Panda at the joint level, with models/robosuite/model.pt's flow")
+                      help="robosuite: the Panda at the joint level (the oracle's flow by default; --flow model: "
+                           "models/robosuite/model.pt, which does not succeed yet: docs/robosuite.md)")
     demo.add_argument("--task", help="the suite's task (default door-open; robosuite: Lift)")
     demo.add_argument("--seed", type=int, default=0, help="layout seed (0-24 were held out of training)")
-    demo.add_argument("--flow", choices=("model", "oracle"), default="model",
-                      help="model: the checkpoint's predicted flow; oracle: the scripted expert's")
+    demo.add_argument("--flow", choices=("model", "oracle"),
+                      help="model: the checkpoint's predicted flow (Meta-World's default); oracle: the scripted "
+                           "expert's (robosuite's default)")
     demo.add_argument("--checkpoint", help="a model.pt (default: the suite's release, models/metaworld_shift/model.pt "
                                            "or models/robosuite/model.pt)")
     demo.add_argument("--mode", choices=MODES, default="full")
@@ -27,7 +29,7 @@ def _add_demo(sub) -> None:
     demo.add_argument("--max-steps", dest="max_steps", type=int, default=500, help="episode step limit")
     demo.add_argument("--perception", choices=("ideal", "realistic"),
                       help="realistic: a depth sensor model and the robot's kinematic mask, no segmentation "
-                           "(default: ideal on Meta-World, realistic on robosuite)")
+                           "(default: realistic for robosuite's model flow, ideal otherwise)")
     demo.add_argument("--synthetic", action="store_true",
                       help="instead: solve a synthetic scene in every mode (no MuJoCo, no torch)")
     demo.add_argument("--robot", default="franka", help="--synthetic: franka, sawyer or a URDF path")
@@ -75,12 +77,14 @@ def _demo(args) -> int:
     if args.synthetic:
         return run_synthetic_demo(args.robot, args.seed)
     if args.suite == "robosuite":
+        flow = args.flow or "oracle"
         record = run_robosuite_demo(args.task or "Lift", args.seed, args.out, args.video_format,
-                                    perception=args.perception or "realistic", flow=args.flow,
-                                    checkpoint=args.checkpoint)
+                                    perception=args.perception or ("realistic" if flow == "model" else "ideal"),
+                                    flow=flow, checkpoint=args.checkpoint)
         took = f"{record['seconds_simulated']:.1f} s"
     else:
-        record = run_metaworld_demo(args.task or "door-open", args.seed, args.flow, args.checkpoint, args.mode,
+        record = run_metaworld_demo(args.task or "door-open", args.seed, args.flow or "model", args.checkpoint,
+                                    args.mode,
                                     args.out, args.video_format, args.max_steps,
                                     perception=args.perception or "ideal")
         took = f"{record['steps']} steps"
