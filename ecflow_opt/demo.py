@@ -40,9 +40,9 @@ def released_checkpoint(path: Path = RELEASED_CHECKPOINT) -> Path:
     return path
 
 
-def demo_flow_source(scene, flow: str, checkpoint: str | Path, seed: int):
-    """The demo's flow: the checkpoint's prediction (``model``) or the scripted expert's (``oracle``), and the
-    predictor (None for the oracle)."""
+def demo_flow_source(scene, flow: str, checkpoint: str | Path | None, seed: int, release: Path):
+    """The demo's flow: the prediction of ``checkpoint`` (default the suite's ``release``) for ``model``, or the
+    scripted expert's for ``oracle``; and the predictor (None for the oracle)."""
     if flow not in DEMO_FLOWS:
         raise InvalidInputError(f"flow must be one of {DEMO_FLOWS}, got {flow!r}")
     if flow == "oracle":
@@ -52,7 +52,7 @@ def demo_flow_source(scene, flow: str, checkpoint: str | Path, seed: int):
     from .learn.predictor import FlowPredictor
     from .sim.predicted_flow import PredictedFlow
 
-    predictor = FlowPredictor.from_checkpoint(checkpoint)
+    predictor = FlowPredictor.from_checkpoint(checkpoint or released_checkpoint(release))
     return PredictedFlow(predictor, seed=seed), predictor
 
 
@@ -71,8 +71,7 @@ def run_metaworld_demo(task: str = "door-open", seed: int = 0, flow: str = "mode
         raise InvalidInputError(f"flow must be one of {DEMO_FLOWS}, got {flow!r}")
     config = ExecutorConfig(mode=mode, max_steps=max_steps)
     with Scene(task, seed, perception=perception) as scene:
-        source, predictor = demo_flow_source(scene, flow, checkpoint or (flow == "model" and released_checkpoint()),
-                                             seed)
+        source, predictor = demo_flow_source(scene, flow, checkpoint, seed, RELEASED_CHECKPOINT)
         bar = tqdm(total=config.max_steps, unit="step", desc=f"{scene.task.name} seed {seed}", disable=not progress)
 
         recorder = Recorder(scene, then=lambda scene, plan, i: bar.update(scene.steps - bar.n))
@@ -112,10 +111,9 @@ def run_robosuite_demo(task: str = "Lift", seed: int = 0, out: str | Path = "dem
 
     if flow not in DEMO_FLOWS:
         raise InvalidInputError(f"flow must be one of {DEMO_FLOWS}, got {flow!r}")
-    checkpoint = checkpoint or (flow == "model" and released_checkpoint(ROBOSUITE_CHECKPOINT))
     config = JointExecutorConfig()
     with RobosuiteScene(task, seed, perception=perception) as scene:
-        source, predictor = demo_flow_source(scene, flow, checkpoint, seed)
+        source, predictor = demo_flow_source(scene, flow, checkpoint, seed, ROBOSUITE_CHECKPOINT)
         executor = JointExecutor(scene, source, config)
         recorder = Recorder(scene, every=ROBOSUITE_VIDEO_TICKS)
         bar = tqdm(total=int(config.max_seconds / scene.dt), unit="tick", desc=f"{task} seed {seed}",
@@ -136,7 +134,7 @@ def run_robosuite_demo(task: str = "Lift", seed: int = 0, out: str | Path = "dem
         name = f"{task}_seed{seed}"
         files = recorder.save(out, name, executor, video_format=video_format)
     record = {**result, "suite": "robosuite", "flow": flow, "perception": perception,
-              "checkpoint": str(checkpoint) if predictor is not None else None,
+              "checkpoint": str(checkpoint or ROBOSUITE_CHECKPOINT) if predictor is not None else None,
               "checkpoint_sha256": predictor.sha256 if predictor is not None else None, "code_version": code_version()}
     files["result"] = Path(out) / f"{name}_result.json"
     files["result"].write_text(json.dumps(record, indent=1) + "\n")

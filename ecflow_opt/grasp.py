@@ -15,9 +15,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from .camera import Camera
-from .errors import InvalidInputError
-
 COLUMN_M = 0.02
 """Radius about the vertical through the grasp in which the object's top is looked for, m."""
 SUPPORT_RING_M = (0.07, 0.14)
@@ -36,18 +33,6 @@ taken for its top (validation seed 27)."""
 MIN_HEIGHT_M, MAX_HEIGHT_M = 0.01, 0.25
 """An object lower than MIN_HEIGHT_M above its support is no object (no grasp height is given); one taller
 than MAX_HEIGHT_M is not grasped from above by a hand with 8 cm fingers' reach."""
-
-
-def world_points(camera: Camera, depth: np.ndarray, keep: np.ndarray | None = None) -> np.ndarray:
-    """(M, 3) world points of the pixels with a depth reading (``depth > 0``), and ``keep`` where given."""
-    depth = np.asarray(depth, dtype=float)
-    valid = np.isfinite(depth) & (depth > 0)
-    if keep is not None:
-        if keep.shape != depth.shape:
-            raise InvalidInputError(f"keep must have the depth's shape {depth.shape}, got {keep.shape}")
-        valid &= keep
-    v, u = np.nonzero(valid)
-    return camera.unproject(np.column_stack([u, v]).astype(float), depth[v, u])
 
 
 def _top(points: np.ndarray, xy: np.ndarray) -> tuple[float, np.ndarray] | None:

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from ecflow_opt.camera import Camera
-from ecflow_opt.grasp import FINGER_DEPTH_M, grasp_on_object, world_points
+from ecflow_opt.grasp import FINGER_DEPTH_M, grasp_on_object
+from ecflow_opt.tabletop import lift_image
 
 TABLE_Z, TABLE_HALF_M = 0.8, 0.3  # a table top 0.6 m square at 0.8 m, the floor at 0 beyond its edge
 
@@ -50,7 +51,8 @@ def test_the_grasp_lands_on_the_box_axis_halfway_up(centre, half, offset):
     half = np.asarray(half)
     mid = np.array([*centre, TABLE_Z + half[2]])
     camera = _camera()
-    points = world_points(camera, _depth(camera, mid - half, mid + half))
+    depth = _depth(camera, mid - half, mid + half)
+    points = lift_image(depth, camera, np.ones(depth.shape, bool))[1]
     grasp = grasp_on_object(points, np.array([*(mid[:2] + np.asarray(offset)), mid[2] + 0.09]))  # 9 cm high
     assert grasp is not None
     height = max(mid[2], mid[2] + half[2] - FINGER_DEPTH_M)
@@ -63,7 +65,8 @@ def test_no_object_no_grasp_and_masked_pixels_are_left_out():
     lo[2] = TABLE_Z
     depth = _depth(camera, lo, hi)
     above = np.array([0.0, 0.0, TABLE_Z + 0.05])
-    assert grasp_on_object(world_points(camera, depth), above + [0.15, 0.1, 0.0]) is None  # bare table
-    assert grasp_on_object(world_points(camera, depth), above) is not None
-    assert grasp_on_object(world_points(camera, depth, np.zeros(depth.shape, bool)), above) is None
-    assert grasp_on_object(world_points(camera, depth), above - [0.0, 0.0, 0.12]) is None  # all above the estimate
+    points = lift_image(depth, camera, np.ones(depth.shape, bool))[1]
+    assert grasp_on_object(points, above + [0.15, 0.1, 0.0]) is None  # bare table
+    assert grasp_on_object(points, above) is not None
+    assert grasp_on_object(lift_image(depth, camera, np.zeros(depth.shape, bool))[1], above) is None
+    assert grasp_on_object(points, above - [0.0, 0.0, 0.12]) is None  # all above the estimate

@@ -84,8 +84,7 @@ def _demo(args) -> int:
         took = f"{record['seconds_simulated']:.1f} s"
     else:
         record = run_metaworld_demo(args.task or "door-open", args.seed, args.flow or "model", args.checkpoint,
-                                    args.mode,
-                                    args.out, args.video_format, args.max_steps,
+                                    args.mode, args.out, args.video_format, args.max_steps,
                                     perception=args.perception or "ideal")
         took = f"{record['steps']} steps"
     print(f"{record['task']} seed {record['seed']}: {'success' if record['success'] else 'failure'} "

@@ -23,10 +23,11 @@ import numpy as np
 
 from ..errors import ECFlowError, InvalidInputError
 from ..flow import Flow
-from ..grasp import grasp_on_object, world_points
+from ..grasp import grasp_on_object
 from ..gripper import closed_waypoints, finger_links
 from ..kinematics import frame_poses
 from ..solve import MODES, solve_horizon
+from ..tabletop import lift_image
 from ..timing import time_parameterize
 from .joint_control import JointController
 from .robosuite_experts import CLOSED_M, GRASP_HOLD_TICKS, OPEN_M, PLAN_SCALE, TCP_FRAME, Leg, run_legs
@@ -114,7 +115,7 @@ class JointExecutor:
         if way_in[2] < self.config.from_above_cos:
             return point, way_in
         obs = self.scene.observe(rgb=False)
-        found = grasp_on_object(world_points(obs.camera, obs.depth, ~obs.robot_mask), point)
+        found = grasp_on_object(lift_image(obs.depth, obs.camera, ~obs.robot_mask)[1], point)
         return (point, way_in) if found is None else (found, np.array([0.0, 0.0, 1.0]))
 
     def plan_and_run(self) -> bool:

@@ -5,8 +5,8 @@ reach the agent; the scene's ``twin()`` and ``expert_states()``: Meta-World's po
 joint-level experts). N pixels are sampled on the robot mask at frame 0, lifted with the depth image and
 attached to the body seen at that pixel: p_b = R_b(0)ᵀ (X − x_b(0)). At each of T+1 uniformly spaced steps
 k of the expert's remaining motion (until success, plus a few steps) the point is at X(k) = R_b(k) p_b + x_b(k)
-and is projected; it is visible when the depth rendered at that step agrees
-with its own depth to within a tolerance (it is neither occluded nor outside the image).
+and is projected; it is visible when the depth rendered at that step agrees with its own depth to within a
+tolerance (it is neither occluded nor outside the image).
 This is the "ground-truth flow" upper bound of the paper.
 """
 
