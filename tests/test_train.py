@@ -120,3 +120,23 @@ def test_a_run_can_start_from_a_release(tiny_model, toy_flow_dataset, tmp_path):
               init=path)
     with pytest.raises(InvalidInputError, match="no flow model"):
         train(toy_flow_dataset.path, cfg, tmp_path / "none", progress=False, init=tmp_path / "missing.pt")
+
+
+@pytest.mark.slow
+def test_two_processes_follow_the_single_process_loss_curve(toy_flow_dataset, tmp_path):
+    """DDP over 2 CPU processes (gloo), each on half of the same global batch of 8, against one process: the
+    same logged losses (rtol 1e-4) and the same weights (each tensor within 0.1 % in norm): the same run
+    up to float summation order."""
+    cfg = tiny_config(steps=30)
+    one = train(toy_flow_dataset.path, cfg, tmp_path / "one", progress=False, threads=1)
+    two = train(toy_flow_dataset.path, cfg, tmp_path / "two", progress=False, threads=1, nproc=2)
+    a, b = read_log(tmp_path / "one" / "loss.csv"), read_log(tmp_path / "two" / "loss.csv")
+    assert [r["step"] for r in a] == [r["step"] for r in b] == [10, 20, 30]
+    for key in ("loss", "flow", "image"):
+        np.testing.assert_allclose([r[key] for r in b], [r[key] for r in a], rtol=1e-4)
+    sa, sb = (torch.load(p, weights_only=True) for p in (one, two))
+    assert sb["trained"]["processes"] == 2 and sa["trained"]["processes"] == 1
+    for k, wa in sa["state_dict"].items():  # per tensor: Adam magnifies rounding in near-zero gradients
+        assert torch.linalg.norm(sb["state_dict"][k] - wa) <= 1e-3 * torch.linalg.norm(wa) + 1e-6, k
+    with pytest.raises(InvalidInputError, match="multiple of the 3 processes"):
+        train(toy_flow_dataset.path, cfg, tmp_path / "three", progress=False, nproc=3)

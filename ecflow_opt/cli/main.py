@@ -54,8 +54,12 @@ def _add_train(sub) -> None:
     tr.add_argument("--steps", type=int, help="stop after this many steps in total (the config's by default)")
     tr.add_argument("--init", help="start a new run from this released model.pt's weights (warm restart, "
                                    "fine-tuning); the schedule starts afresh")
-    tr.add_argument("--threads", type=int, help="torch CPU threads (the config's by default); a resumed run may "
-                                                "change it")
+    tr.add_argument("--threads", type=int, help="torch CPU threads (the config's by default) per process; a "
+                                                "resumed run may change it")
+    tr.add_argument("--nproc", type=int, default=1, help="data-parallel processes on this machine (PyTorch DDP: "
+                                                         "gloo on CPUs, NCCL with one GPU each); for several "
+                                                         "machines use torchrun -m ecflow_opt.cli train ...")
+    tr.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -99,7 +103,7 @@ def _train(args) -> int:
 
     out = Path(args.out) if args.out else Path(args.config).with_suffix("")
     release = train(args.data, load_config(args.config), out, steps=args.steps, init=args.init,
-                    threads=args.threads)
+                    threads=args.threads, nproc=args.nproc, device=args.device)
     print(f"model written to {release}")
     return 0
 

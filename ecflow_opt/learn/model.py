@@ -188,18 +188,29 @@ class FlowModel(nn.Module):
 
     # ------------------------------------------------------------------------------------------ training
     def losses(self, image: torch.Tensor, text: torch.Tensor, tracks: torch.Tensor, goal: torch.Tensor,
-               schedule: CosineSchedule, generator: torch.Generator, goal_weight: float) -> dict[str, torch.Tensor]:
-        """L_flow, L_image and L = L_flow + λ L_image at one timestep per sample, shared by both branches."""
+               schedule: CosineSchedule, generator: torch.Generator, goal_weight: float,
+               rows: tuple[int, int] | None = None) -> dict[str, torch.Tensor]:
+        """L_flow, L_image and L = L_flow + λ L_image at one timestep per sample, shared by both branches.
+
+        ``rows`` = (first, total): the batch is rows first..first+B of a global batch of ``total`` split over
+        processes; the timesteps and noise of the whole global batch are drawn from ``generator`` (on the CPU)
+        and this batch's rows kept, so a split run draws what one process would."""
         B = image.shape[0]
+        first, total = (0, B) if rows is None else rows
+        mine = slice(first, first + B)
+
+        def draw(shape: tuple[int, ...]) -> torch.Tensor:
+            return torch.randn((total, *shape[1:]), generator=generator)[mine].to(image.device)
+
         cond = self.condition(image, text)
         start, x = self.flow_target(tracks)
-        t = torch.randint(0, schedule.steps, (B,), generator=generator)
-        noise = torch.randn(x.shape, generator=generator)
+        t = torch.randint(0, schedule.steps, (total,), generator=generator)[mine].to(image.device)
+        noise = draw(x.shape)
         v, hidden = self.flow(schedule.add_noise(x, noise, t), start, t, cond)
         out = {"flow": F.mse_loss(v, schedule.v_target(x, noise, t))}
         if self.config.goal_branch:
             g = F.interpolate(goal, size=self.config.goal_size[::-1], mode="area")
-            g_noise = torch.randn(g.shape, generator=generator)
+            g_noise = draw(g.shape)
             g_v = self.goal(schedule.add_noise(g, g_noise, t), t, cond, hidden, self.time(t))
             out["image"] = F.mse_loss(g_v, schedule.v_target(g, g_noise, t))
             out["loss"] = out["flow"] + goal_weight * out["image"]

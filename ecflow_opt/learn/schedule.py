@@ -24,6 +24,11 @@ class CosineSchedule:
         self.alpha = abar.sqrt().float()
         self.sigma = (1 - abar).sqrt().float()
 
+    def to(self, device: torch.device | str) -> CosineSchedule:
+        """Move the coefficient tables to ``device`` (where the model trains); returns self."""
+        self.alpha, self.sigma = self.alpha.to(device), self.sigma.to(device)
+        return self
+
     def _coef(self, t: torch.Tensor, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         shape = (-1,) + (1,) * (like.ndim - 1)
         return self.alpha[t].view(shape), self.sigma[t].view(shape)

@@ -12,6 +12,10 @@ loss curve. The output folder holds::
 
 ``init`` starts a new run from a release's weights (a warm restart, or fine-tuning on other data): the model
 and its EMA take the release's EMA weights; the optimiser, the schedule and the step count start afresh.
+
+``nproc`` > 1 (or ``torchrun``) trains data-parallel (:mod:`ecflow_opt.learn.distributed`): each process loads and
+runs its slice of every global batch, DDP averages the gradients, rank 0 writes the log, the checkpoints and the
+release, in the same format; a resumed run may change the process count.
 """
 
 from __future__ import annotations
@@ -31,8 +35,9 @@ from ..data.store import open_dataset
 from ..data.training import FlowTrainingSet
 from ..errors import InvalidInputError
 from ..validate import local_weights
-from .checkpoint import atomic_save, init_chain, read_release, write_release
+from .checkpoint import atomic_save, init_chain, read_release, release_path, write_release
 from .config import Config
+from .distributed import Ranks, join_from_environment, launch, mean_over_ranks
 from .model import FlowModel
 from .schedule import CosineSchedule
 from .text import make_text_encoder
@@ -57,11 +62,13 @@ def _lr_factor(step: int, cfg) -> float:
     return 0.1 + 0.9 * 0.5 * (1.0 + math.cos(math.pi * min(progress, 1.0)))
 
 
-def _batch(ds: FlowTrainingSet, idx: np.ndarray, text: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+def _batch(ds: FlowTrainingSet, idx: np.ndarray, text: dict[str, torch.Tensor],
+           device: torch.device) -> dict[str, torch.Tensor]:
     items = [ds[int(i)] for i in idx]
-    return {"image": torch.stack([it["image"] for it in items]), "goal": torch.stack([it["goal"] for it in items]),
-            "tracks": torch.stack([it["tracks"] for it in items]),
-            "text": torch.stack([text[it["instruction"]] for it in items])}
+    batch = {"image": torch.stack([it["image"] for it in items]), "goal": torch.stack([it["goal"] for it in items]),
+             "tracks": torch.stack([it["tracks"] for it in items]),
+             "text": torch.stack([text[it["instruction"]] for it in items])}
+    return {k: v.to(device) for k, v in batch.items()}
 
 
 def _peak_rss_mb() -> float:
@@ -69,7 +76,8 @@ def _peak_rss_mb() -> float:
 
 
 def train(data: str | Path, config: Config, out: str | Path, steps: int | None = None, progress: bool = True,
-          episodes: list[str] | None = None, init: str | Path | None = None, threads: int | None = None) -> Path:
+          episodes: list[str] | None = None, init: str | Path | None = None, threads: int | None = None,
+          nproc: int = 1, device: str = "cpu") -> Path:
     """Train (or resume) into ``out``; returns the path of the released ``model.pt``.
 
     Args:
@@ -83,13 +91,42 @@ def train(data: str | Path, config: Config, out: str | Path, steps: int | None =
             starts with their SHA-256.
         threads: torch CPU threads for this run (default ``config.train.threads``): a setting of the machine,
             not of the recipe, so a run resumes under another count (e.g. 1 beside other work: two threads on
-            two busy cores stall each other).
+            two busy cores stall each other); per process.
+        nproc: data-parallel processes on this machine (one GPU each on ``cuda``); the global batch
+            (``config.train.batch_size``) is split evenly between them.
+        device: ``cpu`` or ``cuda``.
     """
+    if threads is not None and (int(threads) != threads or threads < 1):
+        raise InvalidInputError(f"threads must be a positive integer, got {threads!r}")
+    if int(nproc) != nproc or nproc < 1:
+        raise InvalidInputError(f"nproc must be a positive integer, got {nproc!r}")
+    Ranks(0, int(nproc)).rows(config.train.batch_size)  # refuses a batch that does not split evenly
+    dev = _device(device)
+    if nproc > 1:
+        launch(_train_process, int(nproc), dev, data, config, out, steps, progress, episodes, init, threads, device)
+        return release_path(Path(out))
+    return _train_process(data, config, out, steps, progress, episodes, init, threads, device)
+
+
+def _device(name: str) -> torch.device:
+    if name not in ("cpu", "cuda"):
+        raise InvalidInputError(f"device must be 'cpu' or 'cuda', got {name!r}")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise InvalidInputError("device 'cuda' asked for, but torch sees no CUDA device")
+    return torch.device(name)
+
+
+def _train_process(data, config: Config, out, steps, progress: bool, episodes, init, threads, device: str) -> Path:
+    """The training loop of one process (the only one, or one rank of a process group)."""
     from tqdm import tqdm
 
     cfg = config.train
-    if threads is not None and (int(threads) != threads or threads < 1):
-        raise InvalidInputError(f"threads must be a positive integer, got {threads!r}")
+    dev = _device(device)
+    ranks = join_from_environment(dev)
+    if dev.type == "cuda":
+        dev = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
+        torch.cuda.set_device(dev)
+    first, global_batch = ranks.rows(cfg.batch_size)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(cfg.threads if threads is None else int(threads))
@@ -97,21 +134,23 @@ def train(data: str | Path, config: Config, out: str | Path, steps: int | None =
     dataset, ds, encoder, text, model = _setup(data, config, episodes)
     state_path, log_path = out / "train_state.pt", out / "loss.csv"
     chain = _warm_start(model, config, init) if init is not None and not state_path.exists() else []
-    run = _Run(model, config)
+    run = _Run(model, config, dev, ranks)
     step, elapsed = 0, 0.0
     if state_path.exists():
         step, elapsed, chain = run.resume(state_path)
-    _truncate_log(log_path, step)
+    if ranks.main:
+        _truncate_log(log_path, step)
     total = cfg.steps if steps is None else min(int(steps), cfg.steps)
     per_epoch = max(1, len(ds) // cfg.batch_size)
     sums, count = dict.fromkeys(("loss", "flow", "image"), 0.0), 0
-    bar = tqdm(total=total, initial=step, unit="step", desc="train", disable=not progress)
+    bar = tqdm(total=total, initial=step, unit="step", desc="train", disable=not (progress and ranks.main))
     t_last = time.perf_counter()
     while step < total:
         epoch, k = divmod(step, per_epoch)
         ds.set_epoch(epoch)
         order = np.random.default_rng([cfg.seed, epoch]).permutation(len(ds))
-        losses = run.step(_batch(ds, order[k * cfg.batch_size : (k + 1) * cfg.batch_size], text), step)
+        mine = order[k * global_batch + first : k * global_batch + first + global_batch // ranks.world]
+        losses = run.step(_batch(ds, mine, text, dev), step, (first, global_batch))
         step += 1
         for key in sums:
             sums[key] += losses[key].item() if key in losses else 0.0
@@ -120,19 +159,23 @@ def train(data: str | Path, config: Config, out: str | Path, steps: int | None =
         if step % cfg.log_every == 0 or step == total:
             now = time.perf_counter()
             elapsed, t_last = elapsed + now - t_last, now
-            _append_log(log_path, [step, *(sums[k] / count for k in sums), run.opt.param_groups[0]["lr"], elapsed,
-                                   _peak_rss_mb()])
-            bar.set_postfix(loss=f"{sums['loss'] / count:.4f}")
+            means = mean_over_ranks([sums[k] / count for k in sums], dev)
+            if ranks.main:
+                _append_log(log_path, [step, *means, run.opt.param_groups[0]["lr"], elapsed, _peak_rss_mb()])
+            bar.set_postfix(loss=f"{means[0]:.4f}")
             sums, count = dict.fromkeys(sums, 0.0), 0
-        if step % cfg.checkpoint_every == 0 or step == total:
+        if (step % cfg.checkpoint_every == 0 or step == total) and ranks.main:
             elapsed, t_last = elapsed + time.perf_counter() - t_last, time.perf_counter()
             run.save(state_path, step, elapsed, chain)
             plot_losses(log_path, out / "loss.png")
     bar.close()
     trained = {"steps": step, "seconds": elapsed, "init": chain[0] if chain else None, "init_chain": chain,
                "dataset": str(dataset.path), "episodes": [ep.name for ep in ds.episodes],
-               "peak_rss_mb": _peak_rss_mb()}
-    return write_release(out / "model.pt", config.to_dict(), encoder, run.ema.state_dict(), trained)
+               "peak_rss_mb": _peak_rss_mb(), "processes": ranks.world, "device": dev.type}
+    if not ranks.main:
+        return release_path(out)
+    return write_release(out / "model.pt", config.to_dict(), encoder, {k: v.cpu() for k, v in
+                                                                      run.ema.state_dict().items()}, trained)
 
 
 def _setup(data: str | Path, config: Config, episodes: list[str] | None):
@@ -166,13 +209,26 @@ def _warm_start(model: FlowModel, config: Config, init: str | Path) -> list[dict
     return init_chain(init, release)
 
 
+class _Objective(torch.nn.Module):
+    """The training losses as a module's forward, the call DDP wraps to average the gradients."""
+
+    def __init__(self, model: FlowModel, schedule: CosineSchedule, generator: torch.Generator, goal_weight: float):
+        super().__init__()
+        self.model, self.schedule, self.generator, self.goal_weight = model, schedule, generator, goal_weight
+
+    def forward(self, batch: dict[str, torch.Tensor], rows: tuple[int, int]) -> dict[str, torch.Tensor]:
+        return self.model.losses(batch["image"], batch["text"], batch["tracks"], batch["goal"], self.schedule,
+                                 self.generator, self.goal_weight, rows)
+
+
 class _Run:
     """The optimiser state of a run: model, its EMA, AdamW (goal branch on its own learning rate), the
-    diffusion noise generator."""
+    diffusion noise generator (on the CPU, the same on every rank)."""
 
-    def __init__(self, model: FlowModel, config: Config):
+    def __init__(self, model: FlowModel, config: Config, device: torch.device, ranks: Ranks):
         cfg, mcfg = config.train, config.model
-        self.model, self.config = model, config
+        model = model.to(device)
+        self.model, self.config, self.device = model, config, device
         self.ema = copy.deepcopy(model).requires_grad_(False)
         goal_params = list(model.goal.parameters()) if mcfg.goal_branch else []
         ids = {id(p) for p in goal_params}
@@ -181,15 +237,23 @@ class _Run:
             groups.append({"params": goal_params, "lr": cfg.goal_lr, "base_lr": cfg.goal_lr})
         self.opt = torch.optim.AdamW(groups, weight_decay=cfg.weight_decay)
         self.gen = torch.Generator().manual_seed(cfg.seed)
-        self.schedule = CosineSchedule(mcfg.diffusion_steps)
+        self.schedule = CosineSchedule(mcfg.diffusion_steps).to(device)
+        self.objective = _Objective(model, self.schedule, self.gen, cfg.goal_loss_weight)
+        if ranks.world > 1:
+            from torch.nn.parallel import DistributedDataParallel
 
-    def step(self, batch: dict[str, torch.Tensor], step: int) -> dict[str, torch.Tensor]:
-        """One optimiser step at learning-rate schedule position ``step``, then the EMA update."""
+            self.objective = DistributedDataParallel(self.objective,
+                                                     device_ids=[device.index] if device.type == "cuda" else None)
+
+    def step(self, batch: dict[str, torch.Tensor], step: int, rows: tuple[int, int] | None = None
+             ) -> dict[str, torch.Tensor]:
+        """One optimiser step at learning-rate schedule position ``step`` on ``batch`` (rows ``rows`` of the
+        global batch; default all of it), then the EMA update."""
         cfg = self.config.train
         for g in self.opt.param_groups:
             g["lr"] = g["base_lr"] * _lr_factor(step, cfg)
-        losses = self.model.losses(batch["image"], batch["text"], batch["tracks"], batch["goal"], self.schedule,
-                                   self.gen, cfg.goal_loss_weight)
+        n = batch["image"].shape[0]
+        losses = self.objective(batch, rows or (0, n))
         self.opt.zero_grad(set_to_none=True)
         losses["loss"].backward()
         torch.nn.utils.clip_grad_norm_(self.model.parameters(), cfg.grad_clip)
@@ -207,13 +271,13 @@ class _Run:
 
     def resume(self, path: Path) -> tuple[int, float, list[dict]]:
         """Load a ``train_state.pt``; returns its step, elapsed seconds and warm-start chain."""
-        state = torch.load(path, weights_only=False)
+        state = torch.load(path, weights_only=False, map_location=self.device)
         if Config.from_dict(state["config"]).to_dict() != self.config.to_dict():  # older states lack new defaults
             raise InvalidInputError(f"{path} was written with another config; use another --out or remove it")
         self.model.load_state_dict(state["model"])
         self.ema.load_state_dict(state["ema"])
         self.opt.load_state_dict(state["optimizer"])
-        self.gen.set_state(state["generator"])
+        self.gen.set_state(state["generator"].cpu())
         chain = state.get("init_chain")
         if chain is None:  # a state that recorded only its start
             chain = [state["init"]] if state.get("init") else []
