@@ -139,6 +139,10 @@ class MissingDependencyError(ECFlowError, ImportError):
         super().__init__(f"{package!r} is required for this feature: {how}")
 
 
+class ExecutorError(ECFlowError, RuntimeError):
+    """A job could not be run: its worker process died more often than it may be retried."""
+
+
 class RenderingError(ECFlowError, RuntimeError):
     """MuJoCo's offscreen renderer could not start (no OpenGL backend for a headless machine)."""
 
@@ -147,6 +151,7 @@ __all__ = [
     "CompilationError",
     "DatasetError",
     "ECFlowError",
+    "ExecutorError",
     "InvalidInputError",
     "JointLimitError",
     "MissingDependencyError",

@@ -12,7 +12,7 @@ PACKAGE = Path(__file__).resolve().parent.parent / "ecflow_opt"
 # the layers of docs/architecture.md, bottom first; a module may import its own layer and the ones below
 LAYERS = [
     ["errors"],
-    ["optional", "validate", "provenance"],
+    ["optional", "validate", "provenance", "parallel"],
     ["camera", "display", "robot", "robot_builder", "mjcf", "robot_loading"],
     ["kinematics", "flow", "compiled", "ik"],
     ["points", "losses", "synthetic", "plots", "tabletop", "dynamics"],

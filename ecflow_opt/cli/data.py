@@ -19,6 +19,7 @@ from ..data.sampling import SPREADS
 from ..data.store import DEFAULT_SMALL_SIZE, open_dataset
 from ..data.tracking import TRACKERS
 from ..errors import ECFlowError
+from ..parallel import add_executor_arguments
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -51,7 +52,7 @@ def _collect_options(p: argparse.ArgumentParser, camera: str, workers: int) -> N
     p.add_argument("--camera", default=camera)
     p.add_argument("--width", type=int, default=320)
     p.add_argument("--height", type=int, default=240)
-    p.add_argument("--workers", type=int, default=workers)
+    add_executor_arguments(p, workers)
     p.add_argument("--keep-videos", help="also save the recorded videos (.npz) in this folder")
 
 
@@ -72,6 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--instruction", help="instruction for videos that carry none")
     b.add_argument("--fps", type=float, help="frame rate for image folders")
     _common(b, tracker="lk", mask="simulator")
+    add_executor_arguments(b)
     info = sub.add_parser("info", help="summarise (and with --verify, fully check) a dataset")
     info.add_argument("dataset")
     info.add_argument("--verify", action="store_true", help="read every chunk and check checksums and shapes")
@@ -95,18 +97,21 @@ def main(argv: list[str] | None = None) -> int:
 
             seeds = list(range(args.first_seed, args.first_seed + args.episodes))
             ds = collect_metaworld(parse_tasks(args.tasks), seeds, args.out, _config(args), workers=args.workers,
-                                   videos_dir=args.keep_videos, command=command, camera=args.camera,
-                                   width=args.width, height=args.height)
+                                   videos_dir=args.keep_videos, command=command, executor=args.executor,
+                                   ray_address=args.ray_address, camera=args.camera, width=args.width,
+                                   height=args.height)
         elif args.command == "collect-robosuite":
             from ..sim.robosuite_demos import collect_robosuite
 
             seeds = list(range(args.first_seed, args.first_seed + args.episodes))
             ds = collect_robosuite(args.tasks.split(","), seeds, args.out, _config(args), workers=args.workers,
-                                   videos_dir=args.keep_videos, command=command, camera=args.camera,
-                                   width=args.width, height=args.height)
+                                   videos_dir=args.keep_videos, command=command, executor=args.executor,
+                                   ray_address=args.ray_address, camera=args.camera, width=args.width,
+                                   height=args.height)
         elif args.command == "build":
             ds = build_dataset(list_videos(args.videos), args.out, _config(args), instruction=args.instruction,
-                               fps=args.fps, command=command)
+                               fps=args.fps, command=command, workers=args.workers, executor=args.executor,
+                               ray_address=args.ray_address)
         else:
             ds = open_dataset(args.dataset, verify=args.verify)
             print((ds.path / "README.md").read_text() if (ds.path / "README.md").exists() else ds.path)

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InvalidInputError
+from ..parallel import map_jobs
 from ..robot import Robot
 from .masks import MASK_SOURCES, Sam2Masker, frame0_mask
 from .sampling import SPREADS, sample_points
@@ -20,6 +21,8 @@ from .store import DEFAULT_SMALL_SIZE, Episode, FlowDataset, downsample
 from .trackers import Tracker
 from .tracking import TRACKERS, make_tracker
 from .video import Video, read_video
+
+VIDEOS_PER_WORKER = 8  # a worker process is replaced after this many videos
 
 
 @dataclass(frozen=True)
@@ -87,6 +90,16 @@ class EpisodeBuilder:
                        cfg.tracker, cfg.mask, spread, dict(video.meta))
 
 
+_BUILDER: list[EpisodeBuilder] = []  # this process's last builder (its models stay loaded between jobs)
+
+
+def builder_for(config: BuildConfig) -> EpisodeBuilder:
+    """An :class:`EpisodeBuilder` for ``config``, reused while a process builds under the same config."""
+    if not _BUILDER or _BUILDER[0].config != config:
+        _BUILDER[:] = [EpisodeBuilder(config)]
+    return _BUILDER[0]
+
+
 def episode_from_video(video: Video, config: BuildConfig | None = None) -> Episode:
     """One :class:`Episode` from ``video`` (see :class:`BuildConfig`)."""
     return EpisodeBuilder(config or BuildConfig())(video)
@@ -94,28 +107,41 @@ def episode_from_video(video: Video, config: BuildConfig | None = None) -> Episo
 
 def build_dataset(videos: Iterable[str | Path | Video], out: str | Path, config: BuildConfig | None = None,
                   instruction: str | None = None, fps: float | None = None, progress: bool = True,
-                  command: str | None = None) -> FlowDataset:
+                  command: str | None = None, workers: int = 1, executor: str = "local",
+                  ray_address: str | None = None) -> FlowDataset:
     """Build (or resume) the dataset ``out`` from ``videos`` (paths or :class:`Video` s); episodes whose name is
     already in the dataset are skipped. An episode read from a path is named after the file (or folder), without
-    its suffix. ``instruction`` / ``fps`` apply to videos that carry none."""
+    its suffix. ``instruction`` / ``fps`` apply to videos that carry none. ``workers``, ``executor`` and
+    ``ray_address``: :func:`ecflow_opt.parallel.map_jobs` (each worker writes the episodes it builds)."""
     from tqdm import tqdm
 
     config = config or BuildConfig()
     ds = FlowDataset.create(out, config.small_size)
-    builder = EpisodeBuilder(config)
     items = list(videos)
-    for item in tqdm(items, unit="video", desc="episodes", disable=not progress):
-        name = item.name if isinstance(item, Video) else _name_of(Path(item))
-        if name in ds:
-            continue
-        video = item if isinstance(item, Video) else read_video(item, fps=fps).replace(name=name)
-        if instruction is not None and not video.instruction:
-            video = video.replace(instruction=instruction)
-        if not video.instruction:
-            raise InvalidInputError(f"video {video.name!r} has no instruction; pass one (--instruction)")
-        ds.add(builder(video))
+    jobs = [(item, str(out), config, instruction, fps) for item in items if _item_name(item) not in ds]
+    bar = tqdm(total=len(items), initial=len(items) - len(jobs), unit="video", desc="episodes", disable=not progress)
+    for _ in map_jobs(_build_one, jobs, workers, executor, ray_address, fresh_every=VIDEOS_PER_WORKER):
+        bar.update()
+    bar.close()
     ds.write_card(command)
     return ds
+
+
+def _item_name(item: str | Path | Video) -> str:
+    return item.name if isinstance(item, Video) else _name_of(Path(item))
+
+
+def _build_one(job: tuple) -> str:
+    """Worker: read one video, build its episode, add it to the dataset; returns its name."""
+    item, out, config, instruction, fps = job
+    name = _item_name(item)
+    video = item if isinstance(item, Video) else read_video(item, fps=fps).replace(name=name)
+    if instruction is not None and not video.instruction:
+        video = video.replace(instruction=instruction)
+    if not video.instruction:
+        raise InvalidInputError(f"video {video.name!r} has no instruction; pass one (--instruction)")
+    FlowDataset(out, config.small_size).add(builder_for(config)(video))
+    return name
 
 
 def _name_of(path: Path) -> str:

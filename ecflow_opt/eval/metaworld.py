@@ -18,6 +18,7 @@ import sys
 from pathlib import Path
 
 from ..errors import InvalidInputError
+from ..parallel import add_executor_arguments, check_executor
 from ..provenance import code_version
 from ..sim.scene import PERCEPTIONS
 from .flow_sources import add_flow_arguments, checkpoint_sha256, flow_source
@@ -94,7 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ideal: the simulator's segmentation and depth; realistic: a depth sensor model and the "
                         "robot's kinematic mask, no segmentation (what a real robot has)")
     p.add_argument("--max-steps", dest="max_steps", type=int, default=500)
-    p.add_argument("--workers", type=int, default=1)
+    add_executor_arguments(p)
     p.add_argument("--out", type=Path, default=Path("results.jsonl"))
     p.add_argument("--media", type=int, default=0, help="save a GIF rollout and a flow overlay for this many episodes")
     p.add_argument("--media-dir", type=Path, default=Path("media"))
@@ -108,6 +109,7 @@ def main(argv: list[str] | None = None) -> int:
         tasks, seeds = parse_tasks(args.tasks), parse_seeds(args.seeds)
         if args.workers < 1:
             raise InvalidInputError("--workers must be >= 1")
+        check_executor(args.executor, args.ray_address)
         if args.samples < 1 or (args.samples > 1 and args.flow != "model"):
             raise InvalidInputError("--samples must be >= 1, and above 1 only with --flow model")
     except InvalidInputError as exc:
@@ -116,7 +118,8 @@ def main(argv: list[str] | None = None) -> int:
     settings = settings_of(args)
     media = str(args.media_dir)
     mine = run_episodes(args.out, settings, [(t, s) for t in tasks for s in seeds], run_episode, args.workers,
-                        "meta-world", lambda i: media if i < args.media else None)
+                        "meta-world", lambda i: media if i < args.media else None, executor=args.executor,
+                        ray_address=args.ray_address)
     wanted = [r for r in mine if r["task"] in tasks and r["seed"] in seeds]
     summary = summarize(wanted, tasks)
     if args.json:

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InvalidInputError
+from ..parallel import add_executor_arguments, check_executor
 from ..provenance import code_version
 from ..sim.mujoco_scene import PERCEPTIONS
 from ..sim.robosuite_env import ROBOSUITE_TASKS
@@ -85,7 +86,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--perception", choices=PERCEPTIONS, default="ideal")
     p.add_argument("--max-seconds", dest="max_seconds", type=float, default=20.0, help="simulated time limit, s")
     p.add_argument("--max-plans", dest="max_plans", type=int, default=3)
-    p.add_argument("--workers", type=int, default=1)
+    add_executor_arguments(p)
     p.add_argument("--out", type=Path, default=Path("results_robosuite.jsonl"))
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of the table")
     return p
@@ -98,12 +99,14 @@ def main(argv: list[str] | None = None) -> int:
         seeds = parse_seeds(args.seeds)
         if args.workers < 1:
             raise InvalidInputError("--workers must be >= 1")
+        check_executor(args.executor, args.ray_address)
     except InvalidInputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     settings = {k: getattr(args, k) for k in ROBOSUITE_SETTINGS}
     mine = run_episodes(args.out, settings, [(t, s) for t in tasks for s in seeds], run_episode, args.workers,
-                        "robosuite", episodes_per_worker=EPISODES_PER_WORKER)
+                        "robosuite", episodes_per_worker=EPISODES_PER_WORKER, executor=args.executor,
+                        ray_address=args.ray_address)
     wanted = [r for r in mine if r["task"] in tasks and r["seed"] in seeds]
     summary = {**summarize(wanted, tasks), "tracking": tracking_summary(wanted)}
     if args.json:

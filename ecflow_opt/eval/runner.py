@@ -8,7 +8,6 @@ every few episodes: MuJoCo's offscreen contexts do not return all their memory.
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
 import os
 import resource
 import sys
@@ -20,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..parallel import check_executor, map_jobs
+from ..provenance import code_version
 from .results import read_results, setting_of
 
 EPISODES_PER_WORKER = 8
@@ -46,17 +47,20 @@ def recorded_episode(record: dict, opened: list) -> Iterator[None]:
 
 def run_episodes(out: Path, settings: dict, episodes: list[tuple[str, int]], run_episode: Callable[[tuple], dict],
                  workers: int = 1, desc: str = "episodes", extra: Callable[[int], object] | None = None,
-                 episodes_per_worker: int = EPISODES_PER_WORKER) -> list[dict]:
+                 episodes_per_worker: int = EPISODES_PER_WORKER, executor: str = "local",
+                 ray_address: str | None = None) -> list[dict]:
     """Run the ``(task, seed)`` episodes not yet in ``out`` with these settings; returns every record of these
     settings in ``out`` (old and new). ``run_episode`` gets ``(task, seed, settings, extra(i))`` and must not
     raise; ``extra`` gives the i-th new job's extra argument (default None); a worker process is replaced
-    after ``episodes_per_worker`` episodes."""
+    after ``episodes_per_worker`` episodes. ``executor``/``ray_address``: :func:`ecflow_opt.parallel.map_jobs`
+    (an episode whose Ray worker died three times is recorded once, as an error)."""
+    check_executor(executor, ray_address)
     mine = [r for r in read_results(out) if all(setting_of(r, k) == v for k, v in settings.items())]
     done = {(r["task"], r["seed"]) for r in mine}
     todo = [e for e in episodes if e not in done]
     jobs = [(t, s, settings, extra(i) if extra else None) for i, (t, s) in enumerate(todo)]
     print(f"{len(episodes)} episodes, {len(episodes) - len(todo)} already in {out}, running {len(todo)} on "
-          f"{workers} worker(s)", file=sys.stderr)
+          f"{workers} worker(s) ({executor})", file=sys.stderr)
     if not jobs:
         return mine
     from tqdm import tqdm
@@ -67,14 +71,9 @@ def run_episodes(out: Path, settings: dict, episodes: list[tuple[str, int]], run
         if torn:
             f.write("\n")
         bar = tqdm(total=len(jobs), unit="episode", desc=desc)
-        pool = None
-        if workers == 1 and len(jobs) <= episodes_per_worker:
-            results = map(run_episode, jobs)
-        else:
-            pool = mp.get_context("spawn").Pool(workers, maxtasksperchild=episodes_per_worker)
-            results = pool.imap_unordered(run_episode, jobs)
         try:
-            for record in results:
+            for _, record in map_jobs(run_episode, jobs, workers, executor, ray_address, episodes_per_worker,
+                                      lost=_lost_episode):
                 f.write(json.dumps(record) + "\n")
                 f.flush()
                 os.fsync(f.fileno())
@@ -83,6 +82,11 @@ def run_episodes(out: Path, settings: dict, episodes: list[tuple[str, int]], run
                 bar.set_postfix(success=f"{np.mean([r['success'] for r in mine]):.2f}")
         finally:
             bar.close()
-            if pool is not None:
-                pool.terminate()
     return mine
+
+
+def _lost_episode(job: tuple, message: str) -> dict:
+    """The record of an episode whose worker process never came back (a failure, never a success)."""
+    task, seed, settings, _ = job
+    return {"task": task, "seed": seed, **settings, "success": False, "code_version": code_version(),
+            "status": f"error: {message}"}

@@ -16,7 +16,7 @@ from pathlib import Path
 from ..data.build import BuildConfig, EpisodeBuilder
 from ..data.store import FlowDataset
 from ..data.video import Video, save_video
-from .collect import run_collection
+from .collect import Workers, run_collection
 from .demos import DemoRecorder
 from .joint_control import JointController
 from .robosuite_env import ROBOSUITE_TASKS
@@ -65,11 +65,13 @@ def _collect_one(job: tuple) -> tuple[str, float, int]:
 
 def collect_robosuite(tasks: Sequence[str], seeds: Sequence[int], out: str | Path, config: BuildConfig | None = None,
                       workers: int = 1, videos_dir: str | Path | None = None, progress: bool = True,
-                      command: str | None = None, **record_options) -> FlowDataset:
+                      command: str | None = None, executor: str = "local", ray_address: str | None = None,
+                      **record_options) -> FlowDataset:
     """Record the expert on every (task, seed) and build the episodes into dataset ``out`` (resumes; see
     :func:`ecflow_opt.sim.collect.collect_metaworld`). A config's kinematic robot is the simulator's Panda."""
     names = [(robosuite_task(t).name, int(s)) for t in tasks for s in seeds]
-    return run_collection(_collect_one, names, out, config, workers, videos_dir, progress, command, record_options)
+    return run_collection(_collect_one, names, out, config, Workers(workers, executor, ray_address), videos_dir,
+                          progress, command, record_options)
 
 
 __all__ = ["ROBOSUITE_TASKS", "collect_robosuite", "record_robosuite_demo"]
