@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -104,7 +105,8 @@ def _train(args) -> int:
     out = Path(args.out) if args.out else Path(args.config).with_suffix("")
     release = train(args.data, load_config(args.config), out, steps=args.steps, init=args.init,
                     threads=args.threads, nproc=args.nproc, device=args.device)
-    print(f"model written to {release}")
+    if os.environ.get("RANK", "0") == "0":  # under torchrun, the first process speaks for all
+        print(f"model written to {release}")
     return 0
 
 
