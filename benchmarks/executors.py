@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -26,6 +27,8 @@ from ecflow_opt.parallel import map_jobs
 from ecflow_opt.provenance import code_version
 
 TIMING_FIELDS = ("wall_s", "solve_s", "flow_s", "peak_rss_mb")
+# Ray starts its workers at niceness 15; at 0, as the local pool's, on a machine shared with other work
+os.environ.setdefault("RAY_worker_niceness", "0")
 SCALES = (8, 64, 512)
 
 

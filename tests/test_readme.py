@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
 DOCS = [README, *sorted((ROOT / "docs").glob("*.md"))]
 MAX_README_BYTES = 12_000
-TOOLS = {"sha256sum", "pip"}  # system tools a doc may name
+TOOLS = {"sha256sum", "pip", "ray", "torchrun"}  # system tools and the dependencies' tools a doc may name
 
 
 def _blocks(path: Path, lang: str) -> list[str]:
