@@ -1,7 +1,9 @@
 """``ecflow demo``: one Meta-World episode driven by the released flow model, saved as a video and a flow overlay.
 
-``run_metaworld_demo`` builds the scene (task, seed), predicts EC-Flow from the first image, the instruction
-and points sampled on the robot's mask with the checkpoint, solves the joint plan over the whole horizon,
+``run_metaworld_demo`` builds the scene (task, seed) under the realistic perception (a depth sensor model, the
+robot's kinematic mask, no segmentation), predicts EC-Flow from the first image, the instruction and points
+sampled on the robot's mask with the checkpoint (default ``models/metaworld_realistic``, trained on tracked
+video without simulator truth), solves the joint plan over the whole horizon,
 time-parameterises it and executes it in closed loop (replanning when the hand stalls), with a progress bar
 over the control steps. It writes ``<out>/<task>_seed<seed>.mp4`` (the rollout), ``..._flow.png`` (the first
 predicted flow over its image) and ``..._result.json``.
@@ -27,13 +29,13 @@ from .errors import InvalidInputError
 from .provenance import code_version
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
-RELEASED_CHECKPOINT = MODELS / "metaworld_shift" / "model.pt"
+RELEASED_CHECKPOINT = MODELS / "metaworld_realistic" / "model.pt"
 ROBOSUITE_CHECKPOINT = MODELS / "robosuite" / "model.pt"
 DEMO_FLOWS = ("model", "oracle")
 
 
 def released_checkpoint(path: Path = RELEASED_CHECKPOINT) -> Path:
-    """A released flow model of the source tree (default the Meta-World release, ``models/metaworld_shift``)."""
+    """A released flow model of the source tree (default the Meta-World release, ``models/metaworld_realistic``)."""
     if not path.is_file():
         raise InvalidInputError(f"the released checkpoint is not at {path} (it ships with the source "
                                 "tree: install with `pip install -e .` from a clone, or pass --checkpoint PATH)")
@@ -58,7 +60,7 @@ def demo_flow_source(scene, flow: str, checkpoint: str | Path | None, seed: int,
 
 def run_metaworld_demo(task: str = "door-open", seed: int = 0, flow: str = "model", checkpoint: str | None = None,
                        mode: str = "full", out: str | Path = "demo", video_format: str = "mp4",
-                       max_steps: int = 500, progress: bool = True, perception: str = "ideal") -> dict:
+                       max_steps: int = 500, progress: bool = True, perception: str = "realistic") -> dict:
     """Run one episode and save its media (see the module docstring); returns the episode record with the
     paths of what was written under ``"files"``."""
     from tqdm import tqdm

@@ -22,15 +22,15 @@ def _add_demo(sub) -> None:
     demo.add_argument("--flow", choices=("model", "oracle"),
                       help="model: the checkpoint's predicted flow (Meta-World's default); oracle: the scripted "
                            "expert's (robosuite's default)")
-    demo.add_argument("--checkpoint", help="a model.pt (default: the suite's release, models/metaworld_shift/model.pt "
-                                           "or models/robosuite/model.pt)")
+    demo.add_argument("--checkpoint", help="a model.pt (default: the suite's release, models/metaworld_realistic/"
+                                           "model.pt or models/robosuite/model.pt)")
     demo.add_argument("--mode", choices=MODES, default="full")
     demo.add_argument("--out", default="demo", help="output folder (default demo/)")
     demo.add_argument("--format", dest="video_format", choices=("mp4", "gif"), default="mp4")
     demo.add_argument("--max-steps", dest="max_steps", type=int, default=500, help="episode step limit")
     demo.add_argument("--perception", choices=("ideal", "realistic"),
                       help="realistic: a depth sensor model and the robot's kinematic mask, no segmentation "
-                           "(default: realistic for robosuite's model flow, ideal otherwise)")
+                           "(default: realistic for a model's flow, ideal for the oracle's)")
     demo.add_argument("--synthetic", action="store_true",
                       help="instead: solve a synthetic scene in every mode (no MuJoCo, no torch)")
     demo.add_argument("--robot", default="franka", help="--synthetic: franka, sawyer or a URDF path")
@@ -81,16 +81,15 @@ def _demo(args) -> int:
 
     if args.synthetic:
         return run_synthetic_demo(args.robot, args.seed)
+    flow = args.flow or ("oracle" if args.suite == "robosuite" else "model")
+    perception = args.perception or ("realistic" if flow == "model" else "ideal")
     if args.suite == "robosuite":
-        flow = args.flow or "oracle"
         record = run_robosuite_demo(args.task or "Lift", args.seed, args.out, args.video_format,
-                                    perception=args.perception or ("realistic" if flow == "model" else "ideal"),
-                                    flow=flow, checkpoint=args.checkpoint)
+                                    perception=perception, flow=flow, checkpoint=args.checkpoint)
         took = f"{record['seconds_simulated']:.1f} s"
     else:
-        record = run_metaworld_demo(args.task or "door-open", args.seed, args.flow or "model", args.checkpoint,
-                                    args.mode, args.out, args.video_format, args.max_steps,
-                                    perception=args.perception or "ideal")
+        record = run_metaworld_demo(args.task or "door-open", args.seed, flow, args.checkpoint, args.mode, args.out,
+                                    args.video_format, args.max_steps, perception=perception)
         took = f"{record['steps']} steps"
     print(f"{record['task']} seed {record['seed']}: {'success' if record['success'] else 'failure'} "
           f"after {took}, {record['plans']} plan(s) ({record['status']})")
