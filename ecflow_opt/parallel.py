@@ -23,6 +23,7 @@ from .errors import ExecutorError, InvalidInputError, MissingDependencyError
 
 EXECUTORS = ("local", "ray")
 RAY_RETRIES = 2  # re-runs of a job whose worker process died
+JOBS_PER_WORKER = 8  # the usual fresh_every: a worker replaced after this many jobs (MuJoCo's contexts keep memory)
 # Ray reads this at import (ray_constants.ENABLE_RAY_CLUSTER): off, a node takes the loopback address instead of
 # its network one (ray.init maps an explicit 127.0.0.1 back to the network address), so a local instance started
 # here listens on 127.0.0.1 only

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InvalidInputError
-from ..parallel import map_jobs
+from ..parallel import JOBS_PER_WORKER, map_jobs
 from ..robot import Robot
 from .masks import MASK_SOURCES, Sam2Masker, frame0_mask
 from .sampling import SPREADS, sample_points
@@ -21,8 +21,6 @@ from .store import DEFAULT_SMALL_SIZE, Episode, FlowDataset, downsample
 from .trackers import Tracker
 from .tracking import TRACKERS, make_tracker
 from .video import Video, read_video
-
-VIDEOS_PER_WORKER = 8  # a worker process is replaced after this many videos
 
 
 @dataclass(frozen=True)
@@ -120,7 +118,7 @@ def build_dataset(videos: Iterable[str | Path | Video], out: str | Path, config:
     items = list(videos)
     jobs = [(item, str(out), config, instruction, fps) for item in items if _item_name(item) not in ds]
     bar = tqdm(total=len(items), initial=len(items) - len(jobs), unit="video", desc="episodes", disable=not progress)
-    for _ in map_jobs(_build_one, jobs, workers, executor, ray_address, fresh_every=VIDEOS_PER_WORKER):
+    for _ in map_jobs(_build_one, jobs, workers, executor, ray_address, fresh_every=JOBS_PER_WORKER):
         bar.update()
     bar.close()
     ds.write_card(command)

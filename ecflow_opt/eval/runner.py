@@ -19,11 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..parallel import check_executor, map_jobs
+from ..parallel import JOBS_PER_WORKER, check_executor, map_jobs
 from ..provenance import code_version
 from .results import read_results, setting_of
 
-EPISODES_PER_WORKER = 8
+EPISODES_PER_WORKER = JOBS_PER_WORKER
 
 
 @contextmanager

@@ -11,11 +11,9 @@ from pathlib import Path
 from ..data.build import BuildConfig, builder_for
 from ..data.store import FlowDataset
 from ..data.video import save_video
-from ..parallel import map_jobs
+from ..parallel import JOBS_PER_WORKER, map_jobs
 from .demos import demo_name, record_demo
 from .tasks import task_info
-
-EPISODES_PER_WORKER = 8  # a worker process is replaced after this many (MuJoCo's contexts keep memory)
 
 
 def _collect_one(job: tuple) -> tuple[str, float, int]:
@@ -67,7 +65,7 @@ def run_collection(worker, names: list[tuple[str, int]], out: str | Path, config
             for t, s in names if demo_name(t, s) not in ds]
     bar = tqdm(total=len(names), initial=len(names) - len(jobs), unit="episode", desc="collect", disable=not progress)
     for _ in map_jobs(worker, jobs, workers.count, workers.executor, workers.ray_address,
-                      fresh_every=EPISODES_PER_WORKER):
+                      fresh_every=JOBS_PER_WORKER):
         bar.update()
     bar.close()
     ds.write_card(command)
