@@ -1,276 +1,243 @@
-"""The multi-horizon NLP of ``full`` mode, built once per set-up and solved often.
+"""``full`` mode: the multi-horizon NLP solved by IPOPT through CasADi, its terms evaluated numerically.
 
     min_{q_1..q_T}  Σ_t Σ_i w_{i,t} ρ(‖π(P · T_{j(i)}(q_t) · p_i) − uv_{i,t}‖²) / Σ w
                     + λ Σ_t ‖q_t − q_{t−1}‖²        s.t.  q_min ≤ q_t ≤ q_max  (and |q_t − q_{t−1}| ≤ Δ),
 
-with p_i a point's link-frame coordinates at q_0, P = K [R_cw | t_cw] the camera, ρ a robust loss
-(:mod:`ecflow_opt.losses`) and w_{i,t} the weights of :class:`~ecflow_opt.prepared.PreparedPoints`. IPOPT
-solves it through CasADi with an exact gradient and, by default, the Gauss-Newton Hessian Σ 2 w ρ'(s) JᵀJ
-(positive semi-definite; ``hessian="exact"`` gives CasADi's exact Hessian). Both are written through the joints'
-3x4 projection matrices G_k = P · oM_k(q_t): a point i on joint k projects as G_k [x_i; 1], x_i its coordinates
-in the joint frame, so per-point derivatives are summed per joint and then chained through ∂G_k/∂q.
-
-The symbolic problem is cached per (robot, T, slots per joint, options): camera, points, targets, weights and
-which point sits in which slot are parameters. Slot capacities carry 20 % head-room and only grow, so after a
-few calls one problem serves every flow.
+(``docs/solver.md``). IPOPT receives the cost, the exact gradient and the Gauss-Newton Hessian as CasADi
+callbacks into :class:`~ecflow_opt.horizon_terms.HorizonTerms`: one pass over the points per iterate serves
+all three, and the Hessian is handed over in its block-tridiagonal pattern (frames couple only through the
+smoothness term). Nothing depends on the number of points, so one problem per (robot, T, options) serves
+every flow and building it takes milliseconds. ``backend="symbolic"`` solves the same NLP as one CasADi graph
+(:mod:`ecflow_opt.symbolic_problem`), the reference this module is tested and benchmarked against.
 """
 
 from __future__ import annotations
 
+import importlib.util
+import logging
+import threading
 import time
 
 import casadi as ca
 import numpy as np
-import pinocchio as pin
 
-from .compiled import compiled_functions
-from .errors import InvalidInputError
-from .kinematics import frame_poses, pinocchio_configuration, symbolic_joint_poses
-from .losses import robust_loss
-from .points import link_points_to_world
+from .errors import InvalidInputError, MissingDependencyError
+from .horizon_terms import HorizonPoints, HorizonTerms
 from .prepared import PreparedPoints
 from .robot import Robot
 from .solution import Solution
-from .solve_options import SolveOptions
+from .solve_options import SolveOptions, ipopt_options
+from .symbolic_problem import symbolic_problem
 
-SLOT_BLOCK = 8  # slot capacities are multiples of this
-SLOT_HEADROOM = 1.2  # capacity per joint = 1.2 x the points it has, so similar flows reuse a problem
-MIN_DEPTH_M = 1e-6  # the projection's depth is clamped here (a slot behind the camera has weight 0 anyway)
 WEIGHT_FLOOR = 1e-12  # weights are normalised by max(Σw, this)
-# IPOPT: a monotone barrier from a small μ (the start, q0 repeated, lies well inside the limits)
-IPOPT_MU_INIT = 1e-4
-ACCEPTABLE_TOL_FACTOR = 10.0  # stop at the first iterate within 10 x tol: later ones only polish (< 0.001 mm)
-
-# upper-triangle index pairs of the 3x3 projection Hessian and of the 4x4 point outer product
-_IU = [(i, j) for i in range(3) for j in range(i, 3)]
-_JU = [(i, j) for i in range(4) for j in range(i, 4)]
+log = logging.getLogger(__name__)
+_JIT: dict = {"module": None, "thread": None, "error": None}  # the numba kernels, loaded once per process
+_JIT_LOCK = threading.Lock()
 
 
-def _joint_row_functions(robot: Robot) -> tuple[ca.Function, ca.Function]:
-    """q, P (3x4) -> G (12 x K), G_k = row-major P · oM_k(q), and its Jacobian (12K x n)."""
-    q_s, P_s = ca.SX.sym("q", robot.n_dof), ca.SX.sym("P", 3, 4)
-    cols = []
-    for R, p in symbolic_joint_poses(robot, q_s):
-        G = P_s[:, :3] @ ca.horzcat(R, p) + ca.horzcat(ca.SX.zeros(3, 3), P_s[:, 3])
-        cols.append(ca.reshape(G.T, 12, 1))  # row-major 3x4
-    G_s = ca.horzcat(*cols)
-    return (ca.Function("joint_rows", [q_s, P_s], [G_s]),
-            ca.Function("joint_rows_jac", [q_s, P_s], [ca.jacobian(ca.vec(G_s), q_s)]))
+class _Callback(ca.Callback):
+    """A CasADi function evaluated by Python on its buffers: ``fn`` takes the inputs' nonzeros (numpy views)
+    and returns the outputs' nonzeros, in the given sparsities."""
+
+    def __init__(self, name: str, fn, inputs: list[tuple[str, ca.Sparsity]], outputs: list[tuple[str, ca.Sparsity]],
+                 jacobian: _Callback | None = None):
+        ca.Callback.__init__(self)
+        self._fn, self._in, self._out, self._jacobian = fn, inputs, outputs, jacobian
+        self.construct(name, {})
+
+    def has_jacobian(self) -> bool:
+        return self._jacobian is not None
+
+    def get_jacobian(self, name, inames, onames, opts):
+        return self._jacobian
+
+    def get_n_in(self) -> int:
+        return len(self._in)
+
+    def get_n_out(self) -> int:
+        return len(self._out)
+
+    def get_name_in(self, i: int) -> str:
+        return self._in[i][0]
+
+    def get_name_out(self, i: int) -> str:
+        return self._out[i][0]
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        return self._in[i][1]
+
+    def get_sparsity_out(self, i: int) -> ca.Sparsity:
+        return self._out[i][1]
+
+    def has_eval_buffer(self) -> bool:
+        return True
+
+    def eval_buffer(self, args, results) -> int:
+        values = self._fn(*(None if a is None else np.frombuffer(a, dtype=float) for a in args))
+        for out, value in zip(results, values, strict=True):
+            if out is not None:  # CasADi passes None for an output it does not need
+                np.frombuffer(out, dtype=float)[:] = value
+        return 0
 
 
-def _point_functions(options: SolveOptions, budget: int) -> tuple[ca.Function, ca.Function, ca.Function]:
-    """Per point (mapped over ``budget`` slots): cost, gradient in g and Gauss-Newton terms in g.
-
-    One point: its joint's projection row g (12), joint-frame coordinates x (4), target uv, weight w.
-    h = [g_0:4·x, g_4:8·x, g_8:12·x], r = h_xy / h_z − uv, cost w ρ(‖r‖²). With J_π = ∂r/∂h (2x3) and
-    a = 2 w ρ'(‖r‖²): ∂cost/∂g = (a J_πᵀ r) ⊗ x, and the Gauss-Newton block in g is (a J_πᵀ J_π) ⊗ (x xᵀ).
-    """
-    g_s, x_s, uv_s, w_s = ca.SX.sym("g", 12), ca.SX.sym("x", 4), ca.SX.sym("uv", 2), ca.SX.sym("w")
-    h = ca.vertcat(ca.dot(g_s[0:4], x_s), ca.dot(g_s[4:8], x_s), ca.fmax(ca.dot(g_s[8:12], x_s), MIN_DEPTH_M))
-    r = h[:2] / h[2] - uv_s
-    J_pi = ca.vertcat(ca.horzcat(1 / h[2], 0, -h[0] / h[2] ** 2), ca.horzcat(0, 1 / h[2], -h[1] / h[2] ** 2))
-    sq = ca.SX.sym("s")
-    rho = ca.Function("rho", [sq], [robust_loss(sq, options.loss, options.loss_scale_px)])
-    drho = ca.Function("drho", [sq], [ca.gradient(rho(sq), sq)])
-    s_sq = ca.sumsqr(r)
-    a_s = 2 * w_s * drho(s_sq)
-    grad_g = ca.vec(x_s @ (a_s * (J_pi.T @ r)).T)  # 12, ordered (row a of the 3x4, column b): 4a + b
-    hess_h = a_s * (J_pi.T @ J_pi)
-    hess_terms = ca.vertcat(*[hess_h[i, j] * x_s[k] * x_s[m] for i, j in _IU for k, m in _JU])  # 60
-    args = [g_s, x_s, uv_s, w_s]
-    return (ca.Function("point_cost", args, [w_s * rho(s_sq)]).map(budget),
-            ca.Function("point_grad", args, [grad_g]).map(budget),
-            ca.Function("point_hess", args, [hess_terms]).map(budget))
-
-
-def _chain_functions(K: int, n: int) -> tuple[ca.Function, ca.Function]:
-    """The chain rule through J_k = ∂g_k/∂q (12 x n) of every joint k, from per-joint sums over its points:
-    gradient Σ_k J_kᵀ ∂cost/∂g_k and Gauss-Newton Hessian Σ_k J_kᵀ H_k J_k."""
-    JG_s = ca.SX.sym("JG", 12 * K, n)
-    GG_s, HG_s = ca.SX.sym("GG", 12, K), ca.SX.sym("HG", 60, K)
-    grad_q = sum(JG_s[12 * k : 12 * (k + 1), :].T @ GG_s[:, k] for k in range(K))
-    hess_q = 0
-    for k in range(K):
-        Hk = ca.SX.zeros(12, 12)
-        for idx, ((i, j), (kk, m)) in enumerate((p, q) for p in _IU for q in _JU):
-            val = HG_s[idx, k]
-            for (i1, j1), (k1, m1) in {((i, j), (kk, m)), ((j, i), (kk, m)), ((i, j), (m, kk)), ((j, i), (m, kk))}:
-                Hk[4 * i1 + k1, 4 * j1 + m1] = val
-        Jk = JG_s[12 * k : 12 * (k + 1), :]
-        hess_q += Jk.T @ Hk @ Jk
-    return ca.Function("chain_grad", [GG_s, JG_s], [grad_q]), ca.Function("chain_hess", [HG_s, JG_s], [hess_q])
-
-
-def _ipopt_options(options: SolveOptions) -> dict:
-    return {
-        "ipopt.print_level": 0,
-        "ipopt.sb": "yes",
-        "print_time": False,
-        "ipopt.max_iter": options.max_iter,
-        "ipopt.tol": options.tol,
-        "ipopt.acceptable_tol": ACCEPTABLE_TOL_FACTOR * options.tol,
-        "ipopt.acceptable_iter": 1,
-        "ipopt.bound_relax_factor": 0.0,  # joint limits are hard
-        "ipopt.mu_strategy": "monotone",
-        "ipopt.mu_init": IPOPT_MU_INIT,
-    }
+def hessian_pattern(T: int, n: int) -> ca.Sparsity:
+    """Upper triangle of the block-tridiagonal Hessian over x = (q_1, …, q_T): dense n x n diagonal blocks,
+    diagonal off-diagonal blocks (the smoothness term couples joint j of frames t and t+1 only)."""
+    rows, cols = [], []
+    for t in range(T):
+        for j in range(n):
+            for i in range(j + 1):
+                rows.append(t * n + i)
+                cols.append(t * n + j)
+            if t > 0:
+                rows.append((t - 1) * n + j)
+                cols.append(t * n + j)
+    return ca.Sparsity.triplet(T * n, T * n, rows, cols)
 
 
 class HorizonProblem:
-    """The parametric multi-horizon NLP for one (robot, T, point budget, options); built once, solved often.
+    """The NLP for one (robot, T, options): IPOPT through CasADi, with callbacks into ``terms``."""
 
-    The point budget is a number of slots per joint (``capacity``): slots are laid out in contiguous blocks,
-    one block per joint, so that a slot's joint is structural and gathering a point's joint pose or summing
-    derivatives per joint costs nothing. Which points fill the slots, their coordinates, their links within
-    the joint, targets and weights are parameters; unused slots carry zero weight.
-    """
-
-    def __init__(self, robot: Robot, T: int, capacity: tuple[int, ...], options: SolveOptions):
+    def __init__(self, robot: Robot, T: int, options: SolveOptions, terms: HorizonTerms):
         t0 = time.perf_counter()
-        K = robot.model.njoints  # joints 0 (the fixed base) .. n
-        if len(capacity) != K:
-            raise InvalidInputError(f"capacity needs one entry per joint ({K}), got {len(capacity)}")
-        self.robot, self.T, self.capacity = robot, T, tuple(int(c) for c in capacity)
-        self.budget = sum(self.capacity)
-        self._starts = np.concatenate([[0], np.cumsum(self.capacity)[:-1]]).astype(int)
-        # per link: its joint, and its placement in that joint's frame (points are moved there once per solve)
-        self._joint_of_link = robot.link_joints
-        self._link_in_joint = np.stack([robot.model.frames[link.frame_id].placement.homogeneous
-                                        for link in robot.links])
-        nlp, extra = self._nlp(options)
-        opts = _ipopt_options(options)
-        if not options.jit:  # CasADi's SX virtual machine: far fewer, cheaper operations than the MX graph
-            opts["expand"] = True
-            extra = {option: fn.expand() for option, fn in extra.items()}
-        else:  # compile the MX graphs to C, cached on disk (their maps stay loops; expanded SX would be unrolled)
-            cost_fn = ca.Function("cost", [nlp["x"], nlp["p"]], [nlp["f"]], ["x", "p"], ["f"])
-            fns = [cost_fn, cost_fn.jacobian(), *extra.values()]  # jac_cost: derivatives of the external cost
-            loaded, _ = compiled_functions({fn.name(): fn for fn in fns})
-            nlp["f"] = loaded["cost"](nlp["x"], nlp["p"])
-            extra = {option: loaded[fn.name()] for option, fn in extra.items()}
-        opts.update(extra)
+        self.robot, self.T, self.terms, self.max_step = robot, T, terms, options.max_step
+        n = robot.n_dof
+        self._lock = threading.Lock()  # the terms hold one solve's points at a time
+        self._pattern = pattern = hessian_pattern(T, n)
+        rows, cols = (np.asarray(i) for i in pattern.get_triplet())  # the nonzeros in CasADi's order
+        band = rows // n == cols // n
+        self._block_nz = np.flatnonzero(band)  # entries of the diagonal blocks, as (t, i, j) flat indices
+        self._block_at = (rows // n * n * n + rows % n * n + cols % n)[band]
+        self._off_nz, self._off_frame = np.flatnonzero(~band), rows[~band] // n  # (t−1, t) entries
+        self._diag_nz = np.flatnonzero(band & (rows == cols))
+        self._diag_frame = rows[self._diag_nz] // n
+        dense = [("x", ca.Sparsity.dense(T * n, 1)), ("p", ca.Sparsity.dense(n, 1))]
+        scalar = ca.Sparsity.dense(1, 1)
+        jac_f = _Callback("horizon_jac_f", self._jac_f, [*dense, ("out_f", scalar)],
+                          [("jac_f_x", ca.Sparsity.dense(1, T * n)), ("jac_f_p", ca.Sparsity(1, n))])
+        self._callbacks = [
+            _Callback("horizon_f", self._f, dense, [("f", scalar)], jacobian=jac_f), jac_f,
+            _Callback("horizon_grad_f", self._grad, dense, [("f", scalar), ("grad_f_x", ca.Sparsity.dense(T * n, 1))]),
+            _Callback("horizon_hess_l", self._hess, [*dense, ("lam_f", scalar), ("lam_g", ca.Sparsity.dense(
+                T * n if options.max_step is not None else 0, 1))], [("hess_gamma_x_x", pattern)]),
+        ]
+        x, q0 = ca.MX.sym("x", T * n), ca.MX.sym("q0", n)
+        nlp = {"x": x, "p": q0, "f": self._callbacks[0](x, q0)}  # f's Jacobian only serves CasADi's set-up
+        if options.max_step is not None:
+            Q = ca.reshape(x, n, T)
+            nlp["g"] = ca.vec(Q - ca.horzcat(q0, Q[:, :-1]))
+        opts = {**ipopt_options(options), "grad_f": self._callbacks[2], "hess_lag": self._callbacks[3]}
         self.solver = ca.nlpsol("horizon", "ipopt", nlp, opts)
-        self.max_step = options.max_step
         self.build_time_s = time.perf_counter() - t0
 
-    def _spread(self, G_t: ca.MX) -> ca.MX:
-        """Each joint's row copied over its block of slots: (12 x K) -> (12 x budget)."""
-        return ca.horzcat(*[ca.repmat(G_t[:, k], 1, cap) for k, cap in enumerate(self.capacity) if cap > 0])
+    def _q(self, x: np.ndarray) -> np.ndarray:
+        return x.reshape(self.T, self.robot.n_dof).copy()  # x is a read-only view of CasADi's buffer
 
-    def _per_joint(self, values: ca.MX) -> ca.MX:
-        """Sum over each joint's block of slots: (m x budget) -> (m x K)."""
-        m = values.shape[0]
-        return ca.horzcat(*[ca.sum2(values[:, start : start + cap]) if cap > 0 else ca.MX.zeros(m, 1)
-                            for start, cap in zip(self._starts, self.capacity, strict=True)])
+    def _f(self, x, p):
+        return [self.terms.cost(self._q(x))]
 
-    def _nlp(self, options: SolveOptions) -> tuple[dict, dict]:
-        """The NLP (x, p, f[, g]) and the derivative functions handed to IPOPT (gradient, Hessian)."""
-        robot, T, budget = self.robot, self.T, self.budget
-        n, K = robot.n_dof, robot.model.njoints
-        joint_rows, joint_rows_jac = _joint_row_functions(robot)
-        point_cost, point_grad, point_hess = _point_functions(options, budget)
-        chain_grad, chain_hess = _chain_functions(K, n)
-        Q, P = ca.MX.sym("Q", n, T), ca.MX.sym("P", 3, 4)
-        Xh, UV, W = ca.MX.sym("X", 4, budget), ca.MX.sym("UV", 2, budget * T), ca.MX.sym("W", 1, budget * T)
-        q0, lam = ca.MX.sym("q0", n), ca.MX.sym("lam")
-        G_all = joint_rows.map(T)(Q, ca.repmat(P, 1, T))  # 12 x KT
-        JG_all = joint_rows_jac.map(T)(Q, ca.repmat(P, 1, T))  # 12K x nT
-        frame = [slice(budget * t, budget * (t + 1)) for t in range(T)]
-        pts = [(self._spread(G_all[:, K * t : K * (t + 1)]), Xh, UV[:, frame[t]], W[:, frame[t]]) for t in range(T)]
-        data = sum(ca.sum2(point_cost(*pts[t])) for t in range(T))
-        dQ = Q - ca.horzcat(q0, Q[:, :-1])
-        smooth = lam * ca.sumsqr(dQ)
-        params = [P, Xh, UV, W, q0, lam]
-        self._param_shapes = [p.shape for p in params]
-        x, p_all = ca.vec(Q), ca.vertcat(*[ca.vec(p) for p in params])
-        cost = data + smooth
-        nlp = {"x": x, "p": p_all, "f": cost}
-        if options.max_step is not None:
-            nlp["g"] = ca.vec(dQ)
-        JG_t = [JG_all[:, n * t : n * (t + 1)] for t in range(T)]
-        grad = ca.vertcat(*[chain_grad(self._per_joint(point_grad(*pts[t])), JG_t[t]) for t in range(T)])
-        grad += ca.gradient(smooth, x)
-        extra: dict = {"grad_f": ca.Function("nlp_grad_f", [x, p_all], [cost, grad], ["x", "p"], ["f", "grad_f_x"])}
-        if options.hessian == "gauss-newton":
-            blocks = [chain_hess(self._per_joint(point_hess(*pts[t])), JG_t[t]) for t in range(T)]
-            lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", nlp["g"].numel() if "g" in nlp else 0)
-            H = lam_f * (ca.diagcat(*blocks) + ca.hessian(smooth, x)[0])
-            extra["hess_lag"] = ca.Function("nlp_hess_l", [x, p_all, lam_f, lam_g], [ca.triu(H)],
-                                            ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
-        return nlp, extra
+    def _jac_f(self, x, p, f):
+        return [self.terms.gradient(self._q(x)).ravel(), []]
 
-    def fits(self, counts: np.ndarray) -> bool:
-        """Whether points per joint ``counts`` fit in this problem's slots."""
-        return bool(np.all(np.asarray(counts) <= self.capacity))
+    def _grad(self, x, p):
+        q = self._q(x)
+        return [self.terms.cost(q), self.terms.gradient(q).ravel()]
 
-    def _slots(self, prep: PreparedPoints) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Which point fills each slot, its joint-frame coordinates (4 x budget), and whether it is real.
+    def _hess(self, x, p, lam_f, lam_g):
+        blocks = self.terms.hessian(self._q(x))
+        diag, off = self.terms.smoothness_hessian()
+        values = np.empty(len(self._block_nz) + len(self._off_nz))
+        values[self._block_nz] = blocks.ravel()[self._block_at]
+        values[self._diag_nz] += diag[self._diag_frame]
+        values[self._off_nz] = off[self._off_frame]
+        return [float(lam_f[0]) * values]
 
-        Unused slots hold a real point re-expressed in their joint's frame (in front of the camera), weight 0."""
-        robot, B = self.robot, self.budget
-        idx = np.flatnonzero(prep.kept)
-        joint = self._joint_of_link[prep.link_of[idx]]
-        x_joint = np.einsum("nij,nj->ni", self._link_in_joint[prep.link_of[idx]],
-                            np.column_stack([prep.p_link[idx], np.ones(len(idx))]))  # x_joint = M_link · x_link
-        data = robot.model.createData()
-        pin.forwardKinematics(robot.model, data, pinocchio_configuration(robot, prep.q0))
-        X_ref = np.append(link_points_to_world(frame_poses(robot, prep.q0), prep.link_of[idx[:1]],
-                                               prep.p_link[idx[:1]])[0], 1.0)
-        fill, Xh, real = np.full(B, idx[0]), np.empty((4, B)), np.zeros(B, dtype=bool)
-        for k, (start, cap) in enumerate(zip(self._starts, self.capacity, strict=True)):
-            mine = np.flatnonzero(joint == k)
-            fill[start : start + len(mine)] = idx[mine]
-            Xh[:, start : start + len(mine)] = x_joint[mine].T
-            real[start : start + len(mine)] = True
-            Xh[:, start + len(mine) : start + cap] = (np.linalg.inv(data.oMi[k].homogeneous) @ X_ref)[:, None]
-        return fill, Xh, real
-
-    def solve(self, prep: PreparedPoints, q_init: np.ndarray) -> tuple[np.ndarray, bool, str, int]:
-        """Solve for ``prep``'s points from ``q_init`` (T, n); returns (q, success, IPOPT status, iterations)."""
-        robot, T, B = self.robot, self.T, self.budget
-        fill, Xh, real = self._slots(prep)
-        UV = prep.flow.uv[fill, 1:].transpose(2, 1, 0).reshape(2, T * B)  # column t*B + i
-        W = prep.weights[fill] * real[:, None]
-        W = (W / max(W.sum(), WEIGHT_FLOOR)).T.reshape(1, T * B)
-        P = prep.camera.K @ np.linalg.inv(prep.camera.T_world_camera)[:3]
-        values = [P, Xh, UV, W, prep.q0, prep.options.smoothness]
-        p = np.concatenate([np.asarray(v, dtype=float).reshape(s).ravel(order="F")
-                            for v, s in zip(values, self._param_shapes, strict=True)])
-        lbx, ubx = np.tile(robot.lower, T), np.tile(robot.upper, T)
-        args = {"x0": np.clip(q_init, robot.lower, robot.upper).ravel(), "p": p, "lbx": lbx, "ubx": ubx}
+    def solve(self, prep: PreparedPoints, q_init: np.ndarray) -> tuple[np.ndarray, bool, str, int, np.ndarray]:
+        """Solve for ``prep``'s points from ``q_init`` (T, n); returns (q, success, IPOPT status, iterations,
+        the kept points' pixel errors at q (T, n_kept))."""
+        robot, T = self.robot, self.T
+        args = {"x0": np.clip(q_init, robot.lower, robot.upper).ravel(), "p": prep.q0,
+                "lbx": np.tile(robot.lower, T), "ubx": np.tile(robot.upper, T)}
         if self.max_step is not None:
             args["lbg"], args["ubg"] = -self.max_step, self.max_step
-        res = self.solver(**args)
-        st = self.solver.stats()
-        q = np.asarray(res["x"]).reshape(T, robot.n_dof)
-        return q, bool(st["success"]), str(st["return_status"]), int(st.get("iter_count", 0))
+        with self._lock:
+            pts = horizon_points(prep)
+            self.terms.load(pts, prep.q0, prep.options.smoothness)
+            res = self.solver(**args)
+            st = self.solver.stats()
+            q = np.asarray(res["x"]).reshape(T, robot.n_dof)
+            errors = np.empty((T, len(pts.order)))
+            errors[:, pts.order] = self.terms.point_errors_px(q)
+        return q, bool(st["success"]), str(st["return_status"]), int(st.get("iter_count", 0)), errors
+
+
+def horizon_points(prep: PreparedPoints) -> HorizonPoints:
+    """The kept points sorted by joint, in their joint's frame, with targets, normalised weights and P."""
+    robot = prep.robot
+    idx = np.flatnonzero(prep.kept)
+    joint = robot.link_joints[prep.link_of[idx]]
+    order = np.argsort(joint, kind="stable")
+    idx, joint = idx[order], joint[order]
+    link_in_joint = robot.link_in_joint[prep.link_of[idx]]
+    x = np.einsum("nij,nj->ni", link_in_joint, np.column_stack([prep.p_link[idx], np.ones(len(idx))]))
+    w = prep.weights[idx].T
+    bounds = np.searchsorted(joint, np.arange(robot.model.njoints + 1))
+    segments = [(k, int(a), int(b)) for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)) if b > a]
+    P = prep.camera.K @ np.linalg.inv(prep.camera.T_world_camera)[:3]
+    return HorizonPoints(x=x, uv=np.ascontiguousarray(prep.flow.uv[idx, 1:].transpose(1, 0, 2)),
+                         w=np.ascontiguousarray(w / max(w.sum(), WEIGHT_FLOOR)), segments=segments, P=P,
+                         order=order)
+
+
+def _load_kernels() -> None:
+    try:
+        from . import horizon_kernels
+
+        horizon_kernels.warm()
+        _JIT["module"] = horizon_kernels
+    except Exception as exc:  # noqa: BLE001 - kept, raised by compile_kernels(block=True)
+        _JIT["error"] = exc
+        log.warning("jit kernels unavailable, full mode solves with numpy: %s", exc)
+
+
+def compile_kernels(block: bool = True) -> bool:
+    """Load the numba kernels of ``jit=True`` (compiling them once per machine, about 10 s; later processes
+    load them from the disk cache). ``block=False`` starts the load in a background thread and returns at
+    once. Returns whether they are loaded."""
+    if importlib.util.find_spec("numba") is None:
+        raise MissingDependencyError("numba", "jit")
+    with _JIT_LOCK:
+        if _JIT["thread"] is None:
+            _JIT["thread"] = threading.Thread(target=_load_kernels, name="ecflow-jit", daemon=True)
+            _JIT["thread"].start()
+    if block:
+        _JIT["thread"].join()
+        if _JIT["error"] is not None:
+            raise _JIT["error"]
+    return _JIT["module"] is not None
+
+
+def _terms(robot: Robot, T: int, options: SolveOptions) -> HorizonTerms:
+    """The numba terms with ``jit`` once loaded (the load starts in the background), else the numpy ones."""
+    if options.jit and compile_kernels(block=False):
+        return _JIT["module"].CompiledHorizonTerms(robot, T, options.loss, options.loss_scale_px)
+    return HorizonTerms(robot, T, options.loss, options.loss_scale_px)
 
 
 _PROBLEMS: dict[tuple, HorizonProblem] = {}
 
 
-def slot_capacity(counts: np.ndarray, floor: np.ndarray | None = None) -> tuple[int, ...]:
-    """Slots per joint for ``counts`` points per joint: 20 % head-room rounded up to a multiple of 8,
-    and at least ``floor`` (the capacity of a problem that did not fit), so capacities only grow."""
-    cap = (SLOT_BLOCK * np.ceil(SLOT_HEADROOM * np.asarray(counts) / SLOT_BLOCK)).astype(int)
-    if floor is not None:
-        cap = np.maximum(cap, floor)
-    return tuple(int(c) for c in cap)
-
-
-def horizon_problem(robot: Robot, T: int, counts: np.ndarray, options: SolveOptions) -> tuple[HorizonProblem, bool]:
-    """The cached problem for this set-up with room for ``counts`` points per joint, and whether this call
-    built it. One problem is kept per set-up: a new one has room for every count the last had (its capacity is
-    at least the last one's), so it replaces it. Each holds its solver (a robosuite worker kept two, 50-130 MB
-    apart, and its peak passed 1.5 GB)."""
+def horizon_problem(robot: Robot, T: int, options: SolveOptions) -> tuple[HorizonProblem, bool]:
+    """The cached problem for this set-up, and whether this call built it. A ``jit`` problem met before
+    the kernels loaded solves with the numpy terms and switches to the kernels once they are in."""
     key = (id(robot), robot.name, T, options.loss, options.loss_scale_px, options.max_step, options.max_iter,
-           options.tol, options.hessian, options.jit)
+           options.tol, options.jit)
     cached = _PROBLEMS.get(key)
-    if cached is not None and cached.fits(counts):
+    if cached is not None:
+        if options.jit and type(cached.terms) is HorizonTerms and _JIT["module"] is not None:
+            cached.terms = _terms(robot, T, options)
         return cached, False
-    floor = cached.capacity if cached is not None else None
-    problem = HorizonProblem(robot, T, slot_capacity(counts, floor), options)
-    _PROBLEMS[key] = problem
+    problem = _PROBLEMS[key] = HorizonProblem(robot, T, options, _terms(robot, T, options))
     return problem, True
 
 
@@ -283,10 +250,15 @@ def solve_full(prep: PreparedPoints, q_init: np.ndarray | None) -> Solution:
         q_init = np.asarray(q_init, dtype=float)
         if q_init.shape != (T, n) or not np.all(np.isfinite(q_init)):
             raise InvalidInputError(f"q_init must be a finite [{T}, {n}] array, got {list(q_init.shape)}")
-    counts = np.bincount(prep.robot.link_joints[prep.link_of[prep.kept]], minlength=prep.robot.model.njoints)
-    problem, built = horizon_problem(prep.robot, T, counts, prep.options)
+    if prep.options.backend == "symbolic":
+        counts = np.bincount(prep.robot.link_joints[prep.link_of[prep.kept]], minlength=prep.robot.model.njoints)
+        problem, built = symbolic_problem(prep.robot, T, counts, prep.options)
+    else:
+        problem, built = horizon_problem(prep.robot, T, prep.options)
     t0 = time.perf_counter()
-    q, success, status, iters = problem.solve(prep, q_init)
+    q, success, status, iters, *errors = problem.solve(prep, q_init)
     stats = {"iterations": iters, "solve_time_s": time.perf_counter() - t0,
              "build_time_s": problem.build_time_s if built else 0.0}
-    return prep.finish(q, success, "solved" if success else f"solver failed: {status}", "full", stats)
+    q_ok = np.clip(q, prep.robot.lower, prep.robot.upper)
+    errors = errors[0] if errors and np.array_equal(q_ok, q) else None  # errors at the q that finish keeps
+    return prep.finish(q, success, "solved" if success else f"solver failed: {status}", "full", stats, errors)

@@ -31,7 +31,7 @@ def _subspace_axis(joint) -> np.ndarray:
     return np.asarray(data.S, dtype=float).reshape(6)
 
 
-def _joint_kind(joint) -> tuple[str, np.ndarray]:
+def joint_kind(joint) -> tuple[str, np.ndarray]:
     """('revolute' | 'continuous' | 'prismatic', unit axis) of a pinocchio joint model."""
     name = joint.shortname()
     if name in ("JointModelRX", "JointModelRY", "JointModelRZ"):
@@ -165,7 +165,7 @@ def symbolic_joint_poses(robot: Robot, q, joints: Sequence[int] | None = None) -
         M = model.jointPlacements[j]
         R = R_par @ ca.DM(M.rotation)
         p = p_par + R_par @ ca.DM(M.translation)
-        kind, axis = _joint_kind(model.joints[j])
+        kind, axis = joint_kind(model.joints[j])
         qj = q[model.joints[j].idx_v]
         if kind == "prismatic":
             p = p + R @ ca.DM(axis) * qj

@@ -7,6 +7,7 @@ which renders on CPU-only machines where EGL does not; ``import ecflow_opt`` cal
 
 from __future__ import annotations
 
+import importlib
 import os
 import sys
 
@@ -28,3 +29,11 @@ def require_mujoco():
     except ImportError as exc:
         raise MissingDependencyError("mujoco", "sim") from exc
     return mujoco
+
+
+def require(module: str, extra: str):
+    """Import and return ``module``, or raise :class:`MissingDependencyError` naming ``extra``."""
+    try:
+        return importlib.import_module(module)
+    except ImportError as exc:
+        raise MissingDependencyError(module, extra) from exc

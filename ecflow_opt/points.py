@@ -124,7 +124,6 @@ def assign_points(
 ) -> np.ndarray:
     """Link index (into ``robot.links``) of each point, or ``NO_LINK`` (see the module docstring); the
     fingers at the reference opening, or at ``gripper``'s when given (``box_3d`` only)."""
-    n = len(uv0)
     if rule == "image_box":
         boxes = image_boxes(robot, camera, q0)
         with np.errstate(invalid="ignore"):
@@ -134,11 +133,11 @@ def assign_points(
             )
     elif rule == "box_3d":
         poses = frame_poses(robot, q0) if gripper is None else link_poses(robot, q0, gripper)
-        inside = np.zeros((n, len(robot.links)), dtype=bool)
-        for j, (link, T) in enumerate(zip(robot.links, poses, strict=True)):
-            p = (X_world - T[:3, 3]) @ T[:3, :3]
-            with np.errstate(invalid="ignore"):
-                inside[:, j] = np.all((p >= link.lower - margin_m) & (p <= link.upper + margin_m), axis=1)
+        p = (X_world[None, :, :] - poses[:, None, :3, 3]) @ poses[:, :3, :3]  # (L, N, 3) in each link's frame
+        lower = np.stack([link.lower for link in robot.links])[:, None, :] - margin_m
+        upper = np.stack([link.upper for link in robot.links])[:, None, :] + margin_m
+        with np.errstate(invalid="ignore"):
+            inside = np.all((p >= lower) & (p <= upper), axis=2).T  # (N, L)
     else:
         raise InvalidInputError(f"assignment rule must be one of {ASSIGNMENT_RULES}, got {rule!r}")
     joint_of = robot.link_joints
@@ -158,9 +157,7 @@ def assign_points(
         for j in np.flatnonzero(inside[idx].any(axis=0)):
             rows = inside[idx, j]
             p = (X_world[idx[rows]] - poses[j, :3, 3]) @ poses[j, :3, :3]
-            d2 = np.sum(p**2, 1)[:, None] - 2 * p @ robot.links[j].surface_points.T \
-                + np.sum(robot.links[j].surface_points**2, 1)[None, :]
-            dist[rows, j] = np.sqrt(np.maximum(d2.min(axis=1), 0.0))
+            dist[rows, j] = robot.links[j].surface_tree.query(p)[0]
         order = np.sort(dist, axis=1)
         clear = order[:, 0] < NEAREST_SURFACE_RATIO * order[:, 1]
         link_of[idx[clear]] = np.argmin(dist[clear], axis=1)

@@ -78,12 +78,14 @@ class PreparedPoints:
                 return f"flow leaves the image: {outside[t]:.0%} of the kept points are outside at frame {t + 1}", t + 1
         return None, None
 
-    def residuals(self, q: np.ndarray) -> np.ndarray:
-        """Per frame robust mean reprojection error (mean of the best 90% visible kept points), (T,)."""
+    def residuals(self, q: np.ndarray, errors: np.ndarray | None = None) -> np.ndarray:
+        """Per frame robust mean reprojection error (mean of the best 90% visible kept points), (T,), from
+        the kept points' pixel errors at q (T, n_kept) when the solver has them."""
         idx = np.flatnonzero(self.kept)
-        uv = project_link_points(self.robot, self.camera, q, self.link_of[idx], self.p_link[idx])  # T, n, 2
-        err = np.linalg.norm(uv - self.flow.uv[idx, 1:].transpose(1, 0, 2), axis=-1)
-        err = np.sort(np.where(self.seen[idx, 1:].T, err, np.inf), axis=1)  # unseen points sort last
+        if errors is None:
+            uv = project_link_points(self.robot, self.camera, q, self.link_of[idx], self.p_link[idx])  # T, n, 2
+            errors = np.linalg.norm(uv - self.flow.uv[idx, 1:].transpose(1, 0, 2), axis=-1)
+        err = np.sort(np.where(self.seen[idx, 1:].T, errors, np.inf), axis=1)  # unseen points sort last
         n_seen = np.sum(np.isfinite(err), axis=1)
         n_best = np.maximum(1, np.ceil(RESIDUAL_BEST_FRACTION * n_seen)).astype(int)
         best = np.arange(err.shape[1])[None, :] < n_best[:, None]
@@ -91,10 +93,12 @@ class PreparedPoints:
             out = np.sum(np.where(best, err, 0.0), axis=1) / n_best
         return np.where(n_seen > 0, out, np.nan)
 
-    def finish(self, q: np.ndarray, solver_ok: bool, status: str, mode: str, stats: dict) -> Solution:
-        """The :class:`Solution` of a solve that ran: q clipped to the limits, residuals checked."""
+    def finish(self, q: np.ndarray, solver_ok: bool, status: str, mode: str, stats: dict,
+               errors: np.ndarray | None = None) -> Solution:
+        """The :class:`Solution` of a solve that ran: q clipped to the limits, residuals checked (from the
+        kept points' pixel ``errors`` at q when given)."""
         q = np.clip(q, self.robot.lower, self.robot.upper)  # never outside joint limits
-        res = self.residuals(q)
+        res = self.residuals(q, errors)
         ok = solver_ok and bool(np.all(np.isfinite(res)))
         if ok and np.nanmax(res) > self.options.max_residual_px:
             t = int(np.nanargmax(res)) + 1

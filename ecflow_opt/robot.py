@@ -11,9 +11,11 @@ arm degree of freedom (an angle in rad for revolute and continuous joints, metre
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 import pinocchio as pin
+from scipy.spatial import cKDTree
 
 from .errors import InvalidInputError, JointLimitError, RobotModelError
 from .validate import as_array
@@ -40,6 +42,11 @@ class Link:
     surface_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     vertices: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     faces: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), dtype=int))
+
+    @cached_property
+    def surface_tree(self) -> cKDTree:
+        """A k-d tree over :attr:`surface_points`, for nearest-surface distances."""
+        return cKDTree(self.surface_points)
 
     def corners(self) -> np.ndarray:
         """The 8 box corners in the link frame, (8, 3)."""
@@ -127,6 +134,11 @@ class Robot:
     def link_joints(self) -> np.ndarray:
         """The pinocchio joint (0 = fixed base) each of :attr:`links` moves with, (L,) int."""
         return np.array([self.model.frames[link.frame_id].parentJoint for link in self.links])
+
+    @property
+    def link_in_joint(self) -> np.ndarray:
+        """Each link's placement in its joint's frame, (L, 4, 4)."""
+        return np.stack([self.model.frames[link.frame_id].placement.homogeneous for link in self.links])
 
     def frame_id(self, name: str) -> int:
         """Pinocchio frame index of ``name``; raises :class:`InvalidInputError` listing the frames."""

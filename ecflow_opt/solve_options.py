@@ -10,6 +10,10 @@ from .points import ASSIGNMENT_RULES, PointFilter
 
 MODES = ("full", "eef", "per_step")
 HESSIANS = ("gauss-newton", "exact")
+BACKENDS = ("structured", "symbolic")
+# IPOPT: a monotone barrier from a small μ (the start, q0 repeated, lies well inside the limits)
+IPOPT_MU_INIT = 1e-4
+ACCEPTABLE_TOL_FACTOR = 10.0  # stop at the first iterate within 10 x tol: later ones only polish (< 0.001 mm)
 
 
 @dataclass(frozen=True)
@@ -40,11 +44,16 @@ class SolveOptions:
             solve stops at the first iterate within 10 x tol (IPOPT's "acceptable" level): on the benchmark
             the end-effector errors equal those at tol = 1e-4 to 0.001 mm, with two iterations fewer.
         hessian: ``"gauss-newton"`` (Σ 2 w ρ'(s) JᵀJ through the joints' projection rows: positive
-            semi-definite and cheap) or ``"exact"`` (CasADi's exact Hessian of the Lagrangian).
-        jit: compile the gradient and Hessian to C with the system compiler, cached on disk
-            (:mod:`ecflow_opt.compiled`): about 20 s the first time a problem is met, milliseconds in later
-            processes, then 2-3x faster solves (benchmarks/solve_horizon.py --jit). Without it every function
-            runs in CasADi's SX virtual machine.
+            semi-definite and cheap) or ``"exact"`` (CasADi's exact Hessian of the Lagrangian; symbolic
+            backend only).
+        backend: how ``full`` mode evaluates its NLP for IPOPT (both through CasADi's ``nlpsol``):
+            ``"structured"`` (default, :mod:`ecflow_opt.horizon_problem`: the points' terms in numpy, one
+            pass per iterate, no problem to build) or ``"symbolic"`` (:mod:`ecflow_opt.symbolic_problem`: one
+            CasADi graph over slots of points; the reference, and the exact Hessian).
+        jit: compile the per-point terms: with the structured backend by numba (cached on disk, about 10 s
+            once per machine, then built ahead in a background thread, the numpy pass serving meanwhile),
+            with the symbolic one to C by the system compiler (:mod:`ecflow_opt.compiled`, about 20 s the
+            first time a problem is met).
     """
 
     loss: str = "cauchy"
@@ -62,6 +71,7 @@ class SolveOptions:
     max_iter: int = 200
     tol: float = 1e-3
     hessian: str = "gauss-newton"
+    backend: str = "structured"
     jit: bool = False
 
     def __post_init__(self) -> None:
@@ -77,6 +87,10 @@ class SolveOptions:
             raise InvalidInputError(f"tol must be in (0, 1), got {self.tol}")
         if self.hessian not in HESSIANS:
             raise InvalidInputError(f"hessian must be one of {HESSIANS}, got {self.hessian!r}")
+        if self.backend not in BACKENDS:
+            raise InvalidInputError(f"backend must be one of {BACKENDS}, got {self.backend!r}")
+        if self.hessian == "exact" and self.backend != "symbolic":
+            raise InvalidInputError("hessian='exact' needs the CasADi graph: use backend='symbolic'")
         if self.jit and self.hessian == "exact":
             raise InvalidInputError("jit=True compiles the Gauss-Newton Hessian: use hessian='gauss-newton'")
         if self.assignment not in ASSIGNMENT_RULES:
@@ -86,7 +100,7 @@ class SolveOptions:
 _DEFAULTS = SolveOptions()
 
 # what each mode does not read: setting one of these away from its default for that mode is refused
-_FULL_ONLY = ("smoothness", "max_step", "max_iter", "tol", "hessian", "jit")
+_FULL_ONLY = ("smoothness", "max_step", "max_iter", "tol", "hessian", "backend", "jit")
 MODE_IGNORES: dict[str, tuple[str, ...]] = {
     "full": ("max_pose_uncertainty_m",),
     "eef": ("loss", "min_points", "link_balance", *_FULL_ONLY),
@@ -104,3 +118,19 @@ def check_options_for_mode(options: SolveOptions, mode: str) -> None:
         users = {name: [m for m in MODES if name not in MODE_IGNORES[m]] for name in ignored}
         said = "; ".join(f"{name} is read by mode {' and '.join(map(repr, ms))}" for name, ms in users.items())
         raise InvalidInputError(f"mode {mode!r} ignores {', '.join(ignored)}: {said}")
+
+
+def ipopt_options(options: SolveOptions) -> dict:
+    """IPOPT's options for ``full`` mode: quiet, hard bounds, a monotone barrier, an early "acceptable" stop."""
+    return {
+        "ipopt.print_level": 0,
+        "ipopt.sb": "yes",
+        "print_time": False,
+        "ipopt.max_iter": options.max_iter,
+        "ipopt.tol": options.tol,
+        "ipopt.acceptable_tol": ACCEPTABLE_TOL_FACTOR * options.tol,
+        "ipopt.acceptable_iter": 1,
+        "ipopt.bound_relax_factor": 0.0,  # joint limits are hard
+        "ipopt.mu_strategy": "monotone",
+        "ipopt.mu_init": IPOPT_MU_INIT,
+    }

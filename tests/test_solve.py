@@ -92,14 +92,21 @@ def test_sawyer_synthetic(sawyer):
 
 
 def test_problem_is_built_once_and_reused(franka):
-    """The same set-up twice never rebuilds; across many scenes the slot capacities grow a few times, then
-    one problem serves every call."""
+    """The same set-up never rebuilds: the structured problem does not depend on the points at all."""
     opts = SolveOptions(loss_scale_px=2.5)  # a set-up no other test uses
     scenes = [synthetic_scene(franka, noise_px=0.5, seed=s) for s in range(20, 28)]
     first = solve_horizon(scenes[0].flow, robot=franka, options=opts)
     again = solve_horizon(scenes[0].flow, robot=franka, options=opts)
     assert first.stats["build_time_s"] > 0 and again.stats["build_time_s"] == 0.0
     np.testing.assert_array_equal(first.q, again.q)
+    assert not any(solve_horizon(sc.flow, robot=franka, options=opts).stats["build_time_s"] > 0 for sc in scenes)
+
+
+def test_symbolic_problem_slots_grow_a_few_times_then_serve_every_flow(franka):
+    opts = SolveOptions(loss_scale_px=2.5, backend="symbolic")
+    scenes = [synthetic_scene(franka, noise_px=0.5, seed=s) for s in range(20, 28)]
+    first = solve_horizon(scenes[0].flow, robot=franka, options=opts)
+    assert first.stats["build_time_s"] > 0
     builds = [solve_horizon(sc.flow, robot=franka, options=opts).stats["build_time_s"] > 0 for sc in scenes[1:]]
     assert sum(builds) <= 2
     assert not any(builds[-3:])
@@ -243,25 +250,27 @@ def test_sawyer_in_a_real_meta_world_render(sawyer, door_env):
 def test_gauss_newton_and_exact_hessians_reach_the_same_optimum(franka):
     scene = synthetic_scene(franka, noise_px=0.5, outliers=0.1, seed=12)
     gn = solve_horizon(scene.flow, robot=franka, hessian="gauss-newton")
-    exact = solve_horizon(scene.flow, robot=franka, hessian="exact")
+    exact = solve_horizon(scene.flow, robot=franka, hessian="exact", backend="symbolic")
     assert gn.ok and exact.ok
     np.testing.assert_allclose(gn.eef_poses[:, :3, 3], exact.eef_poses[:, :3, 3], atol=2e-4)
     with pytest.raises(InvalidInputError, match="hessian"):
         SolveOptions(hessian="bfgs")
+    with pytest.raises(InvalidInputError, match="backend='symbolic'"):
+        SolveOptions(hessian="exact")
 
 
 @pytest.mark.slow
 @pytest.mark.skipif(__import__("shutil").which("gcc") is None, reason="JIT needs a C compiler (gcc)")
-def test_jit_compiled_problem_gives_the_same_solution(franka, tmp_path, monkeypatch):
+def test_jit_compiled_symbolic_problem_gives_the_same_solution(franka, tmp_path, monkeypatch):
     monkeypatch.setenv("ECFLOW_OPT_CACHE", str(tmp_path))
     scene = synthetic_scene(franka, noise_px=0.5, seed=13)
-    plain = solve_horizon(scene.flow, robot=franka)
-    jit = solve_horizon(scene.flow, robot=franka, jit=True)
+    plain = solve_horizon(scene.flow, robot=franka, backend="symbolic")
+    jit = solve_horizon(scene.flow, robot=franka, jit=True, backend="symbolic")
     assert jit.ok
     np.testing.assert_allclose(jit.q, plain.q, atol=1e-6)
     assert len(list(tmp_path.glob("*.so"))) == 1
     with pytest.raises(InvalidInputError, match="gauss-newton"):
-        SolveOptions(jit=True, hessian="exact")
+        SolveOptions(jit=True, hessian="exact", backend="symbolic")
 
 
 def test_eef_mode_reports_a_poorly_determined_pose(franka):

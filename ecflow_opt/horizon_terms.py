@@ -1,0 +1,182 @@
+"""The multi-horizon NLP's data term, its gradient and Gauss-Newton Hessian, evaluated numerically per point.
+
+A kept point i on joint k projects at frame t as h = G_{t,k} x_i, with G_{t,k} = P · oM_k(q_t) (3x4) and
+x_i its homogeneous joint-frame coordinates; r = h_xy / h_z − uv_{i,t}, s = ‖r‖², cost w ρ(s). With
+z = h_z, (u, v) = h_xy / z, a = 2 w ρ'(s) and J_π = ∂r/∂h:
+
+    ∂cost/∂h = a J_πᵀ r = (a r_u / z, a r_v / z, −a (r_u u + r_v v) / z)
+    Gauss-Newton in h:  a J_πᵀ J_π = α [[1, 0, −u], [0, 1, −v], [−u, −v, u² + v²]],  α = a / z²
+
+Both are summed per (frame, joint) in the space of G (∂/∂G = ∂/∂h ⊗ xᵀ, the Hessian (a J_πᵀJ_π) ⊗ x xᵀ),
+one small matrix product per joint, then chained once through ∂G_{t,k}/∂q_t (12 x n): per evaluation the work
+on points is a few dozen flops each, the chain rule scales with joints. The points of each joint are
+contiguous (sorted once per solve), so no padding, no slots. One pass serves the cost, the gradient and the
+Hessian at one q (IPOPT asks for them at the same iterate): results are cached per q.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .kinematics import pinocchio_configuration
+from .losses import robust_loss
+from .robot import Robot
+
+MIN_DEPTH_M = 1e-6  # the projection's depth is clamped here (a point behind the camera has weight 0 anyway)
+
+
+def _support_mask(robot: Robot) -> np.ndarray:
+    """(K, n): whether velocity coordinate j moves joint k (j lies on k's path from the base)."""
+    model = robot.model
+    mask = np.zeros((model.njoints, model.nv))
+    for k in range(model.njoints):
+        for j in model.supports[k]:
+            if j > 0:
+                joint = model.joints[j]
+                mask[k, joint.idx_v : joint.idx_v + joint.nv] = 1.0
+    return mask
+
+
+def _hat(xi: np.ndarray) -> np.ndarray:
+    """Spatial twists (..., 6) = (v, ω) as 4x4 matrices [[ω]×, v; 0, 0] (..., 4, 4)."""
+    v, w = xi[..., :3], xi[..., 3:]
+    out = np.zeros((*xi.shape[:-1], 4, 4))
+    out[..., 0, 1], out[..., 0, 2], out[..., 1, 2] = -w[..., 2], w[..., 1], -w[..., 0]
+    out[..., 1, 0], out[..., 2, 0], out[..., 2, 1] = w[..., 2], -w[..., 1], w[..., 0]
+    out[..., :3, 3] = v
+    return out
+
+
+def dloss(s: np.ndarray, loss: str, c: float) -> np.ndarray:
+    """ρ'(s) of :func:`~ecflow_opt.losses.robust_loss`."""
+    c2 = c * c
+    if loss == "cauchy":
+        return 1.0 / (1.0 + s / c2)
+    if loss == "huber":
+        return 1.0 / np.sqrt(1.0 + s / c2)
+    return np.ones_like(s)
+
+
+@dataclass
+class HorizonPoints:
+    """One solve's points, sorted by joint: x (M, 4) joint-frame coordinates, uv (T, M, 2) targets,
+    w (T, M) normalised weights, segments (joint, start, stop) of the joints that have points, the camera
+    P (3x4), and order: the sorted points' positions among the kept points."""
+
+    x: np.ndarray
+    uv: np.ndarray
+    w: np.ndarray
+    segments: list[tuple[int, int, int]]
+    P: np.ndarray
+    order: np.ndarray
+
+
+class HorizonTerms:
+    """Cost, gradient and Gauss-Newton Hessian of the data term for one robot and horizon, plus the
+    smoothness λ Σ_t ‖q_t − q_{t−1}‖²; ``load`` sets a solve's points, q0 and λ."""
+
+    def __init__(self, robot: Robot, T: int, loss: str, loss_scale_px: float):
+        self.robot, self.T, self.n, self.K = robot, T, robot.n_dof, robot.model.njoints
+        self.loss, self.c = loss, loss_scale_px
+        self._support = _support_mask(robot)
+        self._data = robot.model.createData()
+        self._pts: HorizonPoints | None = None
+        self._key: bytes | None = None
+
+    def load(self, pts: HorizonPoints, q0: np.ndarray, smoothness: float) -> None:
+        self._pts, self.q0, self.lam = pts, np.asarray(q0, dtype=float), float(smoothness)
+        self._key = None
+
+    # -- one pass ------------------------------------------------------------------------------------------
+    def _at(self, q: np.ndarray) -> None:
+        """Projections, residuals and loss at q (T, n); the derivatives are computed on request."""
+        key = q.tobytes()
+        if key == self._key:
+            return
+        self._key, self._grad, self._hess = key, None, None
+        T, pts = self.T, self._pts
+        self._G, self._J = self._joint_rows(q)
+        h = np.empty((T, len(pts.x), 3))
+        for k, a, b in pts.segments:
+            h[:, a:b] = pts.x[a:b] @ self._G[:, k].transpose(0, 2, 1)
+        z = np.maximum(h[..., 2], MIN_DEPTH_M)
+        self._u, self._v, self._z = h[..., 0] / z, h[..., 1] / z, z
+        self._r = np.stack([self._u, self._v], axis=-1) - pts.uv
+        s = np.einsum("tmi,tmi->tm", self._r, self._r)
+        self._s = s
+        dQ = q - np.vstack([self.q0, q[:-1]])
+        self._dQ = dQ
+        self._cost = float(np.sum(pts.w * robust_loss(s, self.loss, self.c)) + self.lam * np.sum(dQ * dQ))
+
+    def _joint_rows(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """G_{t,k} = P · oM_k(q_t) (T, K, 3, 4) and ∂G_{t,k}/∂q_t (T, K, 12, n), from pinocchio's joint poses
+        and spatial Jacobian: a velocity coordinate j with world twist ξ_j moves oM_k by ξ̂_j · oM_k."""
+        model, data, T, K, n = self.robot.model, self._data, self.T, self.K, self.n
+        oM, xi = np.empty((T, K, 4, 4)), np.empty((T, n, 6))
+        for t in range(T):
+            pin.computeJointJacobians(model, data, pinocchio_configuration(self.robot, q[t]))
+            for k in range(K):
+                oM[t, k] = data.oMi[k].homogeneous
+            xi[t] = data.J.T
+        P = self._pts.P
+        PH = P @ _hat(xi)  # (T, n, 3, 4): P · ξ̂_j
+        dG = (PH.reshape(T, 3 * n, 4) @ oM.transpose(0, 2, 1, 3).reshape(T, 4, 4 * K)).reshape(T, n, 3, K, 4)
+        dG = dG.transpose(0, 3, 2, 4, 1) * self._support[None, :, None, None, :]  # (T, K, 3, 4, n)
+        G = P @ oM  # (T, K, 3, 4)
+        return G, dG.reshape(T, K, 12, n)
+
+    def cost(self, q: np.ndarray) -> float:
+        self._at(q)
+        return self._cost
+
+    def gradient(self, q: np.ndarray) -> np.ndarray:
+        """∂cost/∂q (T, n)."""
+        self._at(q)
+        if self._grad is None:
+            pts = self._pts
+            self._a = 2.0 * pts.w * dloss(self._s, self.loss, self.c)
+            az = self._a / self._z
+            gh = np.stack([az * self._r[..., 0], az * self._r[..., 1],
+                           -az * (self._r[..., 0] * self._u + self._r[..., 1] * self._v)], axis=-1)  # (T, M, 3)
+            GG = np.zeros((self.T, self.K, 3, 4))
+            for k, a, b in pts.segments:
+                GG[:, k] = gh[:, a:b].transpose(0, 2, 1) @ pts.x[a:b]
+            grad = np.einsum("tkpn,tkp->tn", self._J, GG.reshape(self.T, self.K, 12))
+            dQ = self._dQ
+            grad += 2.0 * self.lam * (dQ - np.vstack([dQ[1:], np.zeros((1, self.n))]))
+            self._grad = grad
+        return self._grad
+
+    def hessian(self, q: np.ndarray) -> np.ndarray:
+        """Gauss-Newton blocks of the data term (T, n, n); the smoothness part is :meth:`smoothness_hessian`."""
+        self.gradient(q)
+        if self._hess is None:
+            pts, T, K = self._pts, self.T, self.K
+            alpha = self._a / self._z**2
+            u, v = self._u, self._v
+            A = np.stack([alpha, -alpha * u, -alpha * v, alpha * (u * u + v * v)], axis=-1)  # (T, M, 4)
+            H = np.zeros((T, K, 3, 4, 3, 4))
+            for k, a, b in pts.segments:
+                xx = (pts.x[a:b, :, None] * pts.x[a:b, None, :]).reshape(b - a, 16)
+                C = (A[:, a:b].transpose(0, 2, 1) @ xx).reshape(T, 4, 4, 4)  # (T, entry, 4, 4)
+                H[:, k, 0, :, 0, :] = H[:, k, 1, :, 1, :] = C[:, 0]
+                H[:, k, 0, :, 2, :] = H[:, k, 2, :, 0, :] = C[:, 1]
+                H[:, k, 1, :, 2, :] = H[:, k, 2, :, 1, :] = C[:, 2]
+                H[:, k, 2, :, 2, :] = C[:, 3]
+            J = self._J
+            self._hess = np.sum(J.transpose(0, 1, 3, 2) @ (H.reshape(T, K, 12, 12) @ J), axis=1)
+        return self._hess
+
+    def smoothness_hessian(self) -> tuple[np.ndarray, np.ndarray]:
+        """The smoothness term's Hessian as diagonal (T,) and first off-diagonal (T−1,) multiples of I_n."""
+        diag = np.full(self.T, 4.0 * self.lam)
+        diag[-1] = 2.0 * self.lam
+        return diag, np.full(self.T - 1, -2.0 * self.lam)
+
+    def point_errors_px(self, q: np.ndarray) -> np.ndarray:
+        """Pixel errors ‖r‖ (T, M) at q, in the points' sorted order."""
+        self._at(q)
+        return np.sqrt(self._s)

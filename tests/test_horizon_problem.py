@@ -1,0 +1,65 @@
+"""full mode's structured problem against the symbolic CasADi graph it replaces: the same optimum."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pytest
+
+from ecflow_opt import horizon_problem
+from ecflow_opt.horizon_problem import hessian_pattern
+from ecflow_opt.horizon_terms import HorizonTerms
+from ecflow_opt.solve import solve_horizon
+from ecflow_opt.synthetic import synthetic_scene
+
+_REAL_LOAD = horizon_problem._load_kernels
+
+
+@pytest.mark.parametrize(("robot_name", "options"), [
+    ("franka", {}),
+    ("franka", {"loss": "huber", "smoothness": 0.05}),
+    ("franka", {"max_step": 0.05}),
+    ("franka", {"loss": "l2", "link_balance": 0.5}),
+    ("sawyer", {}),
+])
+def test_structured_and_symbolic_backends_reach_the_same_solution(robot_name, options, request):
+    robot = request.getfixturevalue(robot_name)
+    scene = synthetic_scene(robot, noise_px=0.5, occluded=0.2, outliers=0.1, seed=31)
+    fast = solve_horizon(scene.flow, robot=robot, **options)
+    reference = solve_horizon(scene.flow, robot=robot, backend="symbolic", **options)
+    assert fast.ok == reference.ok and fast.stats["iterations"] == reference.stats["iterations"]
+    np.testing.assert_allclose(fast.q, reference.q, atol=1e-9)
+    np.testing.assert_allclose(fast.residual_px, reference.residual_px, atol=1e-9)
+    if options.get("max_step"):
+        assert np.all(np.abs(np.diff(np.vstack([scene.flow.q0, fast.q]), axis=0)) <= 0.05 + 1e-9)
+
+
+def test_hessian_pattern_is_the_block_tridiagonal_upper_triangle():
+    T, n = 3, 2
+    dense = np.array(hessian_pattern(T, n))
+    rows, cols = np.nonzero(dense)
+    assert np.all(rows <= cols)
+    same_frame = rows // n == cols // n
+    assert np.all(same_frame | ((cols // n - rows // n == 1) & (rows % n == cols % n)))
+    assert len(rows) == T * n * (n + 1) // 2 + (T - 1) * n
+
+
+def test_jit_solves_with_numpy_until_the_kernels_load_then_switches(franka, monkeypatch):
+    """A jit problem met before the kernels have loaded is solved at once by the numpy terms (the load runs
+    in the background), then by the kernels: the same answer both times."""
+    pytest.importorskip("numba")
+    monkeypatch.setattr(horizon_problem, "_JIT", {"module": None, "thread": None, "error": None})
+    monkeypatch.setattr(horizon_problem, "_PROBLEMS", {})
+    gate = threading.Event()
+    monkeypatch.setattr(horizon_problem, "_load_kernels", lambda: (gate.wait(60), _REAL_LOAD()))
+    scene = synthetic_scene(franka, noise_px=0.5, seed=32)
+    first = solve_horizon(scene.flow, robot=franka, jit=True)
+    problem = next(iter(horizon_problem._PROBLEMS.values()))
+    assert type(problem.terms) is HorizonTerms and first.ok
+    gate.set()
+    assert horizon_problem.compile_kernels(block=True)
+    second = solve_horizon(scene.flow, robot=franka, jit=True)
+    assert type(problem.terms) is not HorizonTerms
+    np.testing.assert_allclose(second.q, first.q, atol=1e-9)
+

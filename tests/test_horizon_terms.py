@@ -1,0 +1,109 @@
+"""The horizon terms: gradient and Gauss-Newton Hessian against finite differences, kinematics against
+pinocchio, and the numba kernels against the numpy terms."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from ecflow_opt.horizon_problem import horizon_points
+from ecflow_opt.horizon_terms import HorizonTerms, dloss
+from ecflow_opt.kinematics import pinocchio_configuration
+from ecflow_opt.solve import _observation, _prepare
+from ecflow_opt.solve_options import SolveOptions
+from ecflow_opt.synthetic import synthetic_scene
+
+FD_STEP = 1e-6
+
+
+def _terms(robot, seed: int, loss: str = "cauchy", cls=HorizonTerms):
+    scene = synthetic_scene(robot, noise_px=0.5, occluded=0.2, outliers=0.1, seed=seed)
+    camera, q0, depth, points_3d = _observation(scene.flow, robot, None, None, None, None)
+    prep = _prepare(scene.flow, robot, camera, q0, depth, points_3d, "full", SolveOptions(loss=loss))
+    terms = cls(robot, prep.T, loss, 2.0)
+    terms.load(horizon_points(prep), q0, 1e-3)
+    q = np.tile(q0, (prep.T, 1)) + 0.05 * np.random.default_rng(seed).standard_normal((prep.T, robot.n_dof))
+    return terms, q
+
+
+@pytest.mark.parametrize("loss", ["cauchy", "huber", "l2"])
+def test_gradient_matches_finite_differences(franka, loss):
+    terms, q = _terms(franka, seed=1, loss=loss)
+    grad = terms.gradient(q).copy()
+    fd = np.zeros_like(q)
+    for idx in np.ndindex(q.shape):
+        step = np.zeros_like(q)
+        step[idx] = FD_STEP
+        fd[idx] = (terms.cost(q + step) - terms.cost(q - step)) / (2 * FD_STEP)
+    np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-7 * np.abs(grad).max())
+
+
+def test_hessian_is_gauss_newton_of_the_residuals(franka):
+    """Σ_i 2 w ρ'(s) J_iᵀ J_i per frame, J_i the residual's Jacobian by central differences."""
+    terms, q = _terms(franka, seed=2)
+    hess = terms.hessian(q).copy()
+    terms.cost(q)
+    pts = terms._pts
+    a = 2 * pts.w * dloss(terms._s, "cauchy", 2.0)
+    for t in (0, 5):
+        J = np.zeros((len(pts.x), 2, q.shape[1]))
+        for j in range(q.shape[1]):
+            step = np.zeros_like(q)
+            step[t, j] = FD_STEP
+            terms.cost(q + step)
+            plus = terms._r[t].copy()
+            terms.cost(q - step)
+            J[:, :, j] = (plus - terms._r[t]) / (2 * FD_STEP)
+        expected = np.einsum("m,mij,mik->jk", a[t], J, J)
+        np.testing.assert_allclose(hess[t], expected, rtol=1e-5, atol=1e-8 * np.abs(expected).max())
+
+
+def test_joint_rows_match_pinocchio(sawyer):
+    terms, q = _terms(sawyer, seed=3)
+    G, dG = terms._joint_rows(q)
+    model, data = sawyer.model, sawyer.model.createData()
+    P = terms._pts.P
+    for t in (0, 7):
+        pin.computeJointJacobians(model, data, pinocchio_configuration(sawyer, q[t]))
+        for k in range(model.njoints):
+            np.testing.assert_allclose(G[t, k], P @ data.oMi[k].homogeneous, atol=1e-9)
+        # ∂G/∂q by central differences of the pose
+        for j in range(sawyer.n_dof):
+            step = np.zeros(sawyer.n_dof)
+            step[j] = FD_STEP
+            pin.forwardKinematics(model, data, pinocchio_configuration(sawyer, q[t] + step))
+            plus = [P @ data.oMi[k].homogeneous for k in range(model.njoints)]
+            pin.forwardKinematics(model, data, pinocchio_configuration(sawyer, q[t] - step))
+            for k in range(model.njoints):
+                fd = (plus[k] - P @ data.oMi[k].homogeneous) / (2 * FD_STEP)
+                np.testing.assert_allclose(dG[t, k, :, j], fd.ravel(), rtol=1e-5, atol=1e-4)
+
+
+@pytest.mark.slow
+def test_numba_kernels_equal_the_numpy_terms(franka):
+    pytest.importorskip("numba")
+    from ecflow_opt.horizon_kernels import CompiledHorizonTerms
+
+    for loss in ("cauchy", "huber", "l2"):
+        plain, q = _terms(franka, seed=4, loss=loss)
+        jit, _ = _terms(franka, seed=4, loss=loss, cls=CompiledHorizonTerms)
+        assert jit.cost(q) == pytest.approx(plain.cost(q), rel=1e-12)
+        np.testing.assert_allclose(jit.gradient(q), plain.gradient(q), rtol=1e-10, atol=1e-14)
+        np.testing.assert_allclose(jit.hessian(q), plain.hessian(q), rtol=1e-10, atol=1e-14)
+        np.testing.assert_allclose(jit.point_errors_px(q), plain.point_errors_px(q), rtol=1e-10)
+
+
+@pytest.mark.slow
+def test_numba_kinematics_equal_pinocchio(sawyer):
+    pytest.importorskip("numba")
+    from ecflow_opt.horizon_kernels import CompiledHorizonTerms, joint_poses
+
+    terms, q = _terms(sawyer, seed=5, cls=CompiledHorizonTerms)
+    oM, xi = np.empty((len(q), sawyer.model.njoints, 4, 4)), np.empty((len(q), sawyer.n_dof, 6))
+    joint_poses(q, *terms._fk_args, oM, xi)
+    data = sawyer.model.createData()
+    for t in range(len(q)):
+        pin.computeJointJacobians(sawyer.model, data, pinocchio_configuration(sawyer, q[t]))
+        np.testing.assert_allclose(oM[t], [M.homogeneous for M in data.oMi], atol=1e-12)
+        np.testing.assert_allclose(xi[t], data.J.T, atol=1e-12)
