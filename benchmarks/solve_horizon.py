@@ -1,11 +1,14 @@
-"""Benchmark solve_horizon's modes on equal inputs; prints JSON.
+"""Benchmark solve_horizon: full mode's structured solver against the symbolic CasADi graph it replaced, in
+one run, and the other modes; prints JSON.
 
-For each robot: synthetic scenes (T=8, N=400, 0.5 px noise, 20% occluded points, 10% outlier tracks), every
-mode solved on the same flows in this run. After a warm-up pass that builds the problems, reports the median
-and p90 wall time of the whole solve_horizon call, the ratios full/per_step and full/eef, and the end-effector
-position error (mm) against ground truth over the solutions reported ok, with the fraction reported ok.
+For each robot: synthetic scenes (T=8, N=400, 0.5 px noise, 20% occluded points, 10% outlier tracks). After a
+warm-up pass that builds every problem, the variants are timed interleaved, scene by scene and round by
+round (this machine's speed drifts by tens of percent over minutes: interleaving keeps the ratios fair).
+Reported: the median and p90 wall time of the whole solve_horizon call, ratios old/new, the end-effector
+position error (mm) against ground truth over the solutions reported ok, the largest end-effector
+difference between old and new (mm), and the first call in a fresh process (problem build included).
 
-    python benchmarks/solve_horizon.py --scenes 10 --jit
+    python benchmarks/solve_horizon.py --scenes 10 --rounds 3 --jit
 """
 
 from __future__ import annotations
@@ -13,58 +16,97 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import subprocess
+import sys
 import time
 
 import numpy as np
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core, as the target says
 
-from ecflow_opt.solve import MODES, solve_horizon  # noqa: E402
+from ecflow_opt.horizon_problem import compile_kernels  # noqa: E402
+from ecflow_opt.solve import solve_horizon  # noqa: E402
 from ecflow_opt.synthetic import synthetic_scene  # noqa: E402
 
+FIRST_CALL = """
+import time, sys
+t0 = time.perf_counter()
+from ecflow_opt.solve import solve_horizon
+from ecflow_opt.synthetic import synthetic_scene
+scene = synthetic_scene(sys.argv[1], horizon=8, n_points=400, noise_px=0.5, occluded=0.2, outliers=0.1, seed=99)
+t1 = time.perf_counter()
+sol = solve_horizon(scene.flow, robot=sys.argv[1], backend=sys.argv[2])
+print(time.perf_counter() - t1, sol.stats["build_time_s"], t1 - t0)
+"""
 
-def run(robot: str, n_scenes: int, jit: bool) -> dict:
+
+def _variants(jit: bool) -> dict[str, dict]:
+    out = {"full_new": {}, "full_old": {"backend": "symbolic"}}
+    if jit:
+        out.update({"full_jit_new": {"jit": True}, "full_jit_old": {"jit": True, "backend": "symbolic"}})
+    return {**out, "eef": {"mode": "eef"}, "per_step": {"mode": "per_step"}}
+
+
+def _summary(times: list[float], sols: list, scenes: list) -> dict:
+    errors = [1000 * np.linalg.norm(s.eef_poses[:, :3, 3] - sc.eef_positions(), axis=1).mean()
+              for s, sc in zip(sols, scenes, strict=True) if s.ok]  # a solution reported not ok is not motion
+    return {"time_ms_median": float(np.median(times)), "time_ms_p90": float(np.percentile(times, 90)),
+            "iterations_median": float(np.median([s.stats["iterations"] for s in sols])),
+            "eef_error_mm_median": float(np.median(errors)) if errors else None,
+            "ok_fraction": float(np.mean([s.ok for s in sols]))}
+
+
+def first_call(robot: str, backend: str) -> dict:
+    """A fresh interpreter's first solve: seconds of the call, of its problem build, and of the imports."""
+    out = subprocess.run([sys.executable, "-c", FIRST_CALL, robot, backend], capture_output=True, text=True,
+                         check=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    call, build, imports = (float(v) for v in out.stdout.split())
+    return {"first_call_s": call, "build_s": build, "import_s": imports}
+
+
+def run(robot: str, n_scenes: int, rounds: int, jit: bool) -> dict:
     scenes = [synthetic_scene(robot, horizon=8, n_points=400, noise_px=0.5, occluded=0.2, outliers=0.1, seed=s)
               for s in range(n_scenes)]
-    variants = [(mode, mode, {}) for mode in MODES] + ([("full_jit", "full", {"jit": True})] if jit else [])
-    out: dict = {}
-    for label, mode, extra in variants:
-        # warm-up pass: builds the problem and lets its slot capacities settle, outside the timings
-        builds = [solve_horizon(sc.flow, robot=robot, mode=mode, **extra).stats["build_time_s"] for sc in scenes]
-        times, errors, ok = [], [], []
+    variants = _variants(jit)
+    for kwargs in variants.values():  # warm-up: builds every problem outside the timings
         for sc in scenes:
-            t0 = time.perf_counter()
-            sol = solve_horizon(sc.flow, robot=robot, mode=mode, **extra)
-            times.append((time.perf_counter() - t0) * 1000)  # the whole call: filtering, assignment, solve
-            if sol.ok:  # a solution reported not ok is not motion: its error is not counted
-                errors.append(1000 * np.linalg.norm(sol.eef_poses[:, :3, 3] - sc.eef_positions(), axis=1).mean())
-            ok.append(sol.ok)
-        out[label] = {
-            "builds": int(np.count_nonzero(builds)),
-            "build_s_total": float(np.sum(builds)),
-            "time_ms_median": float(np.median(times)),
-            "time_ms_p90": float(np.percentile(times, 90)),
-            "eef_error_mm_median": float(np.median(errors)) if errors else None,
-            "eef_error_mm_p90": float(np.percentile(errors, 90)) if errors else None,
-            "ok_fraction": float(np.mean(ok)),
-        }
-    out["ratio_time_full_over_per_step"] = out["full"]["time_ms_median"] / out["per_step"]["time_ms_median"]
-    out["ratio_time_full_over_eef"] = out["full"]["time_ms_median"] / out["eef"]["time_ms_median"]
-    if jit:
-        out["ratio_time_full_jit_over_per_step"] = out["full_jit"]["time_ms_median"] / out["per_step"]["time_ms_median"]
-    out["ratio_error_full_over_per_step"] = out["full"]["eef_error_mm_median"] / out["per_step"]["eef_error_mm_median"]
+            solve_horizon(sc.flow, robot=robot, **kwargs)
+    times = {name: [] for name in variants}
+    sols = {name: [] for name in variants}
+    for _ in range(rounds):
+        for sc in scenes:
+            for name, kwargs in variants.items():
+                if kwargs.get("mode") == "per_step" and len(sols[name]) >= len(scenes):
+                    continue  # the slow baseline once per scene
+                t0 = time.perf_counter()
+                sols[name].append(solve_horizon(sc.flow, robot=robot, **kwargs))
+                times[name].append((time.perf_counter() - t0) * 1000)  # the whole call
+    out = {name: _summary(times[name], sols[name], scenes * (len(sols[name]) // len(scenes)))
+           for name in variants}
+    for tag in ("", "_jit") if jit else ("",):
+        new, old = f"full{tag}_new", f"full{tag}_old"
+        out[f"speed-up{tag}_old_over_new"] = out[old]["time_ms_median"] / out[new]["time_ms_median"]
+        out[f"max_eef_difference{tag}_mm"] = max(
+            float(1000 * np.abs(a.eef_poses[:, :3, 3] - b.eef_poses[:, :3, 3]).max())
+            for a, b in zip(sols[new], sols[old], strict=True))
+    out["first_call_new"] = first_call(robot, "structured")
+    out["first_call_old"] = first_call(robot, "symbolic")
     return out
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--scenes", type=int, default=10)
+    parser.add_argument("--rounds", type=int, default=3, help="timing rounds over the scenes")
     parser.add_argument("--robots", default="franka,sawyer")
-    parser.add_argument("--jit", action="store_true", help="also time full mode compiled with the C compiler")
+    parser.add_argument("--jit", action="store_true", help="also time jit=True (numba new, C compiler old)")
     args = parser.parse_args()
-    report = {"setup": {"T": 8, "N": 400, "noise_px": 0.5, "occluded": 0.2, "outliers": 0.1, "scenes": args.scenes}}
+    if args.jit:
+        compile_kernels(block=True)
+    report = {"setup": {"T": 8, "N": 400, "noise_px": 0.5, "occluded": 0.2, "outliers": 0.1,
+                        "scenes": args.scenes, "rounds": args.rounds}}
     for robot in args.robots.split(","):
-        report[robot] = run(robot, args.scenes, args.jit)
+        report[robot] = run(robot, args.scenes, args.rounds, args.jit)
     print(json.dumps(report, indent=2))
 
 

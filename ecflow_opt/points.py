@@ -85,7 +85,8 @@ def filter_points(flow: Flow, camera: Camera, X_world: np.ndarray, params: Point
     vis = flow.visible >= params.visibility_threshold
     pairs = np.sum(vis[:, 1:] & vis[:, :-1], axis=1)
     visible_ok = vis[:, 0] & (pairs >= params.min_consistent_pairs)
-    motion = np.max(np.linalg.norm(flow.uv - flow.uv[:, :1], axis=-1), axis=1)
+    step = flow.uv - flow.uv[:, :1]
+    motion = np.sqrt(np.max(step[..., 0] ** 2 + step[..., 1] ** 2, axis=1))
     moving = motion >= params.min_motion_px
     z = np.full(flow.n_points, np.nan)
     if np.any(finite):
@@ -151,13 +152,14 @@ def assign_points(
     link_of = np.where(unique, smallest, NO_LINK)
     ambiguous = inside.any(axis=1) & ~unique
     if rule == "box_3d" and np.any(ambiguous):
-        # distance of each ambiguous point to the nearest surface sample of each candidate link
+        # distance of each ambiguous point to the nearest surface sample of each candidate link (world frame)
         idx = np.flatnonzero(ambiguous)
-        dist = np.full((len(idx), len(robot.links)), np.inf)
-        for j in np.flatnonzero(inside[idx].any(axis=0)):
-            rows = inside[idx, j]
-            p = (X_world[idx[rows]] - poses[j, :3, 3]) @ poses[j, :3, :3]
-            dist[rows, j] = robot.links[j].surface_tree.query(p)[0]
+        surfaces = np.stack([link.surface_points for link in robot.links])  # (L, S, 3)
+        world = surfaces @ poses[:, :3, :3].transpose(0, 2, 1) + poses[:, None, :3, 3]
+        P = X_world[idx]
+        d2 = np.sum(P**2, 1)[:, None] - 2 * P @ world.reshape(-1, 3).T + np.sum(world.reshape(-1, 3) ** 2, 1)[None]
+        dist = np.sqrt(np.maximum(d2.reshape(len(idx), len(robot.links), -1).min(axis=2), 0.0))
+        dist[~inside[idx]] = np.inf
         order = np.sort(dist, axis=1)
         clear = order[:, 0] < NEAREST_SURFACE_RATIO * order[:, 1]
         link_of[idx[clear]] = np.argmin(dist[clear], axis=1)
@@ -170,9 +172,9 @@ def link_coordinates(robot: Robot, q0: np.ndarray, X_world: np.ndarray, link_of:
     at the reference opening, or at ``gripper``'s when given."""
     poses = frame_poses(robot, q0) if gripper is None else link_poses(robot, q0, gripper)
     out = np.full_like(X_world, np.nan)
-    for j in np.unique(link_of[link_of != NO_LINK]):
-        sel = link_of == j
-        out[sel] = (X_world[sel] - poses[j, :3, 3]) @ poses[j, :3, :3]
+    on = link_of != NO_LINK
+    pose = poses[link_of[on]]
+    out[on] = np.einsum("ni,nij->nj", X_world[on] - pose[:, :3, 3], pose[:, :3, :3])
     return out
 
 

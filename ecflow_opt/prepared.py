@@ -50,11 +50,13 @@ class PreparedPoints:
     def __post_init__(self) -> None:
         T = self.flow.horizon
         v = self.vis[:, 1:] * self.kept[:, None]
-        link_w = np.zeros((len(self.robot.links), T))
-        alpha = self.options.link_balance
-        for j in np.unique(self.link_of[self.kept]):
-            on_link = self.kept & (self.link_of == j)
-            link_w[j] = self.vis[on_link, 1:].mean(axis=0) * float(on_link.sum()) ** -alpha
+        L, link = len(self.robot.links), np.where(self.kept, self.link_of, 0)
+        count = np.bincount(link[self.kept], minlength=L).astype(float)
+        link_sum = np.zeros((L, T))
+        np.add.at(link_sum, link[self.kept], self.vis[self.kept, 1:])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            scale = count[:, None] ** -self.options.link_balance / count[:, None]
+            link_w = np.where(count[:, None] > 0, link_sum * scale, 0.0)
         self.weights = v * np.where(self.kept[:, None], link_w[np.maximum(self.link_of, 0)], 0.0)
         self.seen = self.vis >= self.options.point_filter.visibility_threshold
 
