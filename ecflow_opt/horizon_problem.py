@@ -101,6 +101,7 @@ class HorizonProblem:
     def __init__(self, robot: Robot, T: int, options: SolveOptions, terms: HorizonTerms):
         t0 = time.perf_counter()
         self.robot, self.T, self.terms, self.max_step = robot, T, terms, options.max_step
+        self.evaluation_time_s = 0.0  # of the last solve: in the callbacks, seconds
         n = robot.n_dof
         self._lock = threading.Lock()  # the terms hold one solve's points at a time
         self._pattern = pattern = hessian_pattern(T, n)
@@ -165,6 +166,7 @@ class HorizonProblem:
             self.terms.load(pts, prep.q0, prep.options.smoothness)
             res = self.solver(**args)
             st = self.solver.stats()
+            self.evaluation_time_s = sum(v for k, v in st.items() if k.startswith("t_wall_nlp"))
             q = np.asarray(res["x"]).reshape(T, robot.n_dof)
             errors = np.empty((T, len(pts.order)))
             errors[:, pts.order] = self.terms.point_errors_px(q)
@@ -258,7 +260,8 @@ def solve_full(prep: PreparedPoints, q_init: np.ndarray | None) -> Solution:
     t0 = time.perf_counter()
     q, success, status, iters, *errors = problem.solve(prep, q_init)
     stats = {"iterations": iters, "solve_time_s": time.perf_counter() - t0,
-             "build_time_s": problem.build_time_s if built else 0.0}
+             "build_time_s": problem.build_time_s if built else 0.0,
+             "evaluation_time_s": getattr(problem, "evaluation_time_s", None)}
     q_ok = np.clip(q, prep.robot.lower, prep.robot.upper)
     errors = errors[0] if errors and np.array_equal(q_ok, q) else None  # errors at the q that finish keeps
     return prep.finish(q, success, "solved" if success else f"solver failed: {status}", "full", stats, errors)

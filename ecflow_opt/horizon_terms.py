@@ -88,6 +88,9 @@ class HorizonTerms:
 
     def load(self, pts: HorizonPoints, q0: np.ndarray, smoothness: float) -> None:
         self._pts, self.q0, self.lam = pts, np.asarray(q0, dtype=float), float(smoothness)
+        self._xT = np.ascontiguousarray(pts.x.T)  # (4, M)
+        self._xx = (pts.x[:, :, None] * pts.x[:, None, :]).reshape(len(pts.x), 16)  # x xᵀ per point
+        self._uvT = np.ascontiguousarray(pts.uv.transpose(2, 0, 1))  # (2, T, M)
         self._key = None
 
     # -- one pass ------------------------------------------------------------------------------------------
@@ -99,17 +102,18 @@ class HorizonTerms:
         self._key, self._grad, self._hess = key, None, None
         T, pts = self.T, self._pts
         self._G, self._J = self._joint_rows(q)
-        h = np.empty((T, len(pts.x), 3))
+        h = np.empty((3, T, len(pts.x)))
         for k, a, b in pts.segments:
-            h[:, a:b] = pts.x[a:b] @ self._G[:, k].transpose(0, 2, 1)
-        z = np.maximum(h[..., 2], MIN_DEPTH_M)
-        self._u, self._v, self._z = h[..., 0] / z, h[..., 1] / z, z
-        self._r = np.stack([self._u, self._v], axis=-1) - pts.uv
-        s = np.einsum("tmi,tmi->tm", self._r, self._r)
+            h[:, :, a:b] = (self._G[:, k] @ self._xT[:, a:b]).transpose(1, 0, 2)
+        z = np.maximum(h[2], MIN_DEPTH_M)
+        self._u, self._v, self._z = h[0] / z, h[1] / z, z
+        self._ru, self._rv = self._u - self._uvT[0], self._v - self._uvT[1]
+        s = self._ru * self._ru + self._rv * self._rv
         self._s = s
         dQ = q - np.vstack([self.q0, q[:-1]])
         self._dQ = dQ
-        self._cost = float(np.sum(pts.w * robust_loss(s, self.loss, self.c)) + self.lam * np.sum(dQ * dQ))
+        data = np.dot(pts.w.ravel(), robust_loss(s, self.loss, self.c).ravel())
+        self._cost = float(data + self.lam * np.sum(dQ * dQ))
 
     def _joint_rows(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """G_{t,k} = P · oM_k(q_t) (T, K, 3, 4) and ∂G_{t,k}/∂q_t (T, K, 12, n), from pinocchio's joint poses
@@ -139,11 +143,12 @@ class HorizonTerms:
             pts = self._pts
             self._a = 2.0 * pts.w * dloss(self._s, self.loss, self.c)
             az = self._a / self._z
-            gh = np.stack([az * self._r[..., 0], az * self._r[..., 1],
-                           -az * (self._r[..., 0] * self._u + self._r[..., 1] * self._v)], axis=-1)  # (T, M, 3)
+            gh = np.empty((self.T, 3, len(pts.x)))  # ∂cost/∂h
+            gh[:, 0], gh[:, 1] = az * self._ru, az * self._rv
+            gh[:, 2] = -(gh[:, 0] * self._u + gh[:, 1] * self._v)
             GG = np.zeros((self.T, self.K, 3, 4))
             for k, a, b in pts.segments:
-                GG[:, k] = gh[:, a:b].transpose(0, 2, 1) @ pts.x[a:b]
+                GG[:, k] = gh[:, :, a:b] @ pts.x[a:b]
             grad = np.einsum("tkpn,tkp->tn", self._J, GG.reshape(self.T, self.K, 12))
             dQ = self._dQ
             grad += 2.0 * self.lam * (dQ - np.vstack([dQ[1:], np.zeros((1, self.n))]))
@@ -157,11 +162,12 @@ class HorizonTerms:
             pts, T, K = self._pts, self.T, self.K
             alpha = self._a / self._z**2
             u, v = self._u, self._v
-            A = np.stack([alpha, -alpha * u, -alpha * v, alpha * (u * u + v * v)], axis=-1)  # (T, M, 4)
+            A = np.empty((T, 4, len(pts.x)))
+            A[:, 0], A[:, 1], A[:, 2] = alpha, -alpha * u, -alpha * v
+            A[:, 3] = alpha * (u * u + v * v)
             H = np.zeros((T, K, 3, 4, 3, 4))
             for k, a, b in pts.segments:
-                xx = (pts.x[a:b, :, None] * pts.x[a:b, None, :]).reshape(b - a, 16)
-                C = (A[:, a:b].transpose(0, 2, 1) @ xx).reshape(T, 4, 4, 4)  # (T, entry, 4, 4)
+                C = (A[:, :, a:b] @ self._xx[a:b]).reshape(T, 4, 4, 4)  # (T, entry, 4, 4)
                 H[:, k, 0, :, 0, :] = H[:, k, 1, :, 1, :] = C[:, 0]
                 H[:, k, 0, :, 2, :] = H[:, k, 2, :, 0, :] = C[:, 1]
                 H[:, k, 1, :, 2, :] = H[:, k, 2, :, 1, :] = C[:, 2]

@@ -135,14 +135,13 @@ def assign_points(
     elif rule == "box_3d":
         poses = frame_poses(robot, q0) if gripper is None else link_poses(robot, q0, gripper)
         p = (X_world[None, :, :] - poses[:, None, :3, 3]) @ poses[:, :3, :3]  # (L, N, 3) in each link's frame
-        lower = np.stack([link.lower for link in robot.links])[:, None, :] - margin_m
-        upper = np.stack([link.upper for link in robot.links])[:, None, :] + margin_m
+        lower, upper = robot.link_boxes
         with np.errstate(invalid="ignore"):
-            inside = np.all((p >= lower) & (p <= upper), axis=2).T  # (N, L)
+            inside = np.all((p >= lower[:, None] - margin_m) & (p <= upper[:, None] + margin_m), axis=2).T  # (N, L)
     else:
         raise InvalidInputError(f"assignment rule must be one of {ASSIGNMENT_RULES}, got {rule!r}")
     joint_of = robot.link_joints
-    volume = np.array([np.prod(link.upper - link.lower) for link in robot.links])
+    volume = np.prod(robot.link_boxes[1] - robot.link_boxes[0], axis=1)
     # unique up to links rigidly attached to one joint: give the point to the smallest such box
     masked_volume = np.where(inside, volume[None, :], np.inf)
     smallest = np.argmin(masked_volume, axis=1)
@@ -154,8 +153,7 @@ def assign_points(
     if rule == "box_3d" and np.any(ambiguous):
         # distance of each ambiguous point to the nearest surface sample of each candidate link (world frame)
         idx = np.flatnonzero(ambiguous)
-        surfaces = np.stack([link.surface_points for link in robot.links])  # (L, S, 3)
-        world = surfaces @ poses[:, :3, :3].transpose(0, 2, 1) + poses[:, None, :3, 3]
+        world = robot.link_surfaces @ poses[:, :3, :3].transpose(0, 2, 1) + poses[:, None, :3, 3]  # (L, S, 3)
         P = X_world[idx]
         d2 = np.sum(P**2, 1)[:, None] - 2 * P @ world.reshape(-1, 3).T + np.sum(world.reshape(-1, 3) ** 2, 1)[None]
         dist = np.sqrt(np.maximum(d2.reshape(len(idx), len(robot.links), -1).min(axis=2), 0.0))

@@ -27,8 +27,9 @@ class Solution:
         q0: the frame-0 configuration the plan starts from, (n,).
         p_link: each point's coordinates in its link's frame (lifted at ``q0``), m, (N, 3); NaN off-link.
         stats: ``iterations`` (IPOPT iterations for ``full``, cost evaluations for ``per_step``, frames for
-            ``eef``), ``solve_time_s``, ``build_time_s`` (0 when a cached problem was reused), ``n_kept``, and
-            ``removed``: the numbers of points removed by each filter criterion.
+            ``eef``), ``solve_time_s``, ``build_time_s`` (0 when a cached problem was reused), ``n_kept``,
+            ``removed``: the numbers of points removed by each filter criterion, and for ``full`` mode's
+            structured backend ``evaluation_time_s``, the part of ``solve_time_s`` spent evaluating its terms.
     """
 
     ok: bool

@@ -52,9 +52,9 @@ def test_hessian_is_gauss_newton_of_the_residuals(franka):
             step = np.zeros_like(q)
             step[t, j] = FD_STEP
             terms.cost(q + step)
-            plus = terms._r[t].copy()
+            plus = np.stack([terms._ru[t], terms._rv[t]], axis=-1)
             terms.cost(q - step)
-            J[:, :, j] = (plus - terms._r[t]) / (2 * FD_STEP)
+            J[:, :, j] = (plus - np.stack([terms._ru[t], terms._rv[t]], axis=-1)) / (2 * FD_STEP)
         expected = np.einsum("m,mij,mik->jk", a[t], J, J)
         np.testing.assert_allclose(hess[t], expected, rtol=1e-5, atol=1e-8 * np.abs(expected).max())
 
