@@ -106,7 +106,7 @@ def _loss(s, loss, c2):
 
 
 @kernel
-def _points(G, x, uv_t, w_t, start, stop, loss, c2, sq_t, gg, C, xs, coef):
+def _points(G, x, uv_t, w_t, start, stop, loss, c2, sq_t, gg, C):
     """One joint's points at one frame: their cost; ∂cost/∂G summed into gg (12) and the Gauss-Newton
     factors Σ coef_e x xᵀ into C (4, 4, 4) (upper triangles), coef = α (1, −u, −v, u² + v²)."""
     cost = 0.0
@@ -126,8 +126,8 @@ def _points(G, x, uv_t, w_t, start, stop, loss, c2, sq_t, gg, C, xs, coef):
         g0, g1 = a * ru / z, a * rv / z
         g2 = -(g0 * u + g1 * v)
         al = a / (z * z)
-        coef[0], coef[1], coef[2], coef[3] = al, -al * u, -al * v, al * (u * u + v * v)
-        xs[0], xs[1], xs[2], xs[3] = x0, x1, x2, x3
+        coef = (al, -al * u, -al * v, al * (u * u + v * v))
+        xs = (x0, x1, x2, x3)
         for b in range(4):
             gg[b] += g0 * xs[b]
             gg[4 + b] += g1 * xs[b]
@@ -196,14 +196,13 @@ def evaluate(q, q0, lam, P, oM, xi, support, x, uv, w, segments, loss, c2, grad,
     hess[:] = 0.0
     G, dG, H, HJ = np.empty((3, 4)), np.empty((12, n)), np.empty((12, 12)), np.empty((12, n))
     gg, C, PH = np.empty(12), np.empty((4, 4, 4)), np.empty((n, 3, 4))
-    xs, coef = np.empty(4), np.empty(4)
     cost = 0.0
     for t in range(T):
         _twist_rows(P, xi[t], PH)
         for si in range(segments.shape[0]):
             k, start, stop = segments[si, 0], segments[si, 1], segments[si, 2]
             _joint_rows(P, PH, oM[t, k], support[k], G, dG)
-            cost += _points(G, x, uv[t], w[t], start, stop, loss, c2, sq[t], gg, C, xs, coef)
+            cost += _points(G, x, uv[t], w[t], start, stop, loss, c2, sq[t], gg, C)
             _chain(C, gg, dG, H, HJ, grad[t], hess[t])
     return cost + _smoothness(q, q0, lam, grad)
 
