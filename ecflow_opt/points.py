@@ -151,13 +151,12 @@ def assign_points(
     link_of = np.where(unique, smallest, NO_LINK)
     ambiguous = inside.any(axis=1) & ~unique
     if rule == "box_3d" and np.any(ambiguous):
-        # distance of each ambiguous point to the nearest surface sample of each candidate link (world frame)
+        # distance of each ambiguous point to the nearest surface sample of each candidate link
         idx = np.flatnonzero(ambiguous)
-        world = robot.link_surfaces @ poses[:, :3, :3].transpose(0, 2, 1) + poses[:, None, :3, 3]  # (L, S, 3)
-        P = X_world[idx]
-        d2 = np.sum(P**2, 1)[:, None] - 2 * P @ world.reshape(-1, 3).T + np.sum(world.reshape(-1, 3) ** 2, 1)[None]
-        dist = np.sqrt(np.maximum(d2.reshape(len(idx), len(robot.links), -1).min(axis=2), 0.0))
-        dist[~inside[idx]] = np.inf
+        dist = np.full((len(idx), len(robot.links)), np.inf)
+        for j in np.flatnonzero(inside[idx].any(axis=0)):
+            rows = inside[idx, j]
+            dist[rows, j] = robot.links[j].surface_tree.query(p[j, idx[rows]])[0]  # p: in link j's frame
         order = np.sort(dist, axis=1)
         clear = order[:, 0] < NEAREST_SURFACE_RATIO * order[:, 1]
         link_of[idx[clear]] = np.argmin(dist[clear], axis=1)

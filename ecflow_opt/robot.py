@@ -15,11 +15,10 @@ from functools import cached_property
 
 import numpy as np
 import pinocchio as pin
+from scipy.spatial import cKDTree
 
 from .errors import InvalidInputError, JointLimitError, RobotModelError
 from .validate import as_array
-
-FAR_M = 1e6  # padding of :attr:`Robot.link_surfaces`
 
 
 @dataclass(frozen=True, eq=False)
@@ -43,6 +42,11 @@ class Link:
     surface_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     vertices: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     faces: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), dtype=int))
+
+    @cached_property
+    def surface_tree(self) -> cKDTree:
+        """A k-d tree over :attr:`surface_points`, for nearest-surface distances."""
+        return cKDTree(self.surface_points)
 
     def corners(self) -> np.ndarray:
         """The 8 box corners in the link frame, (8, 3)."""
@@ -135,16 +139,6 @@ class Robot:
     def link_boxes(self) -> tuple[np.ndarray, np.ndarray]:
         """Every link's box corners (lower, upper), each (L, 3), link frames."""
         return np.stack([link.lower for link in self.links]), np.stack([link.upper for link in self.links])
-
-    @cached_property
-    def link_surfaces(self) -> np.ndarray:
-        """Every link's surface samples in one array (L, S, 3), link frames; a link with fewer samples is
-        padded with points far away (FAR_M), which no nearest-surface distance ever picks."""
-        S = max(len(link.surface_points) for link in self.links)
-        out = np.full((len(self.links), S, 3), FAR_M)
-        for j, link in enumerate(self.links):
-            out[j, : len(link.surface_points)] = link.surface_points
-        return out
 
     @property
     def link_in_joint(self) -> np.ndarray:
