@@ -28,6 +28,7 @@ import numpy as np
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core, as the target says
 
 from ecflow_opt.horizon_problem import compile_kernels  # noqa: E402
+from ecflow_opt.provenance import code_version  # noqa: E402
 from ecflow_opt.solve import solve_horizon  # noqa: E402
 from ecflow_opt.synthetic import synthetic_scene  # noqa: E402
 
@@ -137,8 +138,9 @@ def main() -> None:
     args = parser.parse_args()
     if args.jit:
         compile_kernels(block=True)
-    report = {"setup": {"T": 8, "N": 400, "noise_px": 0.5, "occluded": 0.2, "outliers": 0.1,
-                        "scenes": args.scenes, "rounds": args.rounds}}
+    setup = {"T": 8, "N": 400, "noise_px": 0.5, "occluded": 0.2, "outliers": 0.1, "scenes": args.scenes,
+             "rounds": args.rounds}
+    report = {"code_version": code_version(), "setup": setup}
     for robot in args.robots.split(","):
         report[robot] = run(robot, args.scenes, args.rounds, args.jit)
     print(json.dumps(report, indent=2))
