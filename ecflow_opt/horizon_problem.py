@@ -22,14 +22,13 @@ import casadi as ca
 import numpy as np
 
 from .errors import InvalidInputError, MissingDependencyError
-from .horizon_terms import HorizonPoints, HorizonTerms
+from .horizon_terms import WEIGHT_FLOOR, HorizonPoints, HorizonTerms
 from .prepared import PreparedPoints
 from .robot import Robot
 from .solution import Solution
 from .solve_options import SolveOptions, ipopt_options
 from .symbolic_problem import symbolic_problem
 
-WEIGHT_FLOOR = 1e-12  # weights are normalised by max(Σw, this)
 log = logging.getLogger(__name__)
 _JIT: dict = {"module": None, "thread": None, "error": None}  # the numba kernels, loaded once per process
 _JIT_LOCK = threading.Lock()
@@ -104,7 +103,7 @@ class HorizonProblem:
         self.evaluation_time_s = 0.0  # of the last solve: in the callbacks, seconds
         n = robot.n_dof
         self._lock = threading.Lock()  # the terms hold one solve's points at a time
-        self._pattern = pattern = hessian_pattern(T, n)
+        pattern = hessian_pattern(T, n)
         rows, cols = (np.asarray(i) for i in pattern.get_triplet())  # the nonzeros in CasADi's order
         band = rows // n == cols // n
         self._block_nz = np.flatnonzero(band)  # entries of the diagonal blocks, as (t, i, j) flat indices
@@ -258,10 +257,10 @@ def solve_full(prep: PreparedPoints, q_init: np.ndarray | None) -> Solution:
     else:
         problem, built = horizon_problem(prep.robot, T, prep.options)
     t0 = time.perf_counter()
-    q, success, status, iters, *errors = problem.solve(prep, q_init)
+    q, success, status, iters, errors = problem.solve(prep, q_init)
     stats = {"iterations": iters, "solve_time_s": time.perf_counter() - t0,
              "build_time_s": problem.build_time_s if built else 0.0,
              "evaluation_time_s": getattr(problem, "evaluation_time_s", None)}
-    q_ok = np.clip(q, prep.robot.lower, prep.robot.upper)
-    errors = errors[0] if errors and np.array_equal(q_ok, q) else None  # errors at the q that finish keeps
+    if errors is not None and not np.array_equal(np.clip(q, prep.robot.lower, prep.robot.upper), q):
+        errors = None  # finish keeps the clipped q: its residuals are recomputed there
     return prep.finish(q, success, "solved" if success else f"solver failed: {status}", "full", stats, errors)

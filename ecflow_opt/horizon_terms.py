@@ -22,10 +22,11 @@ import numpy as np
 import pinocchio as pin
 
 from .kinematics import pinocchio_configuration
-from .losses import robust_loss
+from .losses import robust_loss, robust_loss_slope
 from .robot import Robot
 
 MIN_DEPTH_M = 1e-6  # the projection's depth is clamped here (a point behind the camera has weight 0 anyway)
+WEIGHT_FLOOR = 1e-12  # weights are normalised by max(Σw, this)
 
 
 def _support_mask(robot: Robot) -> np.ndarray:
@@ -48,16 +49,6 @@ def _hat(xi: np.ndarray) -> np.ndarray:
     out[..., 1, 0], out[..., 2, 0], out[..., 2, 1] = w[..., 2], -w[..., 1], w[..., 0]
     out[..., :3, 3] = v
     return out
-
-
-def dloss(s: np.ndarray, loss: str, c: float) -> np.ndarray:
-    """ρ'(s) of :func:`~ecflow_opt.losses.robust_loss`."""
-    c2 = c * c
-    if loss == "cauchy":
-        return 1.0 / (1.0 + s / c2)
-    if loss == "huber":
-        return 1.0 / np.sqrt(1.0 + s / c2)
-    return np.ones_like(s)
 
 
 @dataclass
@@ -141,7 +132,7 @@ class HorizonTerms:
         self._at(q)
         if self._grad is None:
             pts = self._pts
-            self._a = 2.0 * pts.w * dloss(self._s, self.loss, self.c)
+            self._a = 2.0 * pts.w * robust_loss_slope(self._s, self.loss, self.c)
             az = self._a / self._z
             gh = np.empty((self.T, 3, len(pts.x)))  # ∂cost/∂h
             gh[:, 0], gh[:, 1] = az * self._ru, az * self._rv

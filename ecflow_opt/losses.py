@@ -26,3 +26,14 @@ def robust_loss(s, loss: str, c: float):
     if loss == "huber":
         return 2 * c2 * (sqrt(1 + s / c2) - 1)
     return s
+
+
+def robust_loss_slope(s: np.ndarray, loss: str, c: float) -> np.ndarray:
+    """ρ'(s) of :func:`robust_loss` for numpy arrays: 1 / (1 + s/c²) (Cauchy), 1 / √(1 + s/c²) (pseudo-Huber),
+    1 (l2)."""
+    c2 = c * c
+    if loss == "cauchy":
+        return 1.0 / (1.0 + s / c2)
+    if loss == "huber":
+        return 1.0 / np.sqrt(1.0 + s / c2)
+    return np.ones_like(s)

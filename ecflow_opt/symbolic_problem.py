@@ -26,6 +26,7 @@ import pinocchio as pin
 
 from .compiled import compiled_functions
 from .errors import InvalidInputError
+from .horizon_terms import MIN_DEPTH_M, WEIGHT_FLOOR
 from .kinematics import frame_poses, pinocchio_configuration, symbolic_joint_poses
 from .losses import robust_loss
 from .points import link_points_to_world
@@ -35,8 +36,6 @@ from .solve_options import SolveOptions, ipopt_options
 
 SLOT_BLOCK = 8  # slot capacities are multiples of this
 SLOT_HEADROOM = 1.2  # capacity per joint = 1.2 x the points it has, so similar flows reuse a problem
-MIN_DEPTH_M = 1e-6  # the projection's depth is clamped here (a slot behind the camera has weight 0 anyway)
-WEIGHT_FLOOR = 1e-12  # weights are normalised by max(Σw, this)
 
 # upper-triangle index pairs of the 3x3 projection Hessian and of the 4x4 point outer product
 _IU = [(i, j) for i in range(3) for j in range(i, 3)]
@@ -206,8 +205,9 @@ class SymbolicHorizonProblem:
             Xh[:, start + len(mine) : start + cap] = (np.linalg.inv(data.oMi[k].homogeneous) @ X_ref)[:, None]
         return fill, Xh, real
 
-    def solve(self, prep: PreparedPoints, q_init: np.ndarray) -> tuple[np.ndarray, bool, str, int]:
-        """Solve for ``prep``'s points from ``q_init`` (T, n); returns (q, success, IPOPT status, iterations)."""
+    def solve(self, prep: PreparedPoints, q_init: np.ndarray) -> tuple[np.ndarray, bool, str, int, None]:
+        """Solve for ``prep``'s points from ``q_init`` (T, n); returns (q, success, IPOPT status, iterations,
+        None: no point errors, the plan's residuals are projected afterwards)."""
         robot, T, B = self.robot, self.T, self.budget
         fill, Xh, real = self._slots(prep)
         UV = prep.flow.uv[fill, 1:].transpose(2, 1, 0).reshape(2, T * B)  # column t*B + i
@@ -224,7 +224,7 @@ class SymbolicHorizonProblem:
         res = self.solver(**args)
         st = self.solver.stats()
         q = np.asarray(res["x"]).reshape(T, robot.n_dof)
-        return q, bool(st["success"]), str(st["return_status"]), int(st.get("iter_count", 0))
+        return q, bool(st["success"]), str(st["return_status"]), int(st.get("iter_count", 0)), None
 
 
 _PROBLEMS: dict[tuple, SymbolicHorizonProblem] = {}

@@ -8,8 +8,9 @@ import pinocchio as pin
 import pytest
 
 from ecflow_opt.horizon_problem import horizon_points
-from ecflow_opt.horizon_terms import HorizonTerms, dloss
+from ecflow_opt.horizon_terms import HorizonTerms
 from ecflow_opt.kinematics import pinocchio_configuration
+from ecflow_opt.losses import robust_loss_slope
 from ecflow_opt.solve import _observation, _prepare
 from ecflow_opt.solve_options import SolveOptions
 from ecflow_opt.synthetic import synthetic_scene
@@ -45,7 +46,7 @@ def test_hessian_is_gauss_newton_of_the_residuals(franka):
     hess = terms.hessian(q).copy()
     terms.cost(q)
     pts = terms._pts
-    a = 2 * pts.w * dloss(terms._s, "cauchy", 2.0)
+    a = 2 * pts.w * robust_loss_slope(terms._s, "cauchy", 2.0)
     for t in (0, 5):
         J = np.zeros((len(pts.x), 2, q.shape[1]))
         for j in range(q.shape[1]):
