@@ -29,6 +29,22 @@ MIN_DEPTH_M = 1e-6  # the projection's depth is clamped here (a point behind the
 WEIGHT_FLOOR = 1e-12  # weights are normalised by max(Σw, this)
 
 
+def _gauss_newton_layout() -> np.ndarray:
+    """Indices (12, 12) that lay the Gauss-Newton factors C_e = Σ coef_e x xᵀ (4 x 4 each, e = 0..3, flat
+    at 16 e + 4 b + d, 64 for zero) out as the Hessian in G's space, rows and columns 4 r + c:
+    [[C0, 0, C1], [0, C0, C2], [C1, C2, C3]] (see the module docstring)."""
+    blocks = [[0, None, 1], [None, 0, 2], [1, 2, 3]]
+    out = np.full((12, 12), 64)
+    for r in range(3):
+        for c in range(3):
+            if blocks[r][c] is not None:
+                out[4 * r : 4 * r + 4, 4 * c : 4 * c + 4] = 16 * blocks[r][c] + np.arange(16).reshape(4, 4)
+    return out
+
+
+_GN_LAYOUT = _gauss_newton_layout()
+
+
 def _support_mask(robot: Robot) -> np.ndarray:
     """(K, n): whether velocity coordinate j moves joint k (j lies on k's path from the base)."""
     model = robot.model
@@ -150,21 +166,18 @@ class HorizonTerms:
         """Gauss-Newton blocks of the data term (T, n, n); the smoothness part is :meth:`smoothness_hessian`."""
         self.gradient(q)
         if self._hess is None:
-            pts, T, K = self._pts, self.T, self.K
+            pts, T = self._pts, self.T
             alpha = self._a / self._z**2
             u, v = self._u, self._v
             A = np.empty((T, 4, len(pts.x)))
             A[:, 0], A[:, 1], A[:, 2] = alpha, -alpha * u, -alpha * v
             A[:, 3] = alpha * (u * u + v * v)
-            H = np.zeros((T, K, 3, 4, 3, 4))
-            for k, a, b in pts.segments:
-                C = (A[:, :, a:b] @ self._xx[a:b]).reshape(T, 4, 4, 4)  # (T, entry, 4, 4)
-                H[:, k, 0, :, 0, :] = H[:, k, 1, :, 1, :] = C[:, 0]
-                H[:, k, 0, :, 2, :] = H[:, k, 2, :, 0, :] = C[:, 1]
-                H[:, k, 1, :, 2, :] = H[:, k, 2, :, 1, :] = C[:, 2]
-                H[:, k, 2, :, 2, :] = C[:, 3]
-            J = self._J
-            self._hess = np.sum(J.transpose(0, 1, 3, 2) @ (H.reshape(T, K, 12, 12) @ J), axis=1)
+            C = np.zeros((T, len(pts.segments), 65))  # per joint with points: Σ coef_e x xᵀ (4 x 16), then a 0
+            for s, (_, a, b) in enumerate(pts.segments):
+                C[:, s, :64] = (A[:, :, a:b] @ self._xx[a:b]).reshape(T, 64)
+            H = C[..., _GN_LAYOUT]  # (T, S, 12, 12)
+            J = self._J[:, [k for k, _, _ in pts.segments]]
+            self._hess = np.sum(J.transpose(0, 1, 3, 2) @ (H @ J), axis=1)
         return self._hess
 
     def smoothness_hessian(self) -> tuple[np.ndarray, np.ndarray]:

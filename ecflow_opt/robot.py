@@ -21,6 +21,12 @@ from .errors import InvalidInputError, JointLimitError, RobotModelError
 from .validate import as_array
 
 
+def _read_only(a: np.ndarray) -> np.ndarray:
+    """``a``, marked read-only: a robot's cached arrays are shared by every caller."""
+    a.setflags(write=False)
+    return a
+
+
 @dataclass(frozen=True, eq=False)
 class Link:
     """A robot link: its frame, the axis-aligned bounding box of its geometry, and surface samples,
@@ -130,20 +136,21 @@ class Robot:
     def link_names(self) -> tuple[str, ...]:
         return tuple(link.name for link in self.links)
 
-    @property
+    @cached_property
     def link_joints(self) -> np.ndarray:
-        """The pinocchio joint (0 = fixed base) each of :attr:`links` moves with, (L,) int."""
-        return np.array([self.model.frames[link.frame_id].parentJoint for link in self.links])
+        """The pinocchio joint (0 = fixed base) each of :attr:`links` moves with, (L,) int (read-only)."""
+        return _read_only(np.array([self.model.frames[link.frame_id].parentJoint for link in self.links]))
 
     @cached_property
     def link_boxes(self) -> tuple[np.ndarray, np.ndarray]:
-        """Every link's box corners (lower, upper), each (L, 3), link frames."""
-        return np.stack([link.lower for link in self.links]), np.stack([link.upper for link in self.links])
+        """Every link's box corners (lower, upper), each (L, 3), link frames (read-only)."""
+        return (_read_only(np.stack([link.lower for link in self.links])),
+                _read_only(np.stack([link.upper for link in self.links])))
 
-    @property
+    @cached_property
     def link_in_joint(self) -> np.ndarray:
-        """Each link's placement in its joint's frame, (L, 4, 4)."""
-        return np.stack([self.model.frames[link.frame_id].placement.homogeneous for link in self.links])
+        """Each link's placement in its joint's frame, (L, 4, 4) (read-only)."""
+        return _read_only(np.stack([self.model.frames[link.frame_id].placement.homogeneous for link in self.links]))
 
     def frame_id(self, name: str) -> int:
         """Pinocchio frame index of ``name``; raises :class:`InvalidInputError` listing the frames."""
@@ -167,7 +174,7 @@ class Robot:
         end-effector frame (the hand)."""
         return self.eef_links[0]
 
-    @property
+    @cached_property
     def eef_links(self) -> tuple[int, ...]:
         """Indices in :attr:`links` of links moving rigidly with the end-effector frame (hand and fingers,
         fingers being fixed in the arm model), the hand first."""

@@ -34,6 +34,19 @@ def test_franka_structure(franka):
     assert franka.links[franka.eef_link].name in eef
 
 
+def test_link_arrays_are_computed_once_and_read_only(franka):
+    """The per-link arrays every solve reads are cached on the robot, so no caller may write into them."""
+    for name in ("link_joints", "link_in_joint"):
+        a = getattr(franka, name)
+        assert a is getattr(franka, name)
+        with pytest.raises(ValueError):
+            a[0] = 0
+    for a in franka.link_boxes:
+        assert not a.flags.writeable
+    joints = [franka.model.frames[link.frame_id].parentJoint for link in franka.links]
+    np.testing.assert_array_equal(franka.link_joints, joints)
+
+
 def test_franka_link_boxes_are_tight_around_collision_meshes(franka):
     """A mesh link's box is the bounding box of its collision mesh vertices, in the link frame."""
     import os
