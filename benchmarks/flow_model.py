@@ -29,6 +29,7 @@ from ecflow_opt.data import open_dataset
 from ecflow_opt.display import upright_uv
 from ecflow_opt.learn import FlowPredictor
 from ecflow_opt.learn.nearest import NearestDemoFlow, zero_motion_flow
+from ecflow_opt.provenance import code_version
 
 
 def endpoint_error(flow_uv: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
@@ -109,7 +110,7 @@ def main() -> None:
     if args.json:
         with open(args.json, "w") as f:
             trained = pred.trained | {"episodes": len(pred.trained.get("episodes", []))}
-            json.dump({"model": args.model, "trained": trained,
+            json.dump({"model": args.model, "model_sha256": pred.sha256, "code": code_version(), "trained": trained,
                        "heldout": str(held.path), "steps_main": args.steps_main, "per_task": tasks,
                        "by_steps": steps}, f, indent=1)
 

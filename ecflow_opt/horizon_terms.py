@@ -98,6 +98,7 @@ class HorizonTerms:
         self._xT = np.ascontiguousarray(pts.x.T)  # (4, M)
         self._xx = (pts.x[:, :, None] * pts.x[:, None, :]).reshape(len(pts.x), 16)  # x xᵀ per point
         self._uvT = np.ascontiguousarray(pts.uv.transpose(2, 0, 1))  # (2, T, M)
+        self._segment_joints = np.array([k for k, _, _ in pts.segments], dtype=int)
         self._key = None
 
     # -- one pass ------------------------------------------------------------------------------------------
@@ -176,7 +177,7 @@ class HorizonTerms:
             for s, (_, a, b) in enumerate(pts.segments):
                 C[:, s, :64] = (A[:, :, a:b] @ self._xx[a:b]).reshape(T, 64)
             H = C[..., _GN_LAYOUT]  # (T, S, 12, 12)
-            J = self._J[:, [k for k, _, _ in pts.segments]]
+            J = self._J[:, self._segment_joints]
             self._hess = np.sum(J.transpose(0, 1, 3, 2) @ (H @ J), axis=1)
         return self._hess
 

@@ -125,6 +125,7 @@ def assign_points(
 ) -> np.ndarray:
     """Link index (into ``robot.links``) of each point, or ``NO_LINK`` (see the module docstring); the
     fingers at the reference opening, or at ``gripper``'s when given (``box_3d`` only)."""
+    lower, upper = robot.link_boxes
     if rule == "image_box":
         boxes = image_boxes(robot, camera, q0)
         with np.errstate(invalid="ignore"):
@@ -135,13 +136,12 @@ def assign_points(
     elif rule == "box_3d":
         poses = frame_poses(robot, q0) if gripper is None else link_poses(robot, q0, gripper)
         p = (X_world[None, :, :] - poses[:, None, :3, 3]) @ poses[:, :3, :3]  # (L, N, 3) in each link's frame
-        lower, upper = robot.link_boxes
         with np.errstate(invalid="ignore"):
             inside = np.all((p >= lower[:, None] - margin_m) & (p <= upper[:, None] + margin_m), axis=2).T  # (N, L)
     else:
         raise InvalidInputError(f"assignment rule must be one of {ASSIGNMENT_RULES}, got {rule!r}")
     joint_of = robot.link_joints
-    volume = np.prod(robot.link_boxes[1] - robot.link_boxes[0], axis=1)
+    volume = np.prod(upper - lower, axis=1)
     # unique up to links rigidly attached to one joint: give the point to the smallest such box
     masked_volume = np.where(inside, volume[None, :], np.inf)
     smallest = np.argmin(masked_volume, axis=1)
