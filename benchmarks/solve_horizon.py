@@ -3,7 +3,10 @@ one run, and the other modes; prints JSON.
 
 For each robot: synthetic scenes (T=8, N=400, 0.5 px noise, 20% occluded points, 10% outlier tracks). After a
 warm-up pass that builds every problem, the variants are timed interleaved, scene by scene and round by
-round (this machine's speed drifts by tens of percent over minutes: interleaving keeps the ratios fair).
+round (this machine's speed drifts by tens of percent over minutes: interleaving keeps the ratios fair); each
+variant solves each scene ``--repeat`` times in a row, as a control loop calls one solver tick after tick
+(``--repeat 1`` alternates the variants call by call, every call after another solver's, its caches cold:
+13-18 % slower on the new solver).
 Reported: the median and p90 wall time of the whole solve_horizon call (for the new solver split into
 preparation, IPOPT itself and the term evaluations), ratios old/new, the end-effector
 position error (mm) against ground truth over the solutions reported ok, the largest end-effector
@@ -11,7 +14,7 @@ difference between old and new (mm), and the first call in a fresh process (prob
 "replan" rows: the next control tick of a receding-horizon loop, the same scene's flow read again (0.3 px of
 fresh tracking noise) and solved warm-started from the previous plan (``q_init``).
 
-    python benchmarks/solve_horizon.py --scenes 10 --rounds 3 --jit
+    python benchmarks/solve_horizon.py --scenes 10 --rounds 3 --repeat 3 --jit
 """
 
 from __future__ import annotations
@@ -95,7 +98,7 @@ def first_call(robot: str, backend: str) -> dict:
     return {"first_call_s": call, "build_s": build, "import_s": imports}
 
 
-def run(robot: str, n_scenes: int, rounds: int, jit: bool) -> dict:
+def run(robot: str, n_scenes: int, rounds: int, repeat: int, jit: bool) -> dict:
     scenes = [synthetic_scene(robot, horizon=8, n_points=400, noise_px=0.5, occluded=0.2, outliers=0.1, seed=s)
               for s in range(n_scenes)]
     variants = _variants(jit)
@@ -107,16 +110,18 @@ def run(robot: str, n_scenes: int, rounds: int, jit: bool) -> dict:
             _solve(robot, sc, kwargs, replans)
     times = {name: [] for name in variants}
     sols = {name: [] for name in variants}
+    solved = {name: [] for name in variants}  # the scene of each call
     for _ in range(rounds):
         for sc in scenes:
             for name, kwargs in variants.items():
                 if kwargs.get("mode") == "per_step" and len(sols[name]) >= len(scenes):
                     continue  # the slow baseline once per scene
-                t0 = time.perf_counter()
-                sols[name].append(_solve(robot, sc, kwargs, replans))
-                times[name].append((time.perf_counter() - t0) * 1000)  # the whole call
-    out = {name: _summary(times[name], sols[name], scenes * (len(sols[name]) // len(scenes)))
-           for name in variants}
+                for _ in range(1 if kwargs.get("mode") == "per_step" else repeat):
+                    t0 = time.perf_counter()
+                    sols[name].append(_solve(robot, sc, kwargs, replans))
+                    times[name].append((time.perf_counter() - t0) * 1000)  # the whole call
+                    solved[name].append(sc)
+    out = {name: _summary(times[name], sols[name], solved[name]) for name in variants}
     for new, old in [("full_new", "full_old"), ("replan_new", "replan_old")] + \
             ([("full_jit_new", "full_jit_old")] if jit else []):
         tag = new.removesuffix("_new")
@@ -133,16 +138,17 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--scenes", type=int, default=10)
     parser.add_argument("--rounds", type=int, default=3, help="timing rounds over the scenes")
+    parser.add_argument("--repeat", type=int, default=3, help="calls in a row per variant and scene")
     parser.add_argument("--robots", default="franka,sawyer")
     parser.add_argument("--jit", action="store_true", help="also time jit=True (numba new, C compiler old)")
     args = parser.parse_args()
     if args.jit:
         compile_kernels(block=True)
     setup = {"T": 8, "N": 400, "noise_px": 0.5, "occluded": 0.2, "outliers": 0.1, "scenes": args.scenes,
-             "rounds": args.rounds}
+             "rounds": args.rounds, "repeat": args.repeat}
     report = {"code_version": code_version(), "setup": setup}
     for robot in args.robots.split(","):
-        report[robot] = run(robot, args.scenes, args.rounds, args.jit)
+        report[robot] = run(robot, args.scenes, args.rounds, args.repeat, args.jit)
     print(json.dumps(report, indent=2))
 
 

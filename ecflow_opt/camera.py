@@ -12,6 +12,7 @@ MuJoCo cameras look along −z with y up; :meth:`Camera.from_mujoco` converts on
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -88,6 +89,13 @@ class Camera:
     @property
     def R_camera_world(self) -> np.ndarray:
         return self.T_world_camera[:3, :3].T
+
+    @cached_property
+    def projection_matrix(self) -> np.ndarray:
+        """P = K [R_cw | t_cw] (3x4): a world point X projects to (P [X; 1])_xy / (P [X; 1])_z (read-only)."""
+        P = self.K @ np.linalg.inv(self.T_world_camera)[:3]
+        P.setflags(write=False)
+        return P
 
     def world_to_camera(self, points: object) -> np.ndarray:
         """World points (..., 3) to camera-frame points (..., 3)."""

@@ -16,7 +16,9 @@ from .robot import Robot
 
 numba = require("numba", "jit")
 kernel = numba.njit(cache=True, nogil=True)
+sum_kernel = numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
 LOSS_CODES = {"l2": 0, "cauchy": 1, "huber": 2}
+MONOMIALS = ((0, 0), (0, 1), (0, 2), (0, 3), (1, 1), (1, 2), (1, 3), (2, 2), (2, 3), (3, 3))  # x_b x_d, b <= d
 
 
 @kernel
@@ -38,13 +40,15 @@ def _rotation(a, q, R):
 def joint_poses(q, parent, placement, axis, prismatic, idx_v, oM, xi):
     """World poses oM (T, K, 4, 4) of the joints, oM_k = oM_parent · M_k · X_k(q), and the spatial twists
     xi (T, n, 6) = (v, ω) of the velocity coordinates: ω = R_k a, v = p_k × ω (revolute), (R_k a, 0)
-    (prismatic)."""
+    (prismatic). Small products written out: numba's ``@`` calls BLAS, whose overhead dominates at 4 x 4."""
     T, K = q.shape[0], parent.shape[0]
     R, local = np.empty((3, 3)), np.empty((4, 4))
     for t in range(T):
-        oM[t, 0] = np.eye(4)
+        for r in range(4):
+            for c in range(4):
+                oM[t, 0, r, c] = 1.0 if r == c else 0.0
         for k in range(1, K):
-            a, qk, j = axis[k], q[t, idx_v[k]], idx_v[k]
+            a, qk, j, up = axis[k], q[t, idx_v[k]], idx_v[k], oM[t, parent[k]]
             local[:] = placement[k]
             if prismatic[k]:
                 for r in range(3):
@@ -56,18 +60,21 @@ def joint_poses(q, parent, placement, axis, prismatic, idx_v, oM, xi):
                     for c in range(3):
                         local[r, c] = placement[k, r, 0] * R[0, c] + placement[k, r, 1] * R[1, c] \
                             + placement[k, r, 2] * R[2, c]
-            oM[t, k] = oM[t, parent[k]] @ local
-            w = np.empty(3)
-            for r in range(3):
-                w[r] = oM[t, k, r, 0] * a[0] + oM[t, k, r, 1] * a[1] + oM[t, k, r, 2] * a[2]
-            p = oM[t, k, :3, 3]
+            M = oM[t, k]
+            for r in range(4):
+                for c in range(4):
+                    M[r, c] = up[r, 0] * local[0, c] + up[r, 1] * local[1, c] + up[r, 2] * local[2, c] \
+                        + up[r, 3] * local[3, c]
+            w0 = M[0, 0] * a[0] + M[0, 1] * a[1] + M[0, 2] * a[2]
+            w1 = M[1, 0] * a[0] + M[1, 1] * a[1] + M[1, 2] * a[2]
+            w2 = M[2, 0] * a[0] + M[2, 1] * a[1] + M[2, 2] * a[2]
             if prismatic[k]:
-                xi[t, j, :3], xi[t, j, 3:] = w, 0.0
+                xi[t, j, 0], xi[t, j, 1], xi[t, j, 2] = w0, w1, w2
+                xi[t, j, 3], xi[t, j, 4], xi[t, j, 5] = 0.0, 0.0, 0.0
             else:
-                xi[t, j, 0] = p[1] * w[2] - p[2] * w[1]
-                xi[t, j, 1] = p[2] * w[0] - p[0] * w[2]
-                xi[t, j, 2] = p[0] * w[1] - p[1] * w[0]
-                xi[t, j, 3:] = w
+                p0, p1, p2 = M[0, 3], M[1, 3], M[2, 3]
+                xi[t, j, 0], xi[t, j, 1], xi[t, j, 2] = p1 * w2 - p2 * w1, p2 * w0 - p0 * w2, p0 * w1 - p1 * w0
+                xi[t, j, 3], xi[t, j, 4], xi[t, j, 5] = w0, w1, w2
 
 
 @kernel
@@ -84,14 +91,16 @@ def _twist_rows(P, xi_t, PH):
 
 
 @kernel
-def _joint_rows(P, PH, M, support_k, G, dG):
-    """G = P · M (3x4) and ∂G/∂q_j = P · ξ̂_j · M (12 x n, rows 4r + c) for a joint of pose M."""
+def _joint_rows(P, PH, M, cols, ncols, G, dG):
+    """G = P · M (3x4) and ∂G/∂q_j = P · ξ̂_j · M (12 x ncols, rows 4r + c) for a joint of pose M, for the
+    velocity coordinates that move it (``cols[:ncols]``; the other columns are zero)."""
     for r in range(3):
         for c in range(4):
             G[r, c] = P[r, 0] * M[0, c] + P[r, 1] * M[1, c] + P[r, 2] * M[2, c] + P[r, 3] * M[3, c]
-            for j in range(PH.shape[0]):
-                dG[4 * r + c, j] = support_k[j] * (PH[j, r, 0] * M[0, c] + PH[j, r, 1] * M[1, c]
-                                                   + PH[j, r, 2] * M[2, c] + PH[j, r, 3] * M[3, c])
+            for jj in range(ncols):
+                j = cols[jj]
+                dG[4 * r + c, jj] = PH[j, r, 0] * M[0, c] + PH[j, r, 1] * M[1, c] + PH[j, r, 2] * M[2, c] \
+                    + PH[j, r, 3] * M[3, c]
 
 
 @kernel
@@ -106,71 +115,82 @@ def _loss(s, loss, c2):
 
 
 @kernel
-def _points(G, x, uv_t, w_t, start, stop, loss, c2, sq_t, gg, C):
-    """One joint's points at one frame: their cost; ∂cost/∂G summed into gg (12) and the Gauss-Newton
-    factors Σ coef_e x xᵀ into C (4, 4, 4) (upper triangles), coef = α (1, −u, −v, u² + v²)."""
+def _points(G, xT, u_t, v_t, w_t, start, stop, loss, c2, sq_t, coef):
+    """One joint's points at one frame: their cost, squared residuals into sq_t, and per point the factors
+    coef (7, M): ∂cost/∂h = (a r_u / z, a r_v / z, −(g_u u + g_v v)), then α (1, −u, −v, u² + v²)."""
     cost = 0.0
-    gg[:] = 0.0
-    C[:] = 0.0
     for i in range(start, stop):
-        x0, x1, x2, x3 = x[i, 0], x[i, 1], x[i, 2], x[i, 3]
-        z = max(G[2, 0] * x0 + G[2, 1] * x1 + G[2, 2] * x2 + G[2, 3] * x3, MIN_DEPTH_M)
-        u = (G[0, 0] * x0 + G[0, 1] * x1 + G[0, 2] * x2 + G[0, 3] * x3) / z
-        v = (G[1, 0] * x0 + G[1, 1] * x1 + G[1, 2] * x2 + G[1, 3] * x3) / z
-        ru, rv = u - uv_t[i, 0], v - uv_t[i, 1]
+        x0, x1, x2, x3 = xT[0, i], xT[1, i], xT[2, i], xT[3, i]
+        iz = 1.0 / max(G[2, 0] * x0 + G[2, 1] * x1 + G[2, 2] * x2 + G[2, 3] * x3, MIN_DEPTH_M)
+        u = (G[0, 0] * x0 + G[0, 1] * x1 + G[0, 2] * x2 + G[0, 3] * x3) * iz
+        v = (G[1, 0] * x0 + G[1, 1] * x1 + G[1, 2] * x2 + G[1, 3] * x3) * iz
+        ru, rv = u - u_t[i], v - v_t[i]
         s = ru * ru + rv * rv
         sq_t[i] = s
         rho, drho = _loss(s, loss, c2)
         cost += w_t[i] * rho
         a = 2.0 * w_t[i] * drho
-        g0, g1 = a * ru / z, a * rv / z
-        g2 = -(g0 * u + g1 * v)
-        al = a / (z * z)
-        coef = (al, -al * u, -al * v, al * (u * u + v * v))
-        xs = (x0, x1, x2, x3)
-        for b in range(4):
-            gg[b] += g0 * xs[b]
-            gg[4 + b] += g1 * xs[b]
-            gg[8 + b] += g2 * xs[b]
-            for d in range(b, 4):
-                xx = xs[b] * xs[d]
-                for e in range(4):
-                    C[e, b, d] += coef[e] * xx
+        g0, g1 = a * ru * iz, a * rv * iz
+        al = a * iz * iz
+        coef[0, i], coef[1, i], coef[2, i] = g0, g1, -(g0 * u + g1 * v)
+        coef[3, i], coef[4, i], coef[5, i], coef[6, i] = al, -al * u, -al * v, al * (u * u + v * v)
     return cost
 
 
-@kernel
-def _chain(C, gg, dG, H, HJ, grad_t, hess_t):
-    """grad_t += ∂Gᵀ gg and hess_t += ∂Gᵀ H ∂G, H = [[C0, 0, C1], [0, C0, C2], [C1, C2, C3]] (blocks of 4)."""
-    for e in range(4):
+@sum_kernel
+def _sums(coef, xT, xxT, start, stop, gg, C):
+    """∂cost/∂G = Σ_i (∂cost/∂h)_i x_iᵀ into gg (12, rows 4r + c) and the Gauss-Newton factors
+    C_e = Σ_i coef_e x_i x_iᵀ as their ten distinct entries (4, 10, in ``MONOMIALS`` order): dot products
+    over the joint's contiguous points (reassociated, so that they vectorise)."""
+    m = stop - start
+    for r in range(3):
+        g = coef[r, start:stop]
         for b in range(4):
-            for d in range(b):
-                C[e, b, d] = C[e, d, b]
-    H[:] = 0.0
-    H[0:4, 0:4] = C[0]
-    H[4:8, 4:8] = C[0]
-    H[0:4, 8:12] = C[1]
-    H[8:12, 0:4] = C[1]
-    H[4:8, 8:12] = C[2]
-    H[8:12, 4:8] = C[2]
-    H[8:12, 8:12] = C[3]
-    n = dG.shape[1]
-    for j in range(n):
+            xb = xT[b, start:stop]
+            acc = 0.0
+            for i in range(m):
+                acc += g[i] * xb[i]
+            gg[4 * r + b] = acc
+    for e in range(4):
+        a = coef[3 + e, start:stop]
+        for k in range(10):
+            xx = xxT[k, start:stop]
+            acc = 0.0
+            for i in range(m):
+                acc += a[i] * xx[i]
+            C[e, k] = acc
+
+
+@kernel
+def _chain(C, gg, dG, cols, ncols, grad_t, hess_t, Cf, Y):
+    """grad_t += ∂Gᵀ gg and hess_t += ∂Gᵀ H ∂G on the columns that move the joint, with
+    H = [[C0, 0, C1], [0, C0, C2], [C1, C2, C3]] (4 x 4 blocks): Y = H ∂G by blocks, then ∂Gᵀ Y (symmetric)."""
+    for e in range(4):
+        for m in range(10):
+            b, d = MONOMIALS[m]
+            Cf[e, b, d] = C[e, m]
+            Cf[e, d, b] = C[e, m]
+    for jj in range(ncols):
         acc = 0.0
         for r in range(12):
-            acc += dG[r, j] * gg[r]
-        grad_t[j] += acc
-        for r in range(12):
-            acc = 0.0
-            for c in range(12):
-                acc += H[r, c] * dG[c, j]
-            HJ[r, j] = acc
-    for i in range(n):
-        for j in range(n):
+            acc += dG[r, jj] * gg[r]
+        grad_t[cols[jj]] += acc
+        for b in range(4):
+            a0, a1, a2 = 0.0, 0.0, 0.0
+            for d in range(4):
+                d0, d1, d2 = dG[d, jj], dG[4 + d, jj], dG[8 + d, jj]
+                a0 += Cf[0, b, d] * d0 + Cf[1, b, d] * d2
+                a1 += Cf[0, b, d] * d1 + Cf[2, b, d] * d2
+                a2 += Cf[1, b, d] * d0 + Cf[2, b, d] * d1 + Cf[3, b, d] * d2
+            Y[b, jj], Y[4 + b, jj], Y[8 + b, jj] = a0, a1, a2
+    for ii in range(ncols):
+        for jj in range(ii, ncols):
             acc = 0.0
             for r in range(12):
-                acc += dG[r, i] * HJ[r, j]
-            hess_t[i, j] += acc
+                acc += dG[r, ii] * Y[r, jj]
+            hess_t[cols[ii], cols[jj]] += acc
+            if jj != ii:
+                hess_t[cols[jj], cols[ii]] += acc
 
 
 @kernel
@@ -188,22 +208,23 @@ def _smoothness(q, q0, lam, grad):
 
 
 @kernel
-def evaluate(q, q0, lam, P, oM, xi, support, x, uv, w, segments, loss, c2, grad, hess, sq):
+def evaluate(q, q0, lam, P, oM, xi, cols, ncols, xT, xxT, uvT, w, segments, loss, c2, grad, hess, sq, coef):
     """Cost; gradient (T, n), Gauss-Newton blocks (T, n, n) and squared residuals (T, M) into ``grad``,
-    ``hess`` and ``sq``."""
+    ``hess`` and ``sq``; ``coef`` (7, M) is scratch."""
     T, n = q.shape
     grad[:] = 0.0
     hess[:] = 0.0
-    G, dG, H, HJ = np.empty((3, 4)), np.empty((12, n)), np.empty((12, 12)), np.empty((12, n))
-    gg, C, PH = np.empty(12), np.empty((4, 4, 4)), np.empty((n, 3, 4))
+    G, dG, Y = np.empty((3, 4)), np.empty((12, n)), np.empty((12, n))
+    gg, C, Cf, PH = np.empty(12), np.empty((4, 10)), np.empty((4, 4, 4)), np.empty((n, 3, 4))
     cost = 0.0
     for t in range(T):
         _twist_rows(P, xi[t], PH)
         for si in range(segments.shape[0]):
             k, start, stop = segments[si, 0], segments[si, 1], segments[si, 2]
-            _joint_rows(P, PH, oM[t, k], support[k], G, dG)
-            cost += _points(G, x, uv[t], w[t], start, stop, loss, c2, sq[t], gg, C)
-            _chain(C, gg, dG, H, HJ, grad[t], hess[t])
+            _joint_rows(P, PH, oM[t, k], cols[k], ncols[k], G, dG)
+            cost += _points(G, xT, uvT[0, t], uvT[1, t], w[t], start, stop, loss, c2, sq[t], coef)
+            _sums(coef, xT, xxT, start, stop, gg, C)
+            _chain(C, gg, dG, cols[k], ncols[k], grad[t], hess[t], Cf, Y)
     return cost + _smoothness(q, q0, lam, grad)
 
 
@@ -220,22 +241,28 @@ class CompiledHorizonTerms(HorizonTerms):
                          np.array([kind == "prismatic" for kind, _ in kinds]),
                          np.array([max(model.joints[k].idx_v, 0) for k in range(self.K)], dtype=np.int64))
         self._grad_buf, self._hess_buf = np.empty((T, self.n)), np.empty((T, self.n, self.n))
+        self._oM, self._xi = np.empty((T, self.K, 4, 4)), np.empty((T, self.n, 6))
+        # the velocity coordinates that move each joint, first ncols[k] of cols[k]
+        self._ncols = self._support.sum(axis=1).astype(np.int64)
+        self._cols = np.zeros((self.K, self.n), dtype=np.int64)
+        for k in range(self.K):
+            self._cols[k, : self._ncols[k]] = np.flatnonzero(self._support[k])
 
     def load(self, pts: HorizonPoints, q0: np.ndarray, smoothness: float) -> None:
         super().load(pts, q0, smoothness)
         self._segments = np.array(pts.segments, dtype=np.int64).reshape(-1, 3)
-        self._s_buf = np.empty((self.T, len(pts.x)))
+        self._xxT = np.ascontiguousarray(np.stack([pts.x[:, b] * pts.x[:, d] for b, d in MONOMIALS]))
+        self._s_buf, self._coef = np.empty((self.T, len(pts.x))), np.empty((7, len(pts.x)))
 
     def _at(self, q: np.ndarray) -> None:
         key = q.tobytes()
         if key == self._key:
             return
         self._key, pts = key, self._pts
-        oM, xi = np.empty((self.T, self.K, 4, 4)), np.empty((self.T, self.n, 6))
-        joint_poses(q, *self._fk_args, oM, xi)
-        self._cost = evaluate(q, self.q0, self.lam, pts.P, oM, xi, self._support, pts.x, pts.uv, pts.w,
-                              self._segments, LOSS_CODES[self.loss], self.c * self.c,
-                              self._grad_buf, self._hess_buf, self._s_buf)
+        joint_poses(q, *self._fk_args, self._oM, self._xi)
+        self._cost = evaluate(q, self.q0, self.lam, pts.P, self._oM, self._xi, self._cols, self._ncols,
+                              self._xT, self._xxT, self._uvT, pts.w, self._segments, LOSS_CODES[self.loss],
+                              self.c * self.c, self._grad_buf, self._hess_buf, self._s_buf, self._coef)
         self._grad, self._hess, self._s = self._grad_buf, self._hess_buf, self._s_buf
 
 

@@ -144,13 +144,17 @@ class HorizonProblem:
         return [self.terms.cost(q), self.terms.gradient(q).ravel()]
 
     def _hess(self, x, p, lam_f, lam_g):
-        blocks = self.terms.hessian(self._q(x))
-        diag, off = self.terms.smoothness_hessian()
-        values = np.empty(len(self._block_nz) + len(self._off_nz))
-        values[self._block_nz] = blocks.ravel()[self._block_at]
-        values[self._diag_nz] += diag[self._diag_frame]
-        values[self._off_nz] = off[self._off_frame]
+        values = self._smooth_values.copy()  # the smoothness term's entries, set per solve
+        values[self._block_nz] += self.terms.hessian(self._q(x)).ravel()[self._block_at]
         return [float(lam_f[0]) * values]
+
+    def _load(self, pts: HorizonPoints, prep: PreparedPoints) -> None:
+        """Give the terms a solve's points, and lay out the smoothness term's (constant) Hessian entries."""
+        self.terms.load(pts, prep.q0, prep.options.smoothness)
+        diag, off = self.terms.smoothness_hessian()
+        self._smooth_values = np.zeros(len(self._block_nz) + len(self._off_nz))
+        self._smooth_values[self._diag_nz] = diag[self._diag_frame]
+        self._smooth_values[self._off_nz] = off[self._off_frame]
 
     def solve(self, prep: PreparedPoints, q_init: np.ndarray) -> tuple[np.ndarray, bool, str, int, np.ndarray]:
         """Solve for ``prep``'s points from ``q_init`` (T, n); returns (q, success, IPOPT status, iterations,
@@ -162,7 +166,7 @@ class HorizonProblem:
             args["lbg"], args["ubg"] = -self.max_step, self.max_step
         with self._lock:
             pts = horizon_points(prep)
-            self.terms.load(pts, prep.q0, prep.options.smoothness)
+            self._load(pts, prep)
             res = self.solver(**args)
             st = self.solver.stats()
             self.evaluation_time_s = sum(v for k, v in st.items() if k.startswith("t_wall_nlp"))
@@ -184,7 +188,7 @@ def horizon_points(prep: PreparedPoints) -> HorizonPoints:
     w = prep.weights[idx].T
     bounds = np.searchsorted(joint, np.arange(robot.model.njoints + 1))
     segments = [(k, int(a), int(b)) for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)) if b > a]
-    P = prep.camera.K @ np.linalg.inv(prep.camera.T_world_camera)[:3]
+    P = prep.camera.projection_matrix
     return HorizonPoints(x=x, uv=np.ascontiguousarray(prep.flow.uv[idx, 1:].transpose(1, 0, 2)),
                          w=np.ascontiguousarray(w / max(w.sum(), WEIGHT_FLOOR)), segments=segments, P=P,
                          order=order)

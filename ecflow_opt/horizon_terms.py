@@ -19,9 +19,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
-from .kinematics import pinocchio_configuration
+from .kinematics import joint_kind
 from .losses import robust_loss, robust_loss_slope
 from .robot import Robot
 
@@ -43,6 +42,26 @@ def _gauss_newton_layout() -> np.ndarray:
 
 
 _GN_LAYOUT = _gauss_newton_layout()
+
+
+def _joint_factors(robot: Robot) -> tuple[np.ndarray, ...]:
+    """Each joint's local transform M_k X_k(q) written A_k + sin q B_k + (1 − cos q) C_k + q D_k (K, 4, 4 each):
+    A = M (joint at zero), B = M [a]×, C = M [a]×² (revolute and continuous, Rodrigues), D = M a in the
+    translation (prismatic)."""
+    model = robot.model
+    K = model.njoints
+    A = np.stack([model.jointPlacements[k].homogeneous for k in range(K)])
+    B, C, D = np.zeros((K, 4, 4)), np.zeros((K, 4, 4)), np.zeros((K, 4, 4))
+    axes = np.zeros((K, 3))
+    for k in range(1, K):
+        kind, a = joint_kind(model.joints[k])
+        axes[k] = a
+        if kind == "prismatic":
+            D[k, :3, 3] = A[k, :3, :3] @ a
+        else:
+            ax = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+            B[k, :3, :3], C[k, :3, :3] = A[k, :3, :3] @ ax, A[k, :3, :3] @ ax @ ax
+    return A, B, C, D, axes
 
 
 def _support_mask(robot: Robot) -> np.ndarray:
@@ -89,7 +108,11 @@ class HorizonTerms:
         self.robot, self.T, self.n, self.K = robot, T, robot.n_dof, robot.model.njoints
         self.loss, self.c = loss, loss_scale_px
         self._support = _support_mask(robot)
-        self._data = robot.model.createData()
+        self._factors = _joint_factors(robot)
+        model = robot.model
+        self._parent = [max(model.parents[k], 0) for k in range(self.K)]
+        self._coord = np.array([max(model.joints[k].idx_v, 0) for k in range(self.K)])  # joint k's coordinate
+        self._prismatic = np.any(self._factors[3] != 0.0, axis=(1, 2))
         self._pts: HorizonPoints | None = None
         self._key: bytes | None = None
 
@@ -99,6 +122,9 @@ class HorizonTerms:
         self._xx = (pts.x[:, :, None] * pts.x[:, None, :]).reshape(len(pts.x), 16)  # x xᵀ per point
         self._uvT = np.ascontiguousarray(pts.uv.transpose(2, 0, 1))  # (2, T, M)
         self._segment_joints = np.array([k for k, _, _ in pts.segments], dtype=int)
+        self._x_by_segment = np.zeros((len(pts.x), 4 * len(pts.segments)))  # x_i in its segment's 4 columns
+        for s, (_, a, b) in enumerate(pts.segments):
+            self._x_by_segment[a:b, 4 * s : 4 * s + 4] = pts.x[a:b]
         self._key = None
 
     # -- one pass ------------------------------------------------------------------------------------------
@@ -109,36 +135,53 @@ class HorizonTerms:
             return
         self._key, self._grad, self._hess = key, None, None
         T, pts = self.T, self._pts
-        self._G, self._J = self._joint_rows(q)
+        G, self._J = self._joint_rows(q, self._segment_joints)  # the joints with points only
         h = np.empty((3, T, len(pts.x)))
-        for k, a, b in pts.segments:
-            h[:, :, a:b] = (self._G[:, k] @ self._xT[:, a:b]).transpose(1, 0, 2)
+        for s, (_, a, b) in enumerate(pts.segments):
+            h[:, :, a:b] = (G[:, s] @ self._xT[:, a:b]).transpose(1, 0, 2)
         z = np.maximum(h[2], MIN_DEPTH_M)
         self._u, self._v, self._z = h[0] / z, h[1] / z, z
         self._ru, self._rv = self._u - self._uvT[0], self._v - self._uvT[1]
         s = self._ru * self._ru + self._rv * self._rv
         self._s = s
-        dQ = q - np.vstack([self.q0, q[:-1]])
+        dQ = q.copy()
+        dQ[0] -= self.q0
+        dQ[1:] -= q[:-1]
         self._dQ = dQ
         data = np.dot(pts.w.ravel(), robust_loss(s, self.loss, self.c).ravel())
         self._cost = float(data + self.lam * np.sum(dQ * dQ))
 
-    def _joint_rows(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """G_{t,k} = P · oM_k(q_t) (T, K, 3, 4) and ∂G_{t,k}/∂q_t (T, K, 12, n), from pinocchio's joint poses
-        and spatial Jacobian: a velocity coordinate j with world twist ξ_j moves oM_k by ξ̂_j · oM_k."""
-        model, data, T, K, n = self.robot.model, self._data, self.T, self.K, self.n
-        oM, xi = np.empty((T, K, 4, 4)), np.empty((T, n, 6))
-        for t in range(T):
-            pin.computeJointJacobians(model, data, pinocchio_configuration(self.robot, q[t]))
-            for k in range(K):
-                oM[t, k] = data.oMi[k].homogeneous
-            xi[t] = data.J.T
+    def _joint_rows(self, q: np.ndarray, joints: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """G_{t,k} = P · oM_k(q_t) (T, J, 3, 4) and ∂G_{t,k}/∂q_t (T, J, 12, n) for the J ``joints`` (default
+        all K): the joints' poses over the
+        whole horizon at once, oM_k = oM_parent · (A_k + sin q B_k + (1 − cos q) C_k + q D_k), and their
+        world twists ξ_j = (p_k × ω, ω) with ω = R_k a (revolute; (ω, 0) prismatic): a velocity coordinate j
+        moves oM_k by ξ̂_j · oM_k."""
+        T, K, n = self.T, self.K, self.n
+        A, B, C, D, axes = self._factors
+        qk = q[:, self._coord[1:], None, None]  # (T, K−1, 1, 1)
+        local = A[1:] + np.sin(qk) * B[1:] + (1.0 - np.cos(qk)) * C[1:] + qk * D[1:]
+        oM = np.empty((T, K, 4, 4))
+        oM[:, 0] = np.eye(4)
+        for k in range(1, K):
+            np.matmul(oM[:, self._parent[k]], local[:, k - 1], out=oM[:, k])
+        w = (oM[:, 1:, :3, :3] @ axes[1:, :, None])[..., 0]  # (T, K−1, 3): the joints' world axes
+        p = oM[:, 1:, :3, 3]
+        xi = np.empty((T, n, 6))  # p × w written out (np.cross costs more than the rest of the kinematics)
+        xi[:, self._coord[1:], 0] = p[..., 1] * w[..., 2] - p[..., 2] * w[..., 1]
+        xi[:, self._coord[1:], 1] = p[..., 2] * w[..., 0] - p[..., 0] * w[..., 2]
+        xi[:, self._coord[1:], 2] = p[..., 0] * w[..., 1] - p[..., 1] * w[..., 0]
+        xi[:, self._coord[1:], 3:] = w
+        if np.any(self._prismatic):
+            prismatic = self._coord[1:][self._prismatic[1:]]
+            xi[:, prismatic, :3], xi[:, prismatic, 3:] = xi[:, prismatic, 3:], 0.0
+        joints = np.arange(K) if joints is None else joints
+        oM, J = oM[:, joints], len(joints)
         P = self._pts.P
         PH = P @ _hat(xi)  # (T, n, 3, 4): P · ξ̂_j
-        dG = (PH.reshape(T, 3 * n, 4) @ oM.transpose(0, 2, 1, 3).reshape(T, 4, 4 * K)).reshape(T, n, 3, K, 4)
-        dG = dG.transpose(0, 3, 2, 4, 1) * self._support[None, :, None, None, :]  # (T, K, 3, 4, n)
-        G = P @ oM  # (T, K, 3, 4)
-        return G, dG.reshape(T, K, 12, n)
+        dG = (PH.reshape(T, 3 * n, 4) @ oM.transpose(0, 2, 1, 3).reshape(T, 4, 4 * J)).reshape(T, n, 3, J, 4)
+        dG = dG.transpose(0, 3, 2, 4, 1) * self._support[joints][None, :, None, None, :]  # (T, J, 3, 4, n)
+        return P @ oM, dG.reshape(T, J, 12, n)
 
     def cost(self, q: np.ndarray) -> float:
         self._at(q)
@@ -154,12 +197,12 @@ class HorizonTerms:
             gh = np.empty((self.T, 3, len(pts.x)))  # ∂cost/∂h
             gh[:, 0], gh[:, 1] = az * self._ru, az * self._rv
             gh[:, 2] = -(gh[:, 0] * self._u + gh[:, 1] * self._v)
-            GG = np.zeros((self.T, self.K, 3, 4))
-            for k, a, b in pts.segments:
-                GG[:, k] = gh[:, :, a:b] @ pts.x[a:b]
-            grad = np.einsum("tkpn,tkp->tn", self._J, GG.reshape(self.T, self.K, 12))
-            dQ = self._dQ
-            grad += 2.0 * self.lam * (dQ - np.vstack([dQ[1:], np.zeros((1, self.n))]))
+            T, S = self.T, len(pts.segments)
+            GG = (gh.reshape(3 * T, -1) @ self._x_by_segment).reshape(T, 3, S, 4).transpose(0, 2, 1, 3)  # Σ gh xᵀ
+            grad = (GG.reshape(T, 1, S * 12) @ self._J.reshape(T, S * 12, self.n))[:, 0]
+            step = 2.0 * self.lam * self._dQ
+            grad += step
+            grad[:-1] -= step[1:]
             self._grad = grad
         return self._grad
 
@@ -177,8 +220,9 @@ class HorizonTerms:
             for s, (_, a, b) in enumerate(pts.segments):
                 C[:, s, :64] = (A[:, :, a:b] @ self._xx[a:b]).reshape(T, 64)
             H = C[..., _GN_LAYOUT]  # (T, S, 12, 12)
-            J = self._J[:, self._segment_joints]
-            self._hess = np.sum(J.transpose(0, 1, 3, 2) @ (H @ J), axis=1)
+            J = self._J  # (T, S, 12, n)
+            S = len(pts.segments)
+            self._hess = J.reshape(T, S * 12, self.n).transpose(0, 2, 1) @ (H @ J).reshape(T, S * 12, self.n)
         return self._hess
 
     def smoothness_hessian(self) -> tuple[np.ndarray, np.ndarray]:

@@ -77,20 +77,19 @@ def lift_points(flow: Flow, camera: Camera, depth: np.ndarray | None, points_3d:
     return X
 
 
-def filter_points(flow: Flow, camera: Camera, X_world: np.ndarray, params: PointFilter) -> tuple[np.ndarray, dict]:
-    """Boolean mask of kept points and the number removed by each criterion."""
-    finite = np.all(np.isfinite(X_world), axis=1)
+def filter_points(flow: Flow, camera: Camera, X_world: np.ndarray, params: PointFilter,
+                  visible: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
+    """Boolean mask of kept points and the number removed by each criterion; ``visible`` (N, T+1) replaces
+    the flow's visibilities (e.g. zero outside the image)."""
+    finite = np.isfinite(X_world[:, 0]) & np.isfinite(X_world[:, 1]) & np.isfinite(X_world[:, 2])
     if not params.enabled:
         return finite, {"invalid_depth": int((~finite).sum())}
-    vis = flow.visible >= params.visibility_threshold
+    vis = (flow.visible if visible is None else visible) >= params.visibility_threshold
     pairs = np.sum(vis[:, 1:] & vis[:, :-1], axis=1)
     visible_ok = vis[:, 0] & (pairs >= params.min_consistent_pairs)
-    step = flow.uv - flow.uv[:, :1]
-    motion = np.sqrt(np.max(step[..., 0] ** 2 + step[..., 1] ** 2, axis=1))
-    moving = motion >= params.min_motion_px
-    z = np.full(flow.n_points, np.nan)
-    if np.any(finite):
-        z[finite] = camera.world_to_camera(X_world[finite])[:, 2]
+    du, dv = flow.uv[..., 0] - flow.uv[:, :1, 0], flow.uv[..., 1] - flow.uv[:, :1, 1]
+    moving = np.max(du * du + dv * dv, axis=1) >= params.min_motion_px**2
+    z = (X_world - camera.T_world_camera[:3, 3]) @ camera.T_world_camera[:3, 2]  # camera-frame depth; NaN stays NaN
     with np.errstate(invalid="ignore"):
         depth_ok = finite & (z >= params.depth_range[0]) & (z <= params.depth_range[1])
     kept = visible_ok & moving & depth_ok
@@ -135,16 +134,18 @@ def assign_points(
             )
     elif rule == "box_3d":
         poses = frame_poses(robot, q0) if gripper is None else link_poses(robot, q0, gripper)
-        p = (X_world[None, :, :] - poses[:, None, :3, 3]) @ poses[:, :3, :3]  # (L, N, 3) in each link's frame
-        with np.errstate(invalid="ignore"):
-            inside = np.all((p >= lower[:, None] - margin_m) & (p <= upper[:, None] + margin_m), axis=2).T  # (N, L)
+        p = in_link_frames(poses, X_world)
+        centre, half = (upper + lower) / 2, (upper - lower) / 2 + margin_m
+        with np.errstate(invalid="ignore"):  # a NaN point is inside nothing
+            inside = np.abs(p[..., 0] - centre[:, 0]) <= half[:, 0]  # (N, L), axis by axis (faster than a
+            for a in (1, 2):                                           # reduction over an axis of 3)
+                inside &= np.abs(p[..., a] - centre[:, a]) <= half[:, a]
     else:
         raise InvalidInputError(f"assignment rule must be one of {ASSIGNMENT_RULES}, got {rule!r}")
     joint_of = robot.link_joints
     volume = np.prod(upper - lower, axis=1)
     # unique up to links rigidly attached to one joint: give the point to the smallest such box
-    masked_volume = np.where(inside, volume[None, :], np.inf)
-    smallest = np.argmin(masked_volume, axis=1)
+    smallest = np.argmin(np.where(inside, volume[None, :], np.inf), axis=1)
     joints_hit = np.where(inside, joint_of[None, :], -1)
     first_joint = joints_hit.max(axis=1)
     unique = inside.any(axis=1) & np.all((joints_hit == -1) | (joints_hit == first_joint[:, None]), axis=1)
@@ -154,13 +155,21 @@ def assign_points(
         # distance of each ambiguous point to the nearest surface sample of each candidate link
         idx = np.flatnonzero(ambiguous)
         dist = np.full((len(idx), len(robot.links)), np.inf)
-        for j in np.flatnonzero(inside[idx].any(axis=0)):
-            rows = inside[idx, j]
-            dist[rows, j] = robot.links[j].surface_tree.query(p[j, idx[rows]])[0]  # p: in link j's frame
+        row, link = np.nonzero(inside[idx])
+        tree, offsets = robot.surface_tree
+        dist[row, link] = tree.query(p[idx[row], link] + offsets[link])[0]  # p: in each link's frame
         order = np.sort(dist, axis=1)
         clear = order[:, 0] < NEAREST_SURFACE_RATIO * order[:, 1]
         link_of[idx[clear]] = np.argmin(dist[clear], axis=1)
     return link_of
+
+
+def in_link_frames(poses: np.ndarray, X_world: np.ndarray) -> np.ndarray:
+    """Coordinates (N, L, 3) of world points in each of L frames of world poses (L, 4, 4): p = Rᵀ (X − t),
+    as one product X [R_1 … R_L] less the offsets tᵀ R."""
+    R, t = poses[:, :3, :3], poses[:, :3, 3]
+    L = len(poses)
+    return (X_world @ R.transpose(1, 0, 2).reshape(3, 3 * L)).reshape(-1, L, 3) - np.einsum("li,lij->lj", t, R)
 
 
 def link_coordinates(robot: Robot, q0: np.ndarray, X_world: np.ndarray, link_of: np.ndarray,

@@ -48,12 +48,11 @@ class PreparedPoints:
     seen: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
-        T = self.flow.horizon
         v = self.vis[:, 1:] * self.kept[:, None]
         L, link = len(self.robot.links), np.where(self.kept, self.link_of, 0)
-        count = np.bincount(link[self.kept], minlength=L).astype(float)
-        link_sum = np.zeros((L, T))
-        np.add.at(link_sum, link[self.kept], self.vis[self.kept, 1:])
+        on_link = np.arange(L)[:, None] == link[self.kept][None, :]  # (L, n_kept)
+        count = on_link.sum(axis=1).astype(float)
+        link_sum = on_link.astype(float) @ self.vis[self.kept, 1:]  # (L, T): Σ_{i∈j} v_{i,t}
         with np.errstate(invalid="ignore", divide="ignore"):
             scale = count[:, None] ** -self.options.link_balance / count[:, None]
             link_w = np.where(count[:, None] > 0, link_sum * scale, 0.0)

@@ -20,6 +20,8 @@ from scipy.spatial import cKDTree
 from .errors import InvalidInputError, JointLimitError, RobotModelError
 from .validate import as_array
 
+SURFACE_TREE_SPACING_M = 100.0  # links' samples this far apart in Robot.surface_tree (links are under 2 m)
+
 
 def _read_only(a: np.ndarray) -> np.ndarray:
     """``a``, marked read-only: a robot's cached arrays are shared by every caller."""
@@ -48,11 +50,6 @@ class Link:
     surface_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     vertices: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     faces: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), dtype=int))
-
-    @cached_property
-    def surface_tree(self) -> cKDTree:
-        """A k-d tree over :attr:`surface_points`, for nearest-surface distances."""
-        return cKDTree(self.surface_points)
 
     def corners(self) -> np.ndarray:
         """The 8 box corners in the link frame, (8, 3)."""
@@ -146,6 +143,18 @@ class Robot:
         """Every link's box corners (lower, upper), each (L, 3), link frames (read-only)."""
         return (_read_only(np.stack([link.lower for link in self.links])),
                 _read_only(np.stack([link.upper for link in self.links])))
+
+    @cached_property
+    def surface_tree(self) -> tuple[cKDTree, np.ndarray]:
+        """One k-d tree over every link's surface samples, link j's in its own frame shifted by offsets[j]
+        (L, 3), ``SURFACE_TREE_SPACING_M`` apart: the nearest sample to p + offsets[j] is link j's nearest
+        to p, so one query serves points of many links."""
+        extent = max((float(np.abs(link.surface_points).max(initial=0.0)) for link in self.links), default=0.0)
+        if extent >= SURFACE_TREE_SPACING_M / 4:
+            raise RobotModelError(f"robot {self.name!r}: a link's surface samples reach {extent:.1f} m from its frame")
+        offsets = _read_only(np.arange(len(self.links))[:, None] * np.array([SURFACE_TREE_SPACING_M, 0.0, 0.0]))
+        samples = [link.surface_points + offsets[j] for j, link in enumerate(self.links)]
+        return cKDTree(np.concatenate(samples)), offsets
 
     @cached_property
     def link_in_joint(self) -> np.ndarray:

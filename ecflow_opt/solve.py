@@ -120,7 +120,7 @@ def _prepare(flow: Flow, robot: Robot, camera: Camera, q0: np.ndarray, depth, po
     """Visibility (none outside the image), lifting, filtering, link assignment and the mode's point set."""
     vis = np.where(camera.in_image(flow.uv), flow.visible, 0.0)
     X = lift_points(flow, camera, depth, points_3d)
-    kept, removed = filter_points(flow.replace(visible=vis), camera, X, options.point_filter)
+    kept, removed = filter_points(flow, camera, X, options.point_filter, visible=vis)
     link_of = np.full(flow.n_points, NO_LINK)
     link_of[kept] = assign_points(robot, camera, q0, flow.uv[kept, 0], X[kept], options.assignment,
                                   gripper=flow.gripper0)

@@ -126,6 +126,11 @@ def ipopt_options(options: SolveOptions) -> dict:
         "ipopt.print_level": 0,
         "ipopt.sb": "yes",
         "print_time": False,
+        # nothing reads the multipliers, nor f and g at the solution: CasADi need not compute them
+        "calc_lam_p": False,
+        "calc_lam_x": False,
+        "calc_f": False,
+        "calc_g": False,
         "ipopt.max_iter": options.max_iter,
         "ipopt.tol": options.tol,
         "ipopt.acceptable_tol": ACCEPTABLE_TOL_FACTOR * options.tol,

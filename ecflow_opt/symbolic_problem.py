@@ -213,7 +213,7 @@ class SymbolicHorizonProblem:
         UV = prep.flow.uv[fill, 1:].transpose(2, 1, 0).reshape(2, T * B)  # column t*B + i
         W = prep.weights[fill] * real[:, None]
         W = (W / max(W.sum(), WEIGHT_FLOOR)).T.reshape(1, T * B)
-        P = prep.camera.K @ np.linalg.inv(prep.camera.T_world_camera)[:3]
+        P = prep.camera.projection_matrix
         values = [P, Xh, UV, W, prep.q0, prep.options.smoothness]
         p = np.concatenate([np.asarray(v, dtype=float).reshape(s).ravel(order="F")
                             for v, s in zip(values, self._param_shapes, strict=True)])

@@ -118,3 +118,37 @@ def handle_press_dataset(tmp_path_factory):
     return collect_metaworld(["handle-press"], [100], tmp_path_factory.mktemp("hp") / "hp",
                              BuildConfig(tracker="oracle", mask="simulator", n_points=256, small_size=(40, 30)),
                              progress=False, width=80, height=60)
+
+
+URDF_ALL_JOINT_TYPES = """<?xml version="1.0"?>
+<robot name="mixed">
+  <link name="base"><collision><geometry><box size="0.1 0.1 0.1"/></geometry></collision></link>
+  <link name="a"><collision><origin xyz="0 0 0.1"/><geometry><box size="0.05 0.05 0.2"/></geometry></collision></link>
+  <link name="b"><collision><geometry><cylinder radius="0.03" length="0.2"/></geometry></collision></link>
+  <link name="c"><collision><geometry><sphere radius="0.04"/></geometry></collision></link>
+  <link name="d"><collision><geometry><box size="0.02 0.02 0.02"/></geometry></collision></link>
+  <link name="tool"><collision><geometry><box size="0.01 0.01 0.05"/></geometry></collision></link>
+  <joint name="j_rev" type="revolute"><parent link="base"/><child link="a"/>
+    <origin xyz="0.1 0 0.2" rpy="0.3 -0.2 0.1"/><axis xyz="0.267 0.535 0.802"/>
+    <limit lower="-2" upper="2" velocity="2" effort="10"/></joint>
+  <joint name="j_cont" type="continuous"><parent link="a"/><child link="b"/>
+    <origin xyz="0 0.05 0.3" rpy="0 0.5 0"/><axis xyz="0 0 1"/><limit velocity="3" effort="10"/></joint>
+  <joint name="j_pri" type="prismatic"><parent link="b"/><child link="c"/>
+    <origin xyz="0 0 0.1" rpy="0.1 0.2 0.3"/><axis xyz="0.6 0 0.8"/>
+    <limit lower="-0.1" upper="0.2" velocity="0.5" effort="10"/></joint>
+  <joint name="j_cont_unaligned" type="continuous"><parent link="c"/><child link="d"/>
+    <origin xyz="0.05 0 0"/><axis xyz="0 0.6 -0.8"/><limit velocity="3" effort="10"/></joint>
+  <joint name="j_fixed" type="fixed"><parent link="d"/><child link="tool"/>
+    <origin xyz="0 0 0.07" rpy="1.0 0 0"/></joint>
+</robot>
+"""
+
+
+@pytest.fixture
+def mixed_robot(tmp_path):
+    """A robot with a joint of every supported type: revolute (unaligned axis), continuous, prismatic, fixed."""
+    path = tmp_path / "mixed.urdf"
+    path.write_text(URDF_ALL_JOINT_TYPES)
+    from ecflow_opt import load_robot
+
+    return load_robot(path)

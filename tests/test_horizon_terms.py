@@ -8,7 +8,7 @@ import pinocchio as pin
 import pytest
 
 from ecflow_opt.horizon_problem import horizon_points
-from ecflow_opt.horizon_terms import HorizonTerms
+from ecflow_opt.horizon_terms import HorizonPoints, HorizonTerms
 from ecflow_opt.kinematics import pinocchio_configuration
 from ecflow_opt.losses import robust_loss_slope
 from ecflow_opt.solve import _observation, _prepare
@@ -60,25 +60,38 @@ def test_hessian_is_gauss_newton_of_the_residuals(franka):
         np.testing.assert_allclose(hess[t], expected, rtol=1e-5, atol=1e-8 * np.abs(expected).max())
 
 
-def test_joint_rows_match_pinocchio(sawyer):
-    terms, q = _terms(sawyer, seed=3)
+def _bare_terms(robot, T: int, seed: int, cls=HorizonTerms):
+    """Terms with a random camera and no points, for the kinematics alone."""
+    rng = np.random.default_rng(seed)
+    terms = cls(robot, T, "cauchy", 2.0)
+    terms.load(HorizonPoints(x=np.zeros((0, 4)), uv=np.zeros((T, 0, 2)), w=np.zeros((T, 0)), segments=[],
+                             P=rng.standard_normal((3, 4)), order=np.zeros(0, dtype=int)), np.zeros(robot.n_dof), 1e-3)
+    q = rng.uniform(np.maximum(robot.lower, -2.0), np.minimum(robot.upper, 2.0), (T, robot.n_dof))
+    return terms, q
+
+
+@pytest.mark.parametrize("robot_name", ["sawyer", "mixed_robot"])
+def test_joint_rows_match_pinocchio(robot_name, request):
+    """G and ∂G/∂q against pinocchio's joint poses and their central differences, on the Sawyer and on a robot
+    with a joint of every type (unaligned revolute, continuous, prismatic)."""
+    robot = request.getfixturevalue(robot_name)
+    terms, q = _bare_terms(robot, 8, seed=3)
     G, dG = terms._joint_rows(q)
-    model, data = sawyer.model, sawyer.model.createData()
+    model, data = robot.model, robot.model.createData()
     P = terms._pts.P
     for t in (0, 7):
-        pin.computeJointJacobians(model, data, pinocchio_configuration(sawyer, q[t]))
+        pin.forwardKinematics(model, data, pinocchio_configuration(robot, q[t]))
         for k in range(model.njoints):
             np.testing.assert_allclose(G[t, k], P @ data.oMi[k].homogeneous, atol=1e-9)
-        # ∂G/∂q by central differences of the pose
-        for j in range(sawyer.n_dof):
-            step = np.zeros(sawyer.n_dof)
+        for j in range(robot.n_dof):
+            step = np.zeros(robot.n_dof)
             step[j] = FD_STEP
-            pin.forwardKinematics(model, data, pinocchio_configuration(sawyer, q[t] + step))
+            pin.forwardKinematics(model, data, pinocchio_configuration(robot, q[t] + step))
             plus = [P @ data.oMi[k].homogeneous for k in range(model.njoints)]
-            pin.forwardKinematics(model, data, pinocchio_configuration(sawyer, q[t] - step))
+            pin.forwardKinematics(model, data, pinocchio_configuration(robot, q[t] - step))
             for k in range(model.njoints):
                 fd = (plus[k] - P @ data.oMi[k].homogeneous) / (2 * FD_STEP)
-                np.testing.assert_allclose(dG[t, k, :, j], fd.ravel(), rtol=1e-5, atol=1e-4)
+                np.testing.assert_allclose(dG[t, k, :, j], fd.ravel(), rtol=1e-5, atol=1e-6)
 
 
 @pytest.mark.slow
@@ -96,15 +109,17 @@ def test_numba_kernels_equal_the_numpy_terms(franka):
 
 
 @pytest.mark.slow
-def test_numba_kinematics_equal_pinocchio(sawyer):
+@pytest.mark.parametrize("robot_name", ["sawyer", "mixed_robot"])
+def test_numba_kinematics_equal_pinocchio(robot_name, request):
     pytest.importorskip("numba")
     from ecflow_opt.horizon_kernels import CompiledHorizonTerms, joint_poses
 
-    terms, q = _terms(sawyer, seed=5, cls=CompiledHorizonTerms)
-    oM, xi = np.empty((len(q), sawyer.model.njoints, 4, 4)), np.empty((len(q), sawyer.n_dof, 6))
+    robot = request.getfixturevalue(robot_name)
+    terms, q = _bare_terms(robot, 8, seed=5, cls=CompiledHorizonTerms)
+    oM, xi = np.empty((len(q), robot.model.njoints, 4, 4)), np.empty((len(q), robot.n_dof, 6))
     joint_poses(q, *terms._fk_args, oM, xi)
-    data = sawyer.model.createData()
+    data = robot.model.createData()
     for t in range(len(q)):
-        pin.computeJointJacobians(sawyer.model, data, pinocchio_configuration(sawyer, q[t]))
+        pin.computeJointJacobians(robot.model, data, pinocchio_configuration(robot, q[t]))
         np.testing.assert_allclose(oM[t], [M.homogeneous for M in data.oMi], atol=1e-12)
         np.testing.assert_allclose(xi[t], data.J.T, atol=1e-12)

@@ -5,9 +5,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pinocchio as pin
-import pytest
 
-from ecflow_opt import casadi_fk, frame_poses, load_robot
+from ecflow_opt import casadi_fk, frame_poses
 from ecflow_opt.kinematics import pinocchio_configuration, symbolic_frame_poses
 
 
@@ -30,37 +29,6 @@ def test_casadi_fk_matches_pinocchio_franka(franka):
 
 def test_casadi_fk_matches_pinocchio_sawyer(sawyer):
     assert _compare_all_links(sawyer, 200, seed=1) < 1e-9
-
-
-URDF_ALL_JOINT_TYPES = """<?xml version="1.0"?>
-<robot name="mixed">
-  <link name="base"><collision><geometry><box size="0.1 0.1 0.1"/></geometry></collision></link>
-  <link name="a"><collision><origin xyz="0 0 0.1"/><geometry><box size="0.05 0.05 0.2"/></geometry></collision></link>
-  <link name="b"><collision><geometry><cylinder radius="0.03" length="0.2"/></geometry></collision></link>
-  <link name="c"><collision><geometry><sphere radius="0.04"/></geometry></collision></link>
-  <link name="d"><collision><geometry><box size="0.02 0.02 0.02"/></geometry></collision></link>
-  <link name="tool"><collision><geometry><box size="0.01 0.01 0.05"/></geometry></collision></link>
-  <joint name="j_rev" type="revolute"><parent link="base"/><child link="a"/>
-    <origin xyz="0.1 0 0.2" rpy="0.3 -0.2 0.1"/><axis xyz="0.267 0.535 0.802"/>
-    <limit lower="-2" upper="2" velocity="2" effort="10"/></joint>
-  <joint name="j_cont" type="continuous"><parent link="a"/><child link="b"/>
-    <origin xyz="0 0.05 0.3" rpy="0 0.5 0"/><axis xyz="0 0 1"/><limit velocity="3" effort="10"/></joint>
-  <joint name="j_pri" type="prismatic"><parent link="b"/><child link="c"/>
-    <origin xyz="0 0 0.1" rpy="0.1 0.2 0.3"/><axis xyz="0.6 0 0.8"/>
-    <limit lower="-0.1" upper="0.2" velocity="0.5" effort="10"/></joint>
-  <joint name="j_cont_unaligned" type="continuous"><parent link="c"/><child link="d"/>
-    <origin xyz="0.05 0 0"/><axis xyz="0 0.6 -0.8"/><limit velocity="3" effort="10"/></joint>
-  <joint name="j_fixed" type="fixed"><parent link="d"/><child link="tool"/>
-    <origin xyz="0 0 0.07" rpy="1.0 0 0"/></joint>
-</robot>
-"""
-
-
-@pytest.fixture
-def mixed_robot(tmp_path):
-    path = tmp_path / "mixed.urdf"
-    path.write_text(URDF_ALL_JOINT_TYPES)
-    return load_robot(path)
 
 
 def test_every_joint_type_and_axis(mixed_robot):
