@@ -47,6 +47,17 @@ def test_link_arrays_are_computed_once_and_read_only(franka):
     np.testing.assert_array_equal(franka.link_joints, joints)
 
 
+def test_one_surface_tree_gives_each_links_nearest_sample(franka):
+    """A point shifted by link j's offset finds link j's nearest surface sample in the shared tree, at the
+    distance a brute-force search over that link's samples gives."""
+    tree, offsets = franka.surface_tree
+    rng = np.random.default_rng(0)
+    for j, link in enumerate(franka.links):
+        p = rng.uniform(link.lower - 0.05, link.upper + 0.05, (50, 3))
+        expected = np.linalg.norm(p[:, None] - link.surface_points[None], axis=2).min(axis=1)
+        np.testing.assert_allclose(tree.query(p + offsets[j])[0], expected, atol=1e-9)
+
+
 def test_franka_link_boxes_are_tight_around_collision_meshes(franka):
     """A mesh link's box is the bounding box of its collision mesh vertices, in the link frame."""
     import os
