@@ -36,12 +36,12 @@ _JIT_LOCK = threading.Lock()
 
 class _Callback(ca.Callback):
     """A CasADi function evaluated by Python on its buffers: ``fn`` takes the inputs' nonzeros (numpy views)
-    and returns the outputs' nonzeros, in the given sparsities."""
+    and returns the outputs' nonzeros, in the given sparsities; the seconds spent add up in ``clock[0]``."""
 
     def __init__(self, name: str, fn, inputs: list[tuple[str, ca.Sparsity]], outputs: list[tuple[str, ca.Sparsity]],
-                 jacobian: _Callback | None = None):
+                 clock: list[float], jacobian: _Callback | None = None):
         ca.Callback.__init__(self)
-        self._fn, self._in, self._out, self._jacobian = fn, inputs, outputs, jacobian
+        self._fn, self._in, self._out, self._clock, self._jacobian = fn, inputs, outputs, clock, jacobian
         self.construct(name, {})
 
     def has_jacobian(self) -> bool:
@@ -72,10 +72,12 @@ class _Callback(ca.Callback):
         return True
 
     def eval_buffer(self, args, results) -> int:
+        t0 = time.perf_counter()
         values = self._fn(*(None if a is None else np.frombuffer(a, dtype=float) for a in args))
         for out, value in zip(results, values, strict=True):
             if out is not None:  # CasADi passes None for an output it does not need
                 np.frombuffer(out, dtype=float)[:] = value
+        self._clock[0] += time.perf_counter() - t0
         return 0
 
 
@@ -101,6 +103,7 @@ class HorizonProblem:
         t0 = time.perf_counter()
         self.robot, self.T, self.terms, self.max_step = robot, T, terms, options.max_step
         self.evaluation_time_s = 0.0  # of the last solve: in the callbacks, seconds
+        self._clock = [0.0]  # the callbacks' running total
         n = robot.n_dof
         self._lock = threading.Lock()  # the terms hold one solve's points at a time
         pattern = hessian_pattern(T, n)
@@ -113,13 +116,15 @@ class HorizonProblem:
         self._diag_frame = rows[self._diag_nz] // n
         dense = [("x", ca.Sparsity.dense(T * n, 1)), ("p", ca.Sparsity.dense(n, 1))]
         scalar = ca.Sparsity.dense(1, 1)
+        clock = self._clock
         jac_f = _Callback("horizon_jac_f", self._jac_f, [*dense, ("out_f", scalar)],
-                          [("jac_f_x", ca.Sparsity.dense(1, T * n)), ("jac_f_p", ca.Sparsity(1, n))])
+                          [("jac_f_x", ca.Sparsity.dense(1, T * n)), ("jac_f_p", ca.Sparsity(1, n))], clock)
         self._callbacks = [
-            _Callback("horizon_f", self._f, dense, [("f", scalar)], jacobian=jac_f), jac_f,
-            _Callback("horizon_grad_f", self._grad, dense, [("f", scalar), ("grad_f_x", ca.Sparsity.dense(T * n, 1))]),
+            _Callback("horizon_f", self._f, dense, [("f", scalar)], clock, jacobian=jac_f), jac_f,
+            _Callback("horizon_grad_f", self._grad, dense, [("f", scalar), ("grad_f_x", ca.Sparsity.dense(T * n, 1))],
+                      clock),
             _Callback("horizon_hess_l", self._hess, [*dense, ("lam_f", scalar), ("lam_g", ca.Sparsity.dense(
-                T * n if options.max_step is not None else 0, 1))], [("hess_gamma_x_x", pattern)]),
+                T * n if options.max_step is not None else 0, 1))], [("hess_gamma_x_x", pattern)], clock),
         ]
         x, q0 = ca.MX.sym("x", T * n), ca.MX.sym("q0", n)
         nlp = {"x": x, "p": q0, "f": self._callbacks[0](x, q0)}  # f's Jacobian only serves CasADi's set-up
@@ -167,9 +172,10 @@ class HorizonProblem:
         with self._lock:
             pts = horizon_points(prep)
             self._load(pts, prep)
+            self._clock[0] = 0.0
             res = self.solver(**args)
             st = self.solver.stats()
-            self.evaluation_time_s = sum(v for k, v in st.items() if k.startswith("t_wall_nlp"))
+            self.evaluation_time_s = self._clock[0]
             q = np.asarray(res["x"]).reshape(T, robot.n_dof)
             errors = np.empty((T, len(pts.order)))
             errors[:, pts.order] = self.terms.point_errors_px(q)

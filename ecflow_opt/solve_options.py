@@ -126,6 +126,7 @@ def ipopt_options(options: SolveOptions) -> dict:
         "ipopt.print_level": 0,
         "ipopt.sb": "yes",
         "print_time": False,
+        "record_time": False,  # CasADi's per-function timers (full mode times its callbacks itself)
         # nothing reads the multipliers, nor f and g at the solution: CasADi need not compute them
         "calc_lam_p": False,
         "calc_lam_x": False,
