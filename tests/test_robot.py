@@ -152,7 +152,7 @@ def test_non_urdf_path_raises(tmp_path):
 
 
 def test_urdf_with_config_beside(tmp_path):
-    from test_kinematics import URDF_ALL_JOINT_TYPES
+    from conftest import URDF_ALL_JOINT_TYPES
 
     (tmp_path / "mixed.urdf").write_text(URDF_ALL_JOINT_TYPES)
     (tmp_path / "mixed.yaml").write_text(
@@ -166,7 +166,7 @@ def test_urdf_with_config_beside(tmp_path):
 
 
 def test_urdf_without_limits_says_defaults(tmp_path):
-    from test_kinematics import URDF_ALL_JOINT_TYPES
+    from conftest import URDF_ALL_JOINT_TYPES
 
     (tmp_path / "mixed.urdf").write_text(URDF_ALL_JOINT_TYPES)
     robot = load_robot(tmp_path / "mixed.urdf")
@@ -175,7 +175,7 @@ def test_urdf_without_limits_says_defaults(tmp_path):
 
 
 def test_bad_config_raises(tmp_path):
-    from test_kinematics import URDF_ALL_JOINT_TYPES
+    from conftest import URDF_ALL_JOINT_TYPES
 
     (tmp_path / "mixed.urdf").write_text(URDF_ALL_JOINT_TYPES)
     with pytest.raises(RobotModelError, match="YAML"):
