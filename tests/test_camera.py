@@ -156,12 +156,15 @@ def test_from_mujoco_matches_segmentation_render(width, height, sawyer, door_env
     arm_adr = [model.jnt_qposadr[model.joint(n).id] for n in sawyer.joint_names]
     q_reset = door_env.data.qpos[arm_adr].copy()  # the arm as Meta-World resets it, in view
     checked: list[int] = []
-    for camera in ("corner", "corner2", "topview"):
+    for camera in ("corner", "corner2", "corner3", "topview"):  # AVDC's three and one from above
+        seen: list[int] = []
         for _ in range(2):
             data.qpos[arm_adr] = np.clip(q_reset + rng.normal(0.0, 0.15, 7), sawyer.lower, sawyer.upper)
             mujoco.mj_forward(model, data)
-            checked += _check_markers(model, data, camera, width, height, marker_ids)
-    assert len(checked) >= 12  # markers fully in view
+            seen += _check_markers(model, data, camera, width, height, marker_ids)
+        assert seen, f"{camera}: no marker fully in view to verify"
+        checked += seen
+    assert len(checked) >= 16  # markers fully in view
     assert set(checked) & set(marker_ids[:4]), "no robot-attached marker was verified"
 
 

@@ -12,7 +12,7 @@ pytest.importorskip("metaworld")
 from ecflow_opt.errors import InvalidInputError  # noqa: E402
 from ecflow_opt.eval import metaworld as ev  # noqa: E402
 from ecflow_opt.eval.results import read_results  # noqa: E402
-from ecflow_opt.eval.selection import parse_seeds, parse_tasks  # noqa: E402
+from ecflow_opt.eval.selection import parse_cameras, parse_seeds, parse_tasks  # noqa: E402
 from ecflow_opt.sim.tasks import PAPER_RESULTS, PAPER_TASKS  # noqa: E402
 
 
@@ -26,6 +26,32 @@ def test_parse_seeds_and_tasks():
     assert parse_tasks("door-open-v3,hammer") == ["door-open", "hammer"]
     with pytest.raises(InvalidInputError, match="unknown Meta-World task"):
         parse_tasks("door-open,fly")
+
+
+def test_parse_cameras():
+    assert parse_cameras("avdc") == ["corner", "corner2", "corner3"]
+    assert parse_cameras("corner3, corner") == ["corner3", "corner"]
+    for bad in ("", "corner,corner", "corner5", "corner,left"):
+        with pytest.raises(InvalidInputError, match="cameras must be"):
+            parse_cameras(bad)
+
+
+@pytest.mark.slow
+def test_several_cameras_run_each_episode_once_per_camera(tmp_path, capsys):
+    """--camera corner,corner3: records per camera, resumed per camera, a table row per camera and one over all."""
+    out = tmp_path / "r.jsonl"
+    argv = ["--tasks", "button-press", "--seeds", "0", "--max-steps", "10", "--out", str(out)]
+    assert ev.main([*argv, "--camera", "corner"]) == 0
+    capsys.readouterr()
+    assert ev.main([*argv, "--camera", "corner,corner3", "--json"]) == 0
+    captured = capsys.readouterr()
+    assert "1 already in" in captured.err and captured.err.count("running 1") == 1  # corner's episode is kept
+    summary = json.loads(captured.out)
+    assert set(summary["per_camera"]) == {"corner", "corner3"} and summary["episodes"] == 2
+    assert sorted(r["camera"] for r in read_results(out)) == ["corner", "corner3"]
+    assert ev.main([*argv, "--camera", "corner,corner3"]) == 0
+    table = capsys.readouterr().out.splitlines()
+    assert [line.split()[4] for line in table[1:4]] == ["corner", "corner3", "all"]
 
 
 @pytest.mark.slow
@@ -85,7 +111,7 @@ def test_table_has_ours_beside_the_paper():
     records = [{"task": t, "seed": s, "success": (s % 2 == 0), "wall_s": 1.0} for t in PAPER_TASKS for s in range(4)]
     summary = ev.summarize(records, list(PAPER_TASKS))
     assert summary["average"] == pytest.approx(0.5) and summary["episodes"] == 36
-    table = ev.format_table(summary, "ours", list(PAPER_TASKS))
+    table = ev.format_table([("ours", summary)], list(PAPER_TASKS))
     lines = table.splitlines()
     assert lines[1].startswith("ours") and len(lines) == 2 + len(PAPER_RESULTS)
     assert "0.720" in table and "EC-Flow (paper)" in table

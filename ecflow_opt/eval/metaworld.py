@@ -2,12 +2,15 @@
 
     python -m ecflow_opt.eval.metaworld --tasks door-open,hammer --seeds 0-24 --camera corner \\
         --flow oracle --mode full --gripper flow --workers 2 --out results.jsonl
+    python -m ecflow_opt.eval.metaworld --tasks avdc --camera avdc ...   # AVDC's 11 tasks x 3 cameras
 
 Each finished episode is appended to ``--out`` at once; a rerun with the same settings skips the episodes
 already there (:mod:`ecflow_opt.eval.runner`). Every record names the code that ran it (``code_version``) and,
 for a model flow, the checkpoint's SHA-256 (``checkpoint_sha256``). Success means ``info['success']``
 within the step limit; an exception is recorded as a failure with its message, never as a success. The
-final table lists the success per task and the average beside the rows of the EC-Flow paper's Table 1.
+final table lists the success per task and the average beside the published rows; with several cameras
+(``--camera corner,corner2,corner3``) every episode runs once per camera (the camera is a setting, so each
+camera's episodes resume on their own), and the table has a row per camera and one over all of them.
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ from .flow_sources import add_flow_arguments, checkpoint_sha256, flow_source
 from .report import format_text, measured_row, paper_rows
 from .results import SETTINGS, summarize
 from .runner import recorded_episode, run_episodes
-from .selection import parse_seeds, parse_tasks
+from .selection import parse_cameras, parse_seeds, parse_tasks
 
 
 def settings_of(args: argparse.Namespace) -> dict:
@@ -68,16 +71,18 @@ def run_episode(job: tuple[str, int, dict, str | None]) -> dict:
     return record
 
 
-def format_table(summary: dict, label: str, tasks: list[str]) -> str:
-    """The paper's layout: one row per method, avg then the tasks; ours first, then the published rows."""
-    return format_text([measured_row(label, summary, tasks), *paper_rows(tasks)], tasks)
+def format_table(measured: list[tuple[str, dict]], tasks: list[str]) -> str:
+    """The paper's layout: one row per method, avg then the tasks; ours first ((label, summary) each), then
+    the published rows."""
+    return format_text([*(measured_row(label, s, tasks) for label, s in measured), *paper_rows(tasks)], tasks)
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m ecflow_opt.eval.metaworld", description=__doc__.split("\n\n")[0])
     p.add_argument("--tasks", default="paper", help="comma-separated tasks, or 'paper' for the paper's nine")
     p.add_argument("--seeds", default="0-24", help="e.g. 0-24 or 0,3,5-7 (default 0-24)")
-    p.add_argument("--camera", default="corner")
+    p.add_argument("--camera", default="corner",
+                   help="a Meta-World camera, several (corner,corner2,corner3: each episode once per camera) or avdc")
     p.add_argument("--width", type=int, default=320)
     p.add_argument("--height", type=int, default=240)
     add_flow_arguments(p)
@@ -103,10 +108,37 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _run_camera(args: argparse.Namespace, tasks: list[str], seeds: list[int], camera: str) -> list[dict]:
+    """Every (task, seed) episode from one camera, run or read back from ``--out``."""
+    settings = {**settings_of(args), "camera": camera}
+    media = str(args.media_dir)
+    mine = run_episodes(args.out, settings, [(t, s) for t in tasks for s in seeds], run_episode, args.workers,
+                        f"meta-world {camera}", lambda i: media if i < args.media else None,
+                        executor=args.executor, ray_address=args.ray_address)
+    return [r for r in mine if r["task"] in tasks and r["seed"] in seeds]
+
+
+def _print_summary(args: argparse.Namespace, tasks: list[str], by_camera: dict[str, list[dict]]) -> None:
+    """The table (a row per camera and one over all when there are several) or, with ``--json``, the summary."""
+    summaries = {camera: summarize(records, tasks) for camera, records in by_camera.items()}
+    overall = summarize([r for records in by_camera.values() for r in records], tasks)
+    several = len(by_camera) > 1
+    if args.json:
+        settings = {**settings_of(args), "camera": ",".join(by_camera)}
+        print(json.dumps({"settings": settings, **overall, **({"per_camera": summaries} if several else {})},
+                         indent=1))
+        return
+    label = f"ours ({args.flow}, {args.mode}, {args.gripper})"
+    rows = [(f"{label} {camera}" if several else label, s) for camera, s in summaries.items()]
+    print(format_table(rows + ([(f"{label} all cameras", overall)] if several else []), tasks))
+    print(f"\n{overall['episodes']} episodes, {overall['errors']} with errors; "
+          f"{overall['wall_s_per_episode']:.1f} s per episode; peak worker memory {overall['peak_rss_mb']:.0f} MB")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        tasks, seeds = parse_tasks(args.tasks), parse_seeds(args.seeds)
+        tasks, seeds, cameras = parse_tasks(args.tasks), parse_seeds(args.seeds), parse_cameras(args.camera)
         if args.workers < 1:
             raise InvalidInputError("--workers must be >= 1")
         check_executor(args.executor, args.ray_address)
@@ -115,20 +147,8 @@ def main(argv: list[str] | None = None) -> int:
     except InvalidInputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    settings = settings_of(args)
-    media = str(args.media_dir)
-    mine = run_episodes(args.out, settings, [(t, s) for t in tasks for s in seeds], run_episode, args.workers,
-                        "meta-world", lambda i: media if i < args.media else None, executor=args.executor,
-                        ray_address=args.ray_address)
-    wanted = [r for r in mine if r["task"] in tasks and r["seed"] in seeds]
-    summary = summarize(wanted, tasks)
-    if args.json:
-        print(json.dumps({"settings": settings, **summary}, indent=1))
-    else:
-        label = f"ours ({args.flow}, {args.mode}, {args.gripper})"
-        print(format_table(summary, label, tasks))
-        print(f"\n{summary['episodes']} episodes, {summary['errors']} with errors; "
-              f"{summary['wall_s_per_episode']:.1f} s per episode; peak worker memory {summary['peak_rss_mb']:.0f} MB")
+    by_camera = {camera: _run_camera(args, tasks, seeds, camera) for camera in cameras}
+    _print_summary(args, tasks, by_camera)
     return 0
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from ..errors import InvalidInputError
 from ..sim.robosuite_env import ROBOSUITE_TASKS
-from ..sim.tasks import AVDC_TASKS, PAPER_TASKS, task_info
+from ..sim.tasks import AVDC_CAMERAS, AVDC_TASKS, METAWORLD_CAMERAS, PAPER_TASKS, task_info
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -27,6 +27,16 @@ def parse_tasks(text: str) -> list[str]:
     named = {"paper": PAPER_TASKS, "avdc": AVDC_TASKS}
     names = list(named[text]) if text in named else [t.strip() for t in text.split(",") if t.strip()]
     return [task_info(n).name for n in names]  # validates, strips "-v3"
+
+
+def parse_cameras(text: str) -> list[str]:
+    """Comma-separated Meta-World camera names, or ``"avdc"`` for AVDC's three (corner, corner2, corner3)."""
+    names = list(AVDC_CAMERAS) if text == "avdc" else [c.strip() for c in text.split(",") if c.strip()]
+    unknown = [c for c in names if c not in METAWORLD_CAMERAS]
+    if unknown or not names or len(set(names)) < len(names):
+        raise InvalidInputError(f"cameras must be distinct names of {', '.join(METAWORLD_CAMERAS)} (or avdc), "
+                                f"got {text!r}")
+    return names
 
 
 def parse_robosuite_tasks(text: str) -> list[str]:

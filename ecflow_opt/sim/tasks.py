@@ -18,6 +18,7 @@ PAPER_TASKS = ("door-open", "door-close", "shelf-place", "button-press", "button
 AVDC_TASKS = ("door-open", "door-close", "basketball", "shelf-place", "button-press", "button-press-topdown",
               "faucet-close", "faucet-open", "handle-press", "hammer", "assembly")
 AVDC_CAMERAS = ("corner", "corner2", "corner3")
+METAWORLD_CAMERAS = ("corner", "corner2", "corner3", "corner4", "topview", "behindGripper", "gripperPOV")
 
 _INSTRUCTIONS = {
     "door-open": "open the door",
