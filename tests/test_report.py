@@ -161,3 +161,25 @@ def test_robosuite_rows_have_their_own_settings_and_endings(tmp_path):
     with pytest.raises(InvalidInputError, match="max_plans"):
         report.build_report([f"x={tmp_path / 'mixed.jsonl'}"], tasks, "cmd", suite="robosuite")
     assert report.main(["--suite", "robosuite", "--tasks", "Lift,Nope", f"x={path}"]) == 2
+
+
+def test_per_camera_rows_and_pairs(tmp_path):
+    """A file of three cameras (eval --camera avdc): refused as one row; --per-camera gives a row per camera and
+    one over all, and pairs episodes by task, seed and camera."""
+    one = tmp_path / "one.jsonl"
+    for camera, ok in (("corner", lambda t, s: True), ("corner2", lambda t, s: s < 2), ("corner3", lambda t, s: False)):
+        _write(tmp_path / f"{camera}.jsonl", ok, camera=camera)
+    one.write_text("".join((tmp_path / f"{c}.jsonl").read_text() for c in ("corner", "corner2", "corner3")))
+    with pytest.raises(InvalidInputError, match="camera"):
+        report.build_report([f"ours={one}"], list(PAPER_TASKS), "cmd")
+    _write(tmp_path / "ref.jsonl", lambda t, s: True, camera="corner2")
+    text = report.build_report([f"ours={one}", f"ref={tmp_path / 'ref.jsonl'}"], list(PAPER_TASKS), "cmd",
+                               paired_with="ref corner2", per_camera=True)
+    table = text.split("\n\n")[2].splitlines()  # the results table, after the title and the command
+    rows = {line.split(" | ")[0][2:]: line.split(" | ")[1].strip("*") for line in table if line.startswith("| ours")}
+    assert rows == {"ours corner": "1.000", "ours corner2": "0.500", "ours corner3": "0.000",
+                    "ours, all cameras": "0.500"}
+    assert "camera=corner,corner2,corner3" in text
+    paired = [line for line in text.splitlines() if line.startswith("| ours corner2 | 36 |")]
+    assert paired and paired[0].split(" | ")[3:5] == ["0", "18"]  # the same episodes: 18 only the reference solves
+    assert any(line.startswith("| ours corner | 0 |") for line in text.splitlines())  # another camera: no pairs

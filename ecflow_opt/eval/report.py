@@ -7,8 +7,9 @@
 
 Each ``LABEL=FILE`` is one row: the success rate per task over the episodes of that file (one setting per
 file; a file holding several settings is refused) and the average over the tasks; ``LABEL=A.jsonl,B.jsonl``
-pools files of one setting on disjoint seeds. The paper's rows follow. With ``--paired-with LABEL`` every
-other row is also compared with that one episode by episode (matched by task and seed): the episodes only
+pools files of one setting on disjoint seeds; ``--per-camera`` splits a file of several cameras into a row per
+camera and one over all of them. The paper's rows follow. With ``--paired-with LABEL`` every
+other row is also compared with that one episode by episode (matched by task, seed and camera): the episodes only
 one of the two solves, and the exact McNemar test's two-sided p (the binomial test of those discordant pairs
 at ½), which asks whether the difference could be chance.
 The generated Markdown names the command that produced it and every row's episode count, so nothing
@@ -148,23 +149,51 @@ def provenance(records: list[dict]) -> tuple[str, str]:
     return counted("code_version", None), counted("checkpoint_sha256", SHA_SHOWN)
 
 
-def load_row(spec: str, tasks: list[str], keys: tuple[str, ...] = SETTINGS) -> tuple[Row, dict, list[dict]]:
-    """``"LABEL=FILE"`` -> the row, the file's settings ``keys`` (the same in every record, else refused), the
-    records."""
+Loaded = tuple[Row, dict, list[dict], str]  # a row, its settings, its records, its file(s)
+
+
+def load_rows(spec: str, tasks: list[str], keys: tuple[str, ...] = SETTINGS, per_camera: bool = False) -> list[Loaded]:
+    """``"LABEL=FILE"`` -> one row whose settings ``keys`` are the same in every record (else refused); with
+    ``per_camera``, a row per camera (``LABEL camera``, in the file's order) and, when there are several, one
+    over all of them (``LABEL, all cameras``), every other setting the same."""
+    label, path, records = _read_spec(spec, tasks)
+    if not per_camera:
+        return [(*_checked_row(label, path, records, tasks, keys), path)]
+    cameras = list(dict.fromkeys(setting_of(r, "camera") for r in records))
+    rows = [(*_checked_row(f"{label} {c}", path, [r for r in records if setting_of(r, "camera") == c], tasks, keys),
+             path) for c in cameras]
+    if len(cameras) > 1:
+        row, settings, _ = _checked_row(f"{label}, all cameras", path, records, tasks,
+                                        tuple(k for k in keys if k != "camera"), per_camera=True)
+        rows.append((row, {**settings, "camera": ",".join(cameras)}, records, path))
+    return rows
+
+
+def _read_spec(spec: str, tasks: list[str]) -> tuple[str, str, list[dict]]:
     label, sep, path = spec.rpartition("=")
     if not sep or not label or not path:
         raise InvalidInputError(f"a row is LABEL=FILE.jsonl, got {spec!r}")
     records = [r for f in path.split(",") for r in read_results(Path(f)) if r["task"] in tasks]
     if not records:
         raise InvalidInputError(f"{path}: no results for the tasks {', '.join(tasks)}")
+    return label, path, records
+
+
+def _checked_row(label: str, path: str, records: list[dict], tasks: list[str], keys: tuple[str, ...],
+                 per_camera: bool = False) -> tuple[Row, dict, list[dict]]:
     settings = {k: setting_of(records[0], k) for k in keys}
     mixed = [k for k in keys if any(setting_of(r, k) != settings[k] for r in records)]
     if mixed:
         raise InvalidInputError(f"{path} mixes settings ({', '.join(mixed)} differ): one setting per row")
-    episodes = [(r["task"], r["seed"]) for r in records]
+    episodes = [episode_key(r) for r in records] if per_camera else [(r["task"], r["seed"]) for r in records]
     if len(set(episodes)) < len(episodes):
         raise InvalidInputError(f"{path}: an episode (task, seed) appears more than once")
     return measured_row(label, summarize(records, tasks), tasks), settings, records
+
+
+def episode_key(record: dict) -> tuple:
+    """What identifies an episode between rows: its task, seed and camera."""
+    return record["task"], record["seed"], setting_of(record, "camera")
 
 
 def mcnemar_exact(only_a: int, only_b: int) -> float:
@@ -175,9 +204,9 @@ def mcnemar_exact(only_a: int, only_b: int) -> float:
 
 
 def paired_counts(records: list[dict], reference: list[dict]) -> dict[str, float]:
-    """Episodes matched by (task, seed): how many each solves alone, both, neither, and the McNemar p."""
-    ref = {(r["task"], r["seed"]): bool(r["success"]) for r in reference}
-    pairs = [(bool(r["success"]), ref[key]) for r in records if (key := (r["task"], r["seed"])) in ref]
+    """Episodes matched by (task, seed, camera): how many each solves alone, both, neither, and the McNemar p."""
+    ref = {episode_key(r): bool(r["success"]) for r in reference}
+    pairs = [(bool(r["success"]), ref[key]) for r in records if (key := episode_key(r)) in ref]
     only_a, only_b = sum(a and not b for a, b in pairs), sum(b and not a for a, b in pairs)
     return {"pairs": len(pairs), "both": sum(a and b for a, b in pairs), "only this row": only_a,
             "only the reference": only_b, "neither": sum(not (a or b) for a, b in pairs),
@@ -185,37 +214,38 @@ def paired_counts(records: list[dict], reference: list[dict]) -> dict[str, float
 
 
 def build_report(specs: list[str], tasks: list[str], command: str, paired_with: str | None = None,
-                 suite: str = "metaworld") -> str:
+                 suite: str = "metaworld", per_camera: bool = False) -> str:
     """The Markdown report: the table, each row's file and settings, how failures ended and, with
-    ``paired_with`` (a row's label), every other row against that one episode by episode."""
+    ``paired_with`` (a row's label), every other row against that one episode by episode; ``per_camera``:
+    each file gives a row per camera and one over all (:func:`load_rows`)."""
     kind = SUITES[suite]
-    loaded = [load_row(s, tasks, kind.settings) for s in specs]
+    loaded = [row for spec in specs for row in load_rows(spec, tasks, kind.settings, per_camera)]
     published = paper_rows(tasks) if suite == "metaworld" else []
-    source = ", the *italic* rows are the EC-Flow paper's Table 1" if published else ""
-    rows = [row for row, _, _ in loaded] + published
+    source = "" if not published else ", the *italic* rows are published: AVDC's Table 1 and LangToMo" \
+        if list(tasks) == list(AVDC_TASKS) else ", the *italic* rows are the EC-Flow paper's Table 1"
+    rows = [row for row, *_ in loaded] + published
     parts = [f"# {kind.title}", "",
              f"Generated by `{command}`. {kind.success}; our rows are measured on this machine{source}.", "",
              format_markdown(rows, tasks), "",
              "| row | file | settings | code | checkpoint SHA-256 |", "|---|---|---|---|---|"]
-    for spec, (_, settings, records) in zip(specs, loaded, strict=True):
-        label, _, path = spec.rpartition("=")
+    for row, settings, records, path in loaded:
         shown = ", ".join(f"{k}={v}" for k, v in settings.items() if v is not None)
         code, sha = provenance(records)
-        parts.append(f"| {label} | `{path}` | {shown} | {code} | {sha} |")
+        parts.append(f"| {row.label} | `{path}` | {shown} | {code} | {sha} |")
     keys = list(failure_counts([], kind.endings))
     parts += ["", "How the failed episodes ended, and the plans made over all episodes:", "",
               "| row | " + " | ".join(keys) + " |", "|---|" + "---|" * len(keys)]
-    for row, _, records in loaded:
+    for row, _, records, _ in loaded:
         counts = failure_counts(records, kind.endings)
         parts.append(f"| {row.label} | " + " | ".join(str(counts[k]) for k in keys) + " |")
     if paired_with is not None:
-        reference = {row.label: records for row, _, records in loaded}.get(paired_with)
+        reference = {row.label: records for row, _, records, _ in loaded}.get(paired_with)
         if reference is None:
             raise InvalidInputError(f"--paired-with {paired_with!r} is not one of the rows' labels")
         keys = list(paired_counts([], []))
         parts += ["", f"Each row against *{paired_with}*, episode by episode (matched by task and seed):", "",
                   "| row | " + " | ".join(keys) + " |", "|---|" + "---|" * len(keys)]
-        for row, _, records in loaded:
+        for row, _, records, _ in loaded:
             if row.label != paired_with:
                 c = paired_counts(records, reference)
                 cells = [str(c[k]) for k in keys[:-1]] + [f"{c['McNemar p']:.3g}"]
@@ -230,6 +260,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--tasks", help="Meta-World: names, paper or avdc (default paper); robosuite: names "
                                    "(default Lift,Door,Stack,PickPlaceCan)")
     p.add_argument("--paired-with", metavar="LABEL", help="compare every row with this one, episode by episode")
+    p.add_argument("--per-camera", action="store_true",
+                   help="a file of several cameras (eval --camera corner,corner2,corner3) gives a row per camera "
+                        "and one over all of them")
     p.add_argument("--out", type=Path, help="write the Markdown here (default: print it)")
     argv = sys.argv[1:] if argv is None else list(argv)
     args = p.parse_args(argv)
@@ -237,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
         suite = SUITES[args.suite]
         tasks = suite.parse_tasks(args.tasks or suite.default_tasks)
         report = build_report(args.rows, tasks, "python -m ecflow_opt.eval.report " + shlex.join(argv),
-                              args.paired_with, args.suite)
+                              args.paired_with, args.suite, args.per_camera)
     except InvalidInputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
