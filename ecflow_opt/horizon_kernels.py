@@ -251,7 +251,7 @@ class CompiledHorizonTerms(HorizonTerms):
     def load(self, pts: HorizonPoints, q0: np.ndarray, smoothness: float) -> None:
         super().load(pts, q0, smoothness)
         self._segments = np.array(pts.segments, dtype=np.int64).reshape(-1, 3)
-        self._xxT = np.ascontiguousarray(np.stack([pts.x[:, b] * pts.x[:, d] for b, d in MONOMIALS]))
+        self._xxT = np.ascontiguousarray(self._xx[:, [4 * b + d for b, d in MONOMIALS]].T)  # the 10 distinct
         self._s_buf, self._coef = np.empty((self.T, len(pts.x))), np.empty((7, len(pts.x)))
 
     def _at(self, q: np.ndarray) -> None:

@@ -122,6 +122,7 @@ class HorizonTerms:
         self._xx = (pts.x[:, :, None] * pts.x[:, None, :]).reshape(len(pts.x), 16)  # x xᵀ per point
         self._uvT = np.ascontiguousarray(pts.uv.transpose(2, 0, 1))  # (2, T, M)
         self._segment_joints = np.array([k for k, _, _ in pts.segments], dtype=int)
+        self._segment_support = self._support[self._segment_joints]  # (S, n), read every pass
         self._x_by_segment = np.zeros((len(pts.x), 4 * len(pts.segments)))  # x_i in its segment's 4 columns
         for s, (_, a, b) in enumerate(pts.segments):
             self._x_by_segment[a:b, 4 * s : 4 * s + 4] = pts.x[a:b]
@@ -153,10 +154,9 @@ class HorizonTerms:
 
     def _joint_rows(self, q: np.ndarray, joints: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """G_{t,k} = P · oM_k(q_t) (T, J, 3, 4) and ∂G_{t,k}/∂q_t (T, J, 12, n) for the J ``joints`` (default
-        all K): the joints' poses over the
-        whole horizon at once, oM_k = oM_parent · (A_k + sin q B_k + (1 − cos q) C_k + q D_k), and their
-        world twists ξ_j = (p_k × ω, ω) with ω = R_k a (revolute; (ω, 0) prismatic): a velocity coordinate j
-        moves oM_k by ξ̂_j · oM_k."""
+        all K): the joints' poses over the whole horizon at once, oM_k = oM_parent · (A_k + sin q B_k +
+        (1 − cos q) C_k + q D_k), and their world twists ξ_j = (p_k × ω, ω) with ω = R_k a (revolute; (ω, 0)
+        prismatic): a velocity coordinate j moves oM_k by ξ̂_j · oM_k."""
         T, K, n = self.T, self.K, self.n
         A, B, C, D, axes = self._factors
         qk = q[:, self._coord[1:], None, None]  # (T, K−1, 1, 1)
@@ -176,11 +176,12 @@ class HorizonTerms:
             prismatic = self._coord[1:][self._prismatic[1:]]
             xi[:, prismatic, :3], xi[:, prismatic, 3:] = xi[:, prismatic, 3:], 0.0
         joints = np.arange(K) if joints is None else joints
+        support = self._segment_support if joints is self._segment_joints else self._support[joints]
         oM, J = oM[:, joints], len(joints)
         P = self._pts.P
         PH = P @ _hat(xi)  # (T, n, 3, 4): P · ξ̂_j
         dG = (PH.reshape(T, 3 * n, 4) @ oM.transpose(0, 2, 1, 3).reshape(T, 4, 4 * J)).reshape(T, n, 3, J, 4)
-        dG = dG.transpose(0, 3, 2, 4, 1) * self._support[joints][None, :, None, None, :]  # (T, J, 3, 4, n)
+        dG = dG.transpose(0, 3, 2, 4, 1) * support[None, :, None, None, :]  # (T, J, 3, 4, n)
         return P @ oM, dG.reshape(T, J, 12, n)
 
     def cost(self, q: np.ndarray) -> float:

@@ -164,7 +164,7 @@ def load_rows(spec: str, tasks: list[str], keys: tuple[str, ...] = SETTINGS, per
              path) for c in cameras]
     if len(cameras) > 1:
         row, settings, _ = _checked_row(f"{label}, all cameras", path, records, tasks,
-                                        tuple(k for k in keys if k != "camera"), per_camera=True)
+                                        tuple(k for k in keys if k != "camera"))
         rows.append((row, {**settings, "camera": ",".join(cameras)}, records, path))
     return rows
 
@@ -179,15 +179,15 @@ def _read_spec(spec: str, tasks: list[str]) -> tuple[str, str, list[dict]]:
     return label, path, records
 
 
-def _checked_row(label: str, path: str, records: list[dict], tasks: list[str], keys: tuple[str, ...],
-                 per_camera: bool = False) -> tuple[Row, dict, list[dict]]:
+def _checked_row(label: str, path: str, records: list[dict], tasks: list[str], keys: tuple[str, ...]
+                 ) -> tuple[Row, dict, list[dict]]:
     settings = {k: setting_of(records[0], k) for k in keys}
     mixed = [k for k in keys if any(setting_of(r, k) != settings[k] for r in records)]
     if mixed:
         raise InvalidInputError(f"{path} mixes settings ({', '.join(mixed)} differ): one setting per row")
-    episodes = [episode_key(r) for r in records] if per_camera else [(r["task"], r["seed"]) for r in records]
+    episodes = [episode_key(r) for r in records]
     if len(set(episodes)) < len(episodes):
-        raise InvalidInputError(f"{path}: an episode (task, seed) appears more than once")
+        raise InvalidInputError(f"{path}: an episode (task, seed, camera) appears more than once")
     return measured_row(label, summarize(records, tasks), tasks), settings, records
 
 
@@ -243,7 +243,7 @@ def build_report(specs: list[str], tasks: list[str], command: str, paired_with: 
         if reference is None:
             raise InvalidInputError(f"--paired-with {paired_with!r} is not one of the rows' labels")
         keys = list(paired_counts([], []))
-        parts += ["", f"Each row against *{paired_with}*, episode by episode (matched by task and seed):", "",
+        parts += ["", f"Each row against *{paired_with}*, episode by episode (matched by task, seed and camera):", "",
                   "| row | " + " | ".join(keys) + " |", "|---|" + "---|" * len(keys)]
         for row, _, records, _ in loaded:
             if row.label != paired_with:
