@@ -5,11 +5,12 @@ the episode's own query points (400, spread over links) and T+1 frames uniformly
 episode, the mean endpoint error (pixels, over points and frames 1..T) of:
   - the model (DDIM, --steps-main steps, seed 0), and the mean of 4 samples drawn in one batch,
   - zero motion (every point stays put),
-  - the nearest training demo of the same task (by first image), its flow replayed at the query points,
+  - the nearest training demo of the same task and camera (by first image), its flow replayed at the query points,
   - with --upright: the model given the image turned right side up (180°, as ``ecflow_opt.display`` shows it)
     and the queries turned with it, its prediction turned back: what the model would make of images that
     entered the library upright.
-Then the model's error and sampling time (400 points x 8 frames, whole predict call) per number of DDIM steps.
+Then the model's error and sampling time (400 points x 8 frames, whole predict call) per number of DDIM steps;
+with episodes from several cameras (AVDC's protocol), the errors per camera too.
 
     python benchmarks/flow_model.py --model models/metaworld_shift/model.pt --train data/metaworld \
         --heldout data/metaworld_heldout --json results/flow_model.json
@@ -53,6 +54,7 @@ def main() -> None:
     nearest = NearestDemoFlow(args.train, T)
     held = open_dataset(args.heldout)
     per_task: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
+    per_camera: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
     sweep = [int(s) for s in args.steps.split(",")]
     by_steps: dict[int, dict[str, list]] = {s: defaultdict(list) for s in sweep}
     for name in held.names:
@@ -61,7 +63,7 @@ def main() -> None:
         frames = np.round(np.linspace(0, ep.n_frames - 1, T + 1)).astype(int)
         truth = ep.tracks[:, frames, :2].astype(float)
         q = truth[:, 0]
-        r = per_task[ep.meta["task"]]
+        r, c = per_task[ep.meta["task"]], per_camera[ep.meta.get("camera_name", "corner")]
         rows = []
         if args.upright:
             turned = upright_uv(pred.predict(np.ascontiguousarray(rgb[::-1, ::-1]), ep.instruction,
@@ -70,10 +72,11 @@ def main() -> None:
         for label, uv in (*rows, ("model", pred.predict(rgb, ep.instruction, q, steps=args.steps_main).uv),
                           ("model_mean4", pred.predict(rgb, ep.instruction, q, steps=args.steps_main, samples=4).uv),
                           ("zero", zero_motion_flow(q, T).uv),
-                          ("nearest", nearest.predict(rgb, ep.instruction, q).uv)):
+                          ("nearest", nearest.predict(rgb, ep.instruction, q, camera=ep.camera).uv)):
             mean, last = endpoint_error(uv, truth)
-            r[label].append(mean)
-            r[label + "_last"].append(last)
+            for group in (r, c):
+                group[label].append(mean)
+                group[label + "_last"].append(last)
         for s in sweep:
             t0 = time.perf_counter()
             flow = pred.predict(rgb, ep.instruction, q, steps=s)
@@ -95,6 +98,14 @@ def main() -> None:
         print(f"| {t} | {v['model']:.2f} | {v['model_mean4']:.2f} | {v['zero']:.2f} | {v['nearest']:.2f} | "
               f"{v['model'] / v['nearest']:.2f} | {v['model_mean4'] / v['nearest']:.2f} | {v['model_last']:.2f} | "
               f"{v['zero_last']:.2f} | {v['nearest_last']:.2f} |")
+    cameras = {cam: {k: float(np.mean(v)) for k, v in r.items()} | {"episodes": len(r["model"])}
+               for cam, r in sorted(per_camera.items())}
+    if len(cameras) > 1:
+        print("\n| camera | episodes | model EPE (px) | zero motion | nearest demo | model / nearest |")
+        print("|---|---|---|---|---|---|")
+        for cam, v in cameras.items():
+            print(f"| {cam} | {v['episodes']} | {v['model']:.2f} | {v['zero']:.2f} | {v['nearest']:.2f} | "
+                  f"{v['model'] / v['nearest']:.2f} |")
     if args.upright:
         m = tasks["mean"]
         print(f"\nimages turned upright: model EPE {m['model_upright']:.2f} px against {m['model']:.2f} px as the "
@@ -112,7 +123,7 @@ def main() -> None:
             trained = pred.trained | {"episodes": len(pred.trained.get("episodes", []))}
             json.dump({"model": args.model, "model_sha256": pred.sha256, "code": code_version(), "trained": trained,
                        "heldout": str(held.path), "steps_main": args.steps_main, "per_task": tasks,
-                       "by_steps": steps}, f, indent=1)
+                       "per_camera": cameras, "by_steps": steps}, f, indent=1)
 
 
 if __name__ == "__main__":

@@ -62,17 +62,20 @@ def test_collect_metaworld(tmp_path, capsys):
     from ecflow_opt.sim.collect import collect_metaworld
 
     rc = main(["data", "collect-metaworld", "--tasks", "handle-press", "--episodes", "1", "--workers", "1",
-               "--width", "80", "--height", "60", "--small-size", "40x30", "--points", "32", "--out",
-               str(tmp_path / "mw")])
-    assert rc == 0 and "1 episodes in" in capsys.readouterr().out
+               "--camera", "corner,corner3", "--width", "80", "--height", "60", "--small-size", "40x30",
+               "--points", "32", "--out", str(tmp_path / "mw")])
+    assert rc == 0 and "2 episodes in" in capsys.readouterr().out
     ds = open_dataset(tmp_path / "mw", verify=True)
-    ep = ds.load("handle-press_seed100")
+    ep, other = ds.load("handle-press_seed100"), ds.load("handle-press_corner3_seed100")
     assert ep.meta["success"] and ep.instruction == "press the handle down" and ep.tracker == "oracle"
     assert ep.camera is not None and ep.q0.shape == (7,) and ep.gripper0.shape == (2,)
+    assert (ep.meta["camera_name"], other.meta["camera_name"]) == ("corner", "corner3") and other.meta["success"]
+    assert np.linalg.norm(ep.camera.T_world_camera[:3, 3] - other.camera.T_world_camera[:3, 3]) > 0.3
     assert "ecflow data collect-metaworld" in (tmp_path / "mw" / "README.md").read_text()
     again = collect_metaworld(["handle-press"], [100], tmp_path / "mw", BuildConfig(tracker="oracle",
-                              mask="simulator", n_points=32, small_size=(40, 30)), progress=False, width=80, height=60)
-    assert again.names == ["handle-press_seed100"]
+                              mask="simulator", n_points=32, small_size=(40, 30)), progress=False,
+                              cameras=("corner", "corner3"), width=80, height=60)
+    assert again.names == ["handle-press_corner3_seed100", "handle-press_seed100"]
 
 
 @pytest.mark.slow

@@ -35,6 +35,25 @@ def test_the_nearest_demo_is_chosen_by_the_first_image(toy_flow_dataset):
     assert nearest.last_demo == "right"
 
 
+def test_the_nearest_demo_is_one_of_the_same_camera(toy_flow_dataset):
+    """The calibrated camera picks the demos before the image does: a demo of another viewpoint never serves."""
+    from ecflow_opt.camera import Camera
+
+    ep = toy_flow_dataset.load("right")
+    nearest = NearestDemoFlow(toy_flow_dataset, horizon=4)
+    cameras = {}
+    for i, d in enumerate(nearest.demos):
+        T = np.eye(4)
+        T[:3, 3] = [0.0, 0.5 * i, 1.0]
+        cameras[d.name] = Camera.from_fov(45.0, 64, 48, T)
+        object.__setattr__(d, "instruction", "push")
+        object.__setattr__(d, "camera", cameras[d.name])
+    nearest.predict(ep.frames[0], "push", ep.tracks[:3, 0, :2], camera=cameras["down"])
+    assert nearest.last_demo == "down"  # although the image is "right"'s
+    nearest.predict(ep.frames[0], "push", ep.tracks[:3, 0, :2], camera=cameras["right"])
+    assert nearest.last_demo == "right"
+
+
 def test_zero_motion():
     q = np.array([[1.0, 2.0], [3.0, 4.0]])
     flow = zero_motion_flow(q, 3)

@@ -45,11 +45,11 @@ def _common(p: argparse.ArgumentParser, tracker: str, mask: str) -> None:
     p.add_argument("--sam2-config", help="for --mask sam2: the SAM 2 model config name")
 
 
-def _collect_options(p: argparse.ArgumentParser, camera: str, workers: int) -> None:
+def _collect_options(p: argparse.ArgumentParser, camera: str, workers: int, camera_help: str | None = None) -> None:
     p.add_argument("--episodes", type=int, default=5, help="episodes per task (seeds first-seed ...)")
     p.add_argument("--first-seed", type=int, default=100,
                    help="seed of the first episode (default 100: training layouts apart from evaluation seeds 0-49)")
-    p.add_argument("--camera", default=camera)
+    p.add_argument("--camera", default=camera, help=camera_help)
     p.add_argument("--width", type=int, default=320)
     p.add_argument("--height", type=int, default=240)
     add_executor_arguments(p, workers)
@@ -60,8 +60,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="ecflow data", description="flow datasets from videos")
     sub = parser.add_subparsers(dest="command", required=True)
     mw = sub.add_parser("collect-metaworld", help="record Meta-World expert videos and build them into a dataset")
-    mw.add_argument("--tasks", default="paper", help="comma-separated tasks, or 'paper' for the paper's nine")
-    _collect_options(mw, camera="corner", workers=2)
+    mw.add_argument("--tasks", default="paper", help="comma-separated tasks, 'paper' for the paper's nine or 'avdc' "
+                                                     "for AVDC's eleven")
+    _collect_options(mw, camera="corner", workers=2, camera_help="a camera, several (corner,corner2,corner3: an "
+                                                                 "episode per task, seed and camera) or 'avdc'")
     _common(mw, tracker="oracle", mask="simulator")
     rs = sub.add_parser("collect-robosuite", help="record robosuite's joint-level Panda experts and build them into "
                                                   "a dataset (the kinematic robot: the simulator's Panda)")
@@ -92,14 +94,14 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     try:
         if args.command == "collect-metaworld":
-            from ..eval.selection import parse_tasks
+            from ..eval.selection import parse_cameras, parse_tasks
             from ..sim.collect import collect_metaworld
 
             seeds = list(range(args.first_seed, args.first_seed + args.episodes))
             ds = collect_metaworld(parse_tasks(args.tasks), seeds, args.out, _config(args), workers=args.workers,
                                    videos_dir=args.keep_videos, command=command, executor=args.executor,
-                                   ray_address=args.ray_address, camera=args.camera, width=args.width,
-                                   height=args.height)
+                                   ray_address=args.ray_address, cameras=parse_cameras(args.camera),
+                                   width=args.width, height=args.height)
         elif args.command == "collect-robosuite":
             from ..sim.robosuite_demos import collect_robosuite
 

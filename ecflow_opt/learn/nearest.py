@@ -1,7 +1,8 @@
 """Baselines with the predictor's interface: replay the nearest training demo's flow, or predict no motion.
 
-``NearestDemoFlow(dataset).predict(rgb, instruction, query_points)`` picks, among the training episodes with the
-same instruction, the one whose first image (model copy) is nearest to ``rgb`` in mean squared pixel
+``NearestDemoFlow(dataset).predict(rgb, instruction, query_points, camera)`` picks, among the training episodes with
+the same instruction seen from the same camera (the demos whose calibrated camera centre is nearest the given
+camera's, within 1 cm), the one whose first image (model copy) is nearest to ``rgb`` in mean squared pixel
 difference, and gives each query point the tracks of the demo point that started nearest to it, shifted to
 start at the query: uv_i(k) = q_i + (uv_j(k) − uv_j(0)) over T+1 frames uniformly spaced through the demo.
 It is the honest yardstick for a learned model on few demos: it needs no training and already adapts to
@@ -16,6 +17,16 @@ from ..camera import Camera
 from ..errors import InvalidInputError
 from ..flow import Flow
 from .text import check_instruction
+
+SAME_CAMERA_M = 0.01  # demos whose camera centre lies this close to the nearest demo camera's count as the same camera
+
+
+def same_camera(demos: list, camera: Camera | None) -> list:
+    """The demos seen from the camera nearest ``camera`` (all of them when a camera is missing)."""
+    if camera is None or any(d.camera is None for d in demos):
+        return demos
+    dist = [float(np.linalg.norm(d.camera.T_world_camera[:3, 3] - camera.T_world_camera[:3, 3])) for d in demos]
+    return [d for d, r in zip(demos, dist, strict=True) if r <= min(dist) + SAME_CAMERA_M]
 
 
 class NearestDemoFlow:
@@ -45,6 +56,7 @@ class NearestDemoFlow:
         same = [d for d in self.demos if d.instruction == text]
         if not same:
             raise InvalidInputError(f"no training demo has the instruction {text!r}")
+        same = same_camera(same, camera)
         h, w = same[0].frames_small.shape[1:3]
         small = cv2.resize(np.asarray(rgb), (w, h), interpolation=cv2.INTER_AREA).astype(float)
         demo = min(same, key=lambda d: float(np.mean((d.frames_small[0].astype(float) - small) ** 2)))

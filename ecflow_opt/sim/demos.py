@@ -17,9 +17,13 @@ from ..data.video import Video, read_video, save_video
 from .metaworld_env import expert
 from .scene import Scene
 
+# Each suite's default camera is left out of an episode's name, so that single-camera datasets keep their names.
+UNNAMED_CAMERAS = ("corner", "agentview")
 
-def demo_name(task: str, seed: int) -> str:
-    return f"{task}_seed{int(seed)}"
+
+def demo_name(task: str, seed: int, camera: str = "corner") -> str:
+    """``<task>_seed<seed>`` from a suite's default camera, ``<task>_<camera>_seed<seed>`` from any other."""
+    return f"{task}_seed{int(seed)}" if camera in UNNAMED_CAMERAS else f"{task}_{camera}_seed{int(seed)}"
 
 
 class DemoRecorder:
@@ -52,8 +56,9 @@ class DemoRecorder:
         body_names = tuple(scene.model.body(int(b)).name for b in scene.robot_bodies)
         meta = {"task": scene.task.name, "seed": int(scene.seed), "success": bool(success),
                 "camera_name": scene.camera_name, "steps": [int(s) for s in self.cols["step"]], "source": source}
-        return Video(fps=fps, instruction=scene.task.instruction, name=demo_name(scene.task.name, scene.seed),
-                     camera=scene.camera(), body_names=body_names, meta=meta, **arrays)
+        name = demo_name(scene.task.name, scene.seed, scene.camera_name)
+        return Video(fps=fps, instruction=scene.task.instruction, name=name, camera=scene.camera(),
+                     body_names=body_names, meta=meta, **arrays)
 
 
 def record_demo(task: str, seed: int, camera: str = "corner", width: int = 320, height: int = 240,
@@ -78,17 +83,18 @@ def record_demo(task: str, seed: int, camera: str = "corner", width: int = 320, 
 
 
 def collect_demos(tasks: list[str], seeds: list[int], folder: str | Path, **record_options) -> list[Path]:
-    """Record and save one demo per (task, seed) as ``folder/<task>_seed<seed>.npz``, skipping files already
-    there; a progress bar shows."""
+    """Record and save one demo per (task, seed) as ``folder/<name>.npz`` (:func:`demo_name`), skipping files
+    already there; a progress bar shows."""
     from tqdm import tqdm
 
     from .tasks import task_info
 
     folder = Path(folder)
     out = []
+    camera = record_options.get("camera", "corner")
     jobs = [(task_info(t).name, s) for t in tasks for s in seeds]
     for task, seed in tqdm(jobs, unit="demo", desc="demos"):
-        path = folder / f"{demo_name(task, seed)}.npz"
+        path = folder / f"{demo_name(task, seed, camera)}.npz"
         if not path.exists():
             save_video(record_demo(task, seed, **record_options), path)
         out.append(path)

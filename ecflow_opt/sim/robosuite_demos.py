@@ -50,10 +50,10 @@ def _record(scene: RobosuiteScene, every_ticks: int, extra_ticks: int) -> tuple[
 
 
 def _collect_one(job: tuple) -> tuple[str, float, int]:
-    task, seed, out, config, record_options, videos_dir = job
+    task, seed, camera, out, config, record_options, videos_dir = job
     t0 = time.perf_counter()
     opts = dict(record_options)
-    with RobosuiteScene(task, seed, opts.pop("camera", "agentview"), opts.pop("width", 320),
+    with RobosuiteScene(task, seed, camera, opts.pop("width", 320),
                         opts.pop("height", 240)) as scene:
         video, robot = _record(scene, opts.pop("every_ticks", DEMO_EVERY_TICKS), opts.pop("extra_ticks",
                                                                                          DEMO_EXTRA_TICKS))
@@ -69,7 +69,8 @@ def collect_robosuite(tasks: Sequence[str], seeds: Sequence[int], out: str | Pat
                       **record_options) -> FlowDataset:
     """Record the expert on every (task, seed) and build the episodes into dataset ``out`` (resumes; see
     :func:`ecflow_opt.sim.collect.collect_metaworld`). A config's kinematic robot is the simulator's Panda."""
-    names = [(robosuite_task(t).name, int(s)) for t in tasks for s in seeds]
+    camera = record_options.pop("camera", "agentview")
+    names = [(robosuite_task(t).name, int(s), camera) for t in tasks for s in seeds]
     return run_collection(_collect_one, names, out, config, Workers(workers, executor, ray_address), videos_dir,
                           progress, command, record_options)
 
