@@ -79,7 +79,8 @@ def format_table(measured: list[tuple[str, dict]], tasks: list[str]) -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m ecflow_opt.eval.metaworld", description=__doc__.split("\n\n")[0])
-    p.add_argument("--tasks", default="paper", help="comma-separated tasks, 'paper' for the paper's nine or 'avdc' for AVDC's eleven")
+    p.add_argument("--tasks", default="paper",
+                   help="comma-separated tasks, 'paper' for the paper's nine or 'avdc' for AVDC's eleven")
     p.add_argument("--seeds", default="0-24", help="e.g. 0-24 or 0,3,5-7 (default 0-24)")
     p.add_argument("--camera", default="corner",
                    help="a Meta-World camera, several (corner,corner2,corner3: each episode once per camera) or avdc")
