@@ -1,5 +1,5 @@
 # The AVDC-protocol model's warm restart (issue 20): the same recipe (random shifts of up to 8 px included) for
-# another 6,000 steps from models/metaworld_avdc/model.pt, whose loss was still falling at its end.
+# another 8,000 steps from models/metaworld_avdc/model.pt, whose loss was still falling at its end.
 # Train: ecflow train --data data/metaworld_avdc --config models/metaworld_avdc_r2.yaml --init models/metaworld_avdc/model.pt --out models/metaworld_avdc_r2
 model:
   horizon: 8
@@ -16,7 +16,7 @@ model:
   text_encoder: minilm
   diffusion_steps: 1000
 train:
-  steps: 6000
+  steps: 8000
   batch_size: 16
   n_points: 128
   lr: 3.0e-4
