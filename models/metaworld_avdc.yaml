@@ -1,6 +1,7 @@
-# The AVDC-protocol model (issue 20): one model for 11 tasks x 3 cameras; the release's recipe (random shifts of
-# up to 8 px included), fine-tuned from the release on 165 demos (5 per task and camera, seeds 100-104).
-# Train: ecflow train --data data/metaworld_avdc --config models/metaworld_avdc.yaml --init models/metaworld_shift/model.pt
+# The AVDC-protocol model (issue 20), its second stage: the same recipe as stage 1 (random shifts of up to 8 px
+# included), a warm restart of 8,000 steps from models/metaworld_avdc_stage1/model.pt, whose loss still fell.
+# Train: ecflow train --data data/metaworld_avdc --config models/metaworld_avdc.yaml \
+#            --init models/metaworld_avdc_stage1/model.pt --out models/metaworld_avdc
 model:
   horizon: 8
   image_size: [128, 96]     # the dataset's model copy (w, h)

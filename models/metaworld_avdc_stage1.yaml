@@ -1,6 +1,7 @@
-# The AVDC-protocol model's warm restart (issue 20): the same recipe (random shifts of up to 8 px included) for
-# another 8,000 steps from models/metaworld_avdc/model.pt, whose loss was still falling at its end.
-# Train: ecflow train --data data/metaworld_avdc --config models/metaworld_avdc_r2.yaml --init models/metaworld_avdc/model.pt --out models/metaworld_avdc_r2
+# The AVDC-protocol model's first stage (issue 20): one model for 11 tasks x 3 cameras; the release's recipe
+# (random shifts of up to 8 px included), fine-tuned from the release on 165 demos (5 per task and camera, seeds
+# 100-104). Train: ecflow train --data data/metaworld_avdc --config models/metaworld_avdc_stage1.yaml \
+#                      --init models/metaworld_shift/model.pt --out models/metaworld_avdc_stage1
 model:
   horizon: 8
   image_size: [128, 96]     # the dataset's model copy (w, h)
