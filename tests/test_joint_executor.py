@@ -27,3 +27,26 @@ def test_the_approach_runs_back_along_the_plan():
     path = np.array([[0.0, 0.1, 1.2], [0.0, 0.0, 1.1], [0.0, -0.24, 1.1]])  # the last one: 1 cm short
     np.testing.assert_allclose(approach_direction(path, point), [0.0, 1.0, 0.0])
     np.testing.assert_allclose(approach_direction(path[-1:], point), [0.0, 0.0, 1.0])  # none far enough: up
+
+
+def test_a_plan_refused_for_late_residuals_keeps_the_frames_before_them():
+    """A flow that is the arm's rigid motion for 4 frames and scatters after: the horizon's solve is refused for
+    its residual, :func:`trusted_frames` keeps frames 1..4 (those before the first frame over the bound), and the
+    truncated flow solves within it; a trusted solve, or one that fails at frame 1, keeps nothing."""
+    from ecflow_opt.sim.joint_executor import trusted_frames
+    from ecflow_opt.solve import solve_horizon
+    from ecflow_opt.synthetic import synthetic_scene
+
+    scene = synthetic_scene("franka", horizon=8, n_points=200, noise_px=0.3, seed=3)
+    flow = scene.flow
+    uv = flow.uv.copy()
+    rng = np.random.default_rng(0)
+    uv[:, 5:] += rng.normal(0.0, 25.0, uv[:, 5:].shape)  # frames 5..8: no rigid motion explains them
+    sol = solve_horizon(flow.replace(uv=uv), robot="franka")
+    assert not sol.ok and sol.status.startswith("untrustworthy: residual")
+    keep = trusted_frames(sol, 6.0)
+    assert keep == 4
+    assert solve_horizon(flow.replace(uv=uv).truncated(keep), robot="franka").ok
+    assert trusted_frames(solve_horizon(flow, robot="franka"), 6.0) is None
+    uv[:, 1:] = flow.uv[:, 1:] + rng.normal(0.0, 25.0, uv[:, 1:].shape)
+    assert trusted_frames(solve_horizon(flow.replace(uv=uv), robot="franka"), 6.0) is None

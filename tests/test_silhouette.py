@@ -35,6 +35,35 @@ def test_colour_model_separates_robot_from_scene(rng):
         ColourModel(img[..., 0], mask)
 
 
+def test_colour_separation_tells_a_distinct_robot_from_a_camouflaged_one(rng):
+    mask = np.zeros((60, 80), dtype=bool)
+    mask[15:45, 20:55] = True
+    noise = rng.normal(0.0, 6.0, (60, 80, 3))
+    distinct = np.clip(np.where(mask[..., None], ROBOT_RGB, SCENE_RGB) + noise, 0, 255).astype(np.uint8)
+    camouflaged = np.clip(np.full((60, 80, 3), SCENE_RGB) + noise, 0, 255).astype(np.uint8)
+    assert ColourModel(distinct, mask).separation(distinct, mask) > 0.95
+    assert abs(ColourModel(camouflaged, mask).separation(camouflaged, mask) - 0.5) < 0.1
+    assert ColourModel(distinct, mask).separation(distinct, np.zeros_like(mask)) == 0.5  # no outline at all
+
+
+def test_kinematic_refinement_skips_the_outline_where_colours_hide_it(sawyer, rng):
+    """A grey arm on a grey scene: frame 0's colour model is at chance along the outline, so the outline step
+    is left out (``last_separation`` below the threshold) and the fit is that of ``outline=False``."""
+    from ecflow_opt.data import KinematicRefinedTracker, Video
+    from ecflow_opt.data.kinematic_tracker import MIN_OUTLINE_SEPARATION
+
+    cam = Camera.from_fov(50, 160, 120, look_at(np.array([1.4, -0.9, 0.9]), np.array([0.0, 0.55, 0.25])))
+    q0 = np.array([0.1, -0.6, 0.2, 1.5, -0.2, 0.8, 0.3])
+    frames = np.clip(rng.normal(120.0, 6.0, (4, 120, 160, 3)), 0, 255).astype(np.uint8)
+    video = Video(frames, 10.0, name="grey", camera=cam, q=np.tile(q0, (4, 1)))
+    on, off = KinematicRefinedTracker(sawyer), KinematicRefinedTracker(sawyer, outline=False)
+    np.testing.assert_array_equal(on.fit(video, q0, None), off.fit(video, q0, None))
+    assert on.last_separation < MIN_OUTLINE_SEPARATION and off.last_separation is None
+    red = picture(sawyer, cam, q0, rng)
+    on.fit(Video(np.stack([red] * 2), 10.0, name="red", camera=cam, q=np.tile(q0, (2, 1))), q0, None)
+    assert on.last_separation > 0.9
+
+
 def test_align_to_outline_recovers_the_rendered_configuration(sawyer, rng):
     cam = Camera.from_fov(50, 160, 120, look_at(np.array([1.4, -0.9, 0.9]), np.array([0.0, 0.55, 0.25])))
     q_true = np.array([0.1, -0.6, 0.2, 1.5, -0.2, 0.8, 0.3])

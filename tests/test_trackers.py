@@ -131,6 +131,7 @@ def test_kinematic_refinement_beats_lucas_kanade_against_the_oracle(demo_video):
     # the bar for training tracks (button-press seed 100 measured 0.10 px / 0.70 px / 0.960)
     assert errors["lk+kinematic"][0] < 1.0 and errors["lk+kinematic"][1] < 3.0 and agreement["lk+kinematic"] > 0.9
     assert (~seen).mean() > 0.05  # the video has occluded points, and their visibility is judged too
+    assert tracker.last_separation > 0.9  # the red arm's outline is seen: the outline step ran
 
 
 def test_kinematic_refinement_needs_the_robot_camera_and_first_state():

@@ -18,8 +18,11 @@ robot explains its own points' motion with a handful of joint angles, so the ref
 3. **Lay on the outline**: a chain of relative fits drifts, and the distal joints are weakly seen by a few
    features. The robot's outline against the scene is seen in every frame: each frame's fit is corrected so
    that the rendered outline of the arm lies on the image's (:mod:`.silhouette`: a colour model of robot and
-   scene from frame 0's kinematic mask, outline pixels matched along their normals, Gauss-Newton), starting
-   from the corrected previous frame moved by the window fit's step; the next window starts from there.
+   scene from frame 0's kinematic mask, less what the video's depth shows hidden where it has depth; outline
+   pixels matched along their normals, Gauss-Newton), starting from the corrected previous frame moved by the
+   window fit's step; the next window starts from there. Only where frame 0's colours tell robot from scene
+   along its outline (:meth:`~.silhouette.ColourModel.separation` ≥ :data:`MIN_OUTLINE_SEPARATION`): a grey
+   arm over a grey scene has no outline to lay it on.
 4. **Re-project** every point through the fitted kinematics, uv_{i,t} = π(T_j(q_t) p_i), visible where it is
    in the image and no nearer part of the robot covers it (the fitted model's own depth order).
 
@@ -41,7 +44,7 @@ from ..points import NO_LINK, PointFilter, link_coordinates, link_points_to_worl
 from ..robot import Robot
 from ..robot_loading import load_robot
 from ..solve import solve_horizon
-from .masks import kinematic_render
+from .masks import kinematic_mask, kinematic_render
 from .silhouette import ColourModel, align_to_outline
 from .trackers import LucasKanadeTracker
 from .video import Video
@@ -54,6 +57,10 @@ FEATURE_SPACING_PX = 3
 FEATURE_MARGIN_PX = 2  # features keep this far inside a link's silhouette (its border slides over the background)
 OPENING_STEP_M = 0.001  # grid step of the fingers' closure
 FINGER_ROBUST_PX = 5.0  # a raw finger track further off than this counts as this far
+MIN_OUTLINE_SEPARATION = 0.7  # balanced accuracy of frame 0's colour model at the outline (0.5 = chance)
+"""On the training videos (frame 0's kinematic mask less what the depth shows hidden): Meta-World's Sawyer
+0.92-0.94; robosuite's Panda 0.77-0.88 on Door, Lift and Stack, 0.50 on PickPlaceCan, whose tracks the outline step
+took from 1.4-1.9 px to 39 px median on moving points (docs/robosuite.md)."""
 DEPTH_TOLERANCE_M = 0.01  # a point is hidden where the robot's own surface lies this much nearer
 # every tracked point counts, moving or not, and a window is fitted even where the raw tracks leave residuals
 # a plan would refuse: the fit's role is to explain the tracks, not to be executed
@@ -88,6 +95,7 @@ class KinematicRefinedTracker:
         self.anchors, self.outline = anchors, outline
         self.last_fit: np.ndarray | None = None  # the fitted joint trajectory (F, n) of the last video
         self.last_openings: np.ndarray | None = None  # and its gripper joint positions (F, k)
+        self.last_separation: float | None = None  # frame 0's colour separation at the outline (outline on)
 
     def track(self, video: Video, queries: np.ndarray) -> np.ndarray:
         if video.camera is None or video.q is None:
@@ -160,11 +168,16 @@ class KinematicRefinedTracker:
     def fit(self, video: Video, q0: np.ndarray, g0, anchors=None) -> np.ndarray:
         """The joint trajectory (F, n) whose projections explain the base tracker's tracks of the robot's own
         features, chosen afresh at each window's start (see :meth:`features`), each frame then laid on the
-        robot's outline where ``outline`` is on."""
+        robot's outline where ``outline`` is on and frame 0's colours show the outline."""
         robot, cam, F = self.robot, video.camera, video.n_frames
-        colours = None
+        colours = self.last_separation = None
         if self.outline:
-            colours = ColourModel(video.frames[0], kinematic_render(robot, cam, q0, g0)[0] >= 0)
+            depth0 = None if video.depth is None else video.depth[0]  # what the sensor shows hidden is scene
+            mask0 = kinematic_mask(robot, cam, q0, g0, depth=depth0)[0]
+            colours = ColourModel(video.frames[0], mask0)
+            self.last_separation = colours.separation(video.frames[0], mask0)
+            if self.last_separation < MIN_OUTLINE_SEPARATION:
+                colours = None
         qs = [q0]
         for start in range(0, F - 1, self.window):
             end = min(start + self.window, F - 1)

@@ -32,6 +32,7 @@ OUTLINE_ITERATIONS = 3  # render-match-fit rounds per frame
 GAUSS_NEWTON_STEPS = 6  # per round
 CAUCHY_SCALE_PX = 1.0  # robust loss scale of the point-to-line residuals
 DAMPING_PX2_PER_RAD2 = 10.0  # λ: a step is damped towards the round's start (Levenberg-Marquardt)
+SEPARATION_BAND_PX = 4  # the band each side of a mask's border in which a colour model's separation is measured
 
 
 class ColourModel:
@@ -51,6 +52,21 @@ class ColourModel:
         n_robot = np.bincount(c[inside], minlength=COLOUR_LEVELS**3)
         n_scene = np.bincount(c[outside], minlength=COLOUR_LEVELS**3)
         self.table = ((n_robot + 0.5) / (n_robot + n_scene + 1.0)).astype(np.float32)
+
+    def separation(self, image: np.ndarray, robot_mask: np.ndarray) -> float:
+        """How well the model tells robot from scene where outlines are matched: the balanced accuracy of
+        P(robot) > 0.5 over the pixels within :data:`SEPARATION_BAND_PX` inside and outside the border of
+        ``robot_mask`` in ``image``, ½ (P̄_in[P > ½] + P̄_out[P < ½]): 1 separates them, ½ is chance."""
+        import cv2
+
+        m, k = np.asarray(robot_mask, dtype=np.uint8), np.ones((3, 3), np.uint8)
+        mask = m.astype(bool)
+        inner = mask & ~cv2.erode(m, k, iterations=SEPARATION_BAND_PX).astype(bool)
+        outer = ~mask & cv2.dilate(m, k, iterations=SEPARATION_BAND_PX).astype(bool)
+        if not inner.any() or not outer.any():
+            return 0.5
+        p = self.probability(image)
+        return 0.5 * float(np.mean(p[inner] > 0.5) + np.mean(p[outer] < 0.5))
 
     @staticmethod
     def _bins(image: np.ndarray) -> np.ndarray:

@@ -1,7 +1,8 @@
 """Closed-loop execution of EC-Flow at the joint level: flow -> joint plan -> TOPP-RA -> torques at 1 kHz.
 
 Per plan: ``solve_horizon`` on the scene's robot gives joint waypoints q_0..q_T (the fingers kept out of the
-arm's fit; only up to the frame before the robot leaves the view, where it does), the flow's finger motion
+arm's fit; only up to the frame before the robot leaves the view or the flow stops being a rigid motion of the
+arm, where it does: :func:`trusted_frames`), the flow's finger motion
 whether the gripper is closed at each of them
 (:func:`ecflow_opt.gripper.closed_waypoints`), TOPP-RA the trajectory and the
 :class:`~ecflow_opt.sim.joint_control.JointController` the torques. Where the gripper must close while it is
@@ -27,11 +28,13 @@ from ..grasp import grasp_on_object
 from ..gripper import closed_waypoints, finger_links
 from ..kinematics import frame_poses
 from ..solve import MODES, solve_horizon
+from ..solve_options import SolveOptions
 from ..tabletop import lift_image
 from ..timing import time_parameterize
 from .joint_control import JointController
 from .robosuite_experts import CLOSED_M, GRASP_HOLD_TICKS, OPEN_M, PLAN_SCALE, TCP_FRAME, Leg, run_legs
 
+UNTRUSTED_RESIDUAL = "untrustworthy: residual"  # the status of a solve whose residual broke the bound
 GRASP_RISE_M = 0.05  # the pick experts rise 8-15 cm before they move over; a lever turns up 2-3 cm
 
 
@@ -66,6 +69,18 @@ class JointExecutorConfig:
             raise InvalidInputError(f"mode must be one of {MODES}, got {self.mode!r}")
         if self.max_plans < 1 or self.max_seconds <= 0 or not 0 < self.plan_scale <= 1:
             raise InvalidInputError("max_plans >= 1, max_seconds > 0 and plan_scale in (0, 1] are required")
+
+
+def trusted_frames(sol, max_residual_px: float) -> int | None:
+    """The frames 1..k of a failed plan that can still be executed (k ≥ 1), or None: those before the robot
+    leaves the view (the solve's ``first_bad_frame``) or, for a solve refused for its residual, before the first
+    frame whose residual exceeds ``max_residual_px`` (a learned flow from a state mid-task may explain the
+    next frames well and drift from rigid motion later: robosuite validation seeds 25-29, 12 of 20 episodes)."""
+    bad = sol.stats.get("first_bad_frame")
+    if bad is None and sol.status.startswith(UNTRUSTED_RESIDUAL):
+        over = np.flatnonzero(~(np.asarray(sol.residual_px) <= max_residual_px))
+        bad = int(over[0]) + 1 if len(over) else None
+    return bad - 1 if bad is not None and bad > 1 else None
 
 
 def grasp_point(tcps: np.ndarray, last_open: int, first_closed: int, rise_m: float = GRASP_RISE_M) -> np.ndarray:
@@ -126,9 +141,9 @@ class JointExecutor:
         t1 = time.perf_counter()
         self.first_flow = self.first_flow or flow
         sol = solve_horizon(flow, self.robot, mode=cfg.mode, exclude_links=self.fingers)
-        bad = sol.stats.get("first_bad_frame")
-        if not sol.ok and bad is not None and bad > 1:  # the robot leaves the view at frame `bad`: plan up to it
-            flow = flow.truncated(bad - 1)
+        keep = None if sol.ok else trusted_frames(sol, SolveOptions().max_residual_px)
+        if keep is not None:  # plan the frames that can be trusted
+            flow = flow.truncated(keep)
             sol = solve_horizon(flow, self.robot, mode=cfg.mode, exclude_links=self.fingers)
         self.flow_s, self.solve_s = self.flow_s + t1 - t0, self.solve_s + time.perf_counter() - t1
         self.solve_status.append(sol.status)
