@@ -2,7 +2,8 @@
 # factor swapped, the training tracks: data/robosuite_oracle is built from the same videos (data/robosuite_videos)
 # with --tracker oracle --mask simulator. Simulator truth in its data: it measures what the tracks cost, it is not
 # the realistic release. Train:
-# ecflow train --data data/robosuite_oracle --config models/robosuite_oracle.yaml --init models/metaworld_realistic_stage1/model.pt --out models/robosuite_oracle
+# ecflow train --data data/robosuite_oracle --config models/robosuite_oracle.yaml --init models/metaworld_realistic_stage1/model.pt --out out/robosuite_oracle
+# (stage 1: weights not kept, SHA-256 9c30d641ae7432cd; stage 2 is models/robosuite_oracle_stage2.yaml)
 model:
   horizon: 8
   image_size: [128, 96]     # the dataset's model copy (w, h)

@@ -2,7 +2,7 @@
 # models/robosuite_oracle (3,000 steps) for 7,000 steps at the one-hour recipe's learning rate (1e-3,
 # models/metaworld_fast.yaml): after 3,000 steps the model still missed its own training episodes by 4.5-14 px
 # and their fingers' closure. Train:
-# ecflow train --data data/robosuite_oracle --config models/robosuite_oracle_stage2.yaml --init out/robosuite_oracle/model.pt --out out/robosuite_oracle_stage2
+# ecflow train --data data/robosuite_oracle --config models/robosuite_oracle_stage2.yaml --init out/robosuite_oracle/model.pt --out models/robosuite_oracle
 model:
   horizon: 8
   image_size: [128, 96]     # the dataset's model copy (w, h)
