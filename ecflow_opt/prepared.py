@@ -97,7 +97,8 @@ class PreparedPoints:
     def finish(self, q: np.ndarray, solver_ok: bool, status: str, mode: str, stats: dict,
                errors: np.ndarray | None = None) -> Solution:
         """The :class:`Solution` of a solve that ran: q clipped to the limits, residuals checked (from the
-        kept points' pixel ``errors`` at q when given)."""
+        kept points' pixel ``errors`` at q when given); refused for its residual, ``stats`` names the first
+        frame over the bound (``first_bad_frame``)."""
         q = np.clip(q, self.robot.lower, self.robot.upper)  # never outside joint limits
         res = self.residuals(q, errors)
         ok = solver_ok and bool(np.all(np.isfinite(res)))
@@ -105,6 +106,7 @@ class PreparedPoints:
             t = int(np.nanargmax(res)) + 1
             ok, status = False, f"untrustworthy: residual {np.nanmax(res):.1f} px at frame {t} " \
                                 f"exceeds max_residual_px={self.options.max_residual_px}"
+            stats = {**stats, "first_bad_frame": int(np.flatnonzero(res > self.options.max_residual_px)[0]) + 1}
         return self._solution(ok, status, q, eef_pose(self.robot, q), res, mode, stats)
 
     def failed(self, status: str, mode: str, frame: int | None = None) -> Solution:

@@ -29,7 +29,9 @@ class Solution:
         stats: ``iterations`` (IPOPT iterations for ``full``, cost evaluations for ``per_step``, frames for
             ``eef``), ``solve_time_s``, ``build_time_s`` (0 when a cached problem was reused), ``n_kept``,
             ``removed``: the numbers of points removed by each filter criterion, and for ``full`` mode's
-            structured backend ``evaluation_time_s``, the part of ``solve_time_s`` spent evaluating its terms.
+            structured backend ``evaluation_time_s``, the part of ``solve_time_s`` spent evaluating its terms;
+            on a solve that failed from some frame on (the robot leaves the view, the residual passes
+            ``max_residual_px``), ``first_bad_frame``, that frame (1..T).
     """
 
     ok: bool

@@ -44,9 +44,9 @@ def test_a_plan_refused_for_late_residuals_keeps_the_frames_before_them():
     uv[:, 5:] += rng.normal(0.0, 25.0, uv[:, 5:].shape)  # frames 5..8: no rigid motion explains them
     sol = solve_horizon(flow.replace(uv=uv), robot="franka")
     assert not sol.ok and sol.status.startswith("untrustworthy: residual")
-    keep = trusted_frames(sol, 6.0)
+    keep = trusted_frames(sol)
     assert keep == 4
     assert solve_horizon(flow.replace(uv=uv).truncated(keep), robot="franka").ok
-    assert trusted_frames(solve_horizon(flow, robot="franka"), 6.0) is None
+    assert trusted_frames(solve_horizon(flow, robot="franka")) is None
     uv[:, 1:] = flow.uv[:, 1:] + rng.normal(0.0, 25.0, uv[:, 1:].shape)
-    assert trusted_frames(solve_horizon(flow.replace(uv=uv), robot="franka"), 6.0) is None
+    assert trusted_frames(solve_horizon(flow.replace(uv=uv), robot="franka")) is None

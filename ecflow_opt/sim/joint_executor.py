@@ -28,13 +28,11 @@ from ..grasp import grasp_on_object
 from ..gripper import closed_waypoints, finger_links
 from ..kinematics import frame_poses
 from ..solve import MODES, solve_horizon
-from ..solve_options import SolveOptions
 from ..tabletop import lift_image
 from ..timing import time_parameterize
 from .joint_control import JointController
 from .robosuite_experts import CLOSED_M, GRASP_HOLD_TICKS, OPEN_M, PLAN_SCALE, TCP_FRAME, Leg, run_legs
 
-UNTRUSTED_RESIDUAL = "untrustworthy: residual"  # the status of a solve whose residual broke the bound
 GRASP_RISE_M = 0.05  # the pick experts rise 8-15 cm before they move over; a lever turns up 2-3 cm
 
 
@@ -71,15 +69,12 @@ class JointExecutorConfig:
             raise InvalidInputError("max_plans >= 1, max_seconds > 0 and plan_scale in (0, 1] are required")
 
 
-def trusted_frames(sol, max_residual_px: float) -> int | None:
-    """The frames 1..k of a failed plan that can still be executed (k ≥ 1), or None: those before the robot
-    leaves the view (the solve's ``first_bad_frame``) or, for a solve refused for its residual, before the first
-    frame whose residual exceeds ``max_residual_px`` (a learned flow from a state mid-task may explain the
-    next frames well and drift from rigid motion later: robosuite validation seeds 25-29, 12 of 20 episodes)."""
+def trusted_frames(sol) -> int | None:
+    """The frames 1..k of a failed plan that can still be executed (k ≥ 1), or None: those before the solve's
+    ``first_bad_frame``, where the robot leaves the view or the residual first passes the bound (a learned flow
+    from a state mid-task may explain the next frames well and drift from rigid motion later: robosuite
+    validation seeds 25-29, 12 of 20 episodes)."""
     bad = sol.stats.get("first_bad_frame")
-    if bad is None and sol.status.startswith(UNTRUSTED_RESIDUAL):
-        over = np.flatnonzero(~(np.asarray(sol.residual_px) <= max_residual_px))
-        bad = int(over[0]) + 1 if len(over) else None
     return bad - 1 if bad is not None and bad > 1 else None
 
 
@@ -141,7 +136,7 @@ class JointExecutor:
         t1 = time.perf_counter()
         self.first_flow = self.first_flow or flow
         sol = solve_horizon(flow, self.robot, mode=cfg.mode, exclude_links=self.fingers)
-        keep = None if sol.ok else trusted_frames(sol, SolveOptions().max_residual_px)
+        keep = None if sol.ok else trusted_frames(sol)
         if keep is not None:  # plan the frames that can be trusted
             flow = flow.truncated(keep)
             sol = solve_horizon(flow, self.robot, mode=cfg.mode, exclude_links=self.fingers)
