@@ -44,6 +44,19 @@ def test_more_query_points_than_trained_and_a_goal_image(tiny_model, inputs):
 
 
 @pytest.mark.slow
+def test_each_sample_is_returned_and_their_mean_is_the_mean_flow(tiny_model, inputs):
+    pred = FlowPredictor.from_checkpoint(tiny_model[0])
+    each = pred.predict(*inputs, seed=5, samples=3, combine="each")
+    mean = pred.predict(*inputs, seed=5, samples=3)
+    assert len(each) == 3 and not np.array_equal(each[0].uv, each[1].uv)
+    np.testing.assert_allclose(np.mean([f.uv for f in each], axis=0), mean.uv, atol=1e-9)
+    np.testing.assert_allclose(np.mean([f.visible for f in each], axis=0), mean.visible, atol=1e-9)
+    assert all(np.array_equal(f.uv[:, 0], inputs[2]) for f in each)
+    with pytest.raises(InvalidInputError, match="combine must be one of"):
+        pred.predict(*inputs, samples=2, combine="median")
+
+
+@pytest.mark.slow
 def test_bad_inputs_raise_clear_errors(tiny_model, inputs, tmp_path):
     pred = FlowPredictor.from_checkpoint(tiny_model[0])
     rgb, text, q = inputs

@@ -2,7 +2,7 @@
 
 ``flow_source(settings, scene, seed)`` gives the executor's callable ``source(scene) -> Flow``; the settings name
 ``flow`` (one of :data:`FLOW_SOURCES`), ``horizon``, ``points`` and, as the flow needs them, ``sampling``,
-``checkpoint``, ``ddim_steps``, ``samples`` and ``train_data``. A predictor loads once per worker process.
+``checkpoint``, ``ddim_steps``, ``samples``, ``select`` and ``train_data``. A predictor loads once per worker process.
 """
 
 from __future__ import annotations
@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 
 from ..errors import InvalidInputError
+from ..sim.predicted_flow import SELECT
 
 FLOW_SOURCES = ("oracle", "model", "nearest")
 _PREDICTORS: dict[tuple, object] = {}  # per worker process: a model loads once, not per episode
@@ -25,7 +26,7 @@ def flow_source(settings: dict, scene, seed: int):
     from ..sim.predicted_flow import PredictedFlow
 
     return PredictedFlow(predictor(settings), n_points=settings["points"], spread=spread, seed=seed,
-                         samples=settings.get("samples", 1))
+                         samples=settings.get("samples", 1), select=settings.get("select", "mean"))
 
 
 def predictor(settings: dict):
@@ -58,9 +59,19 @@ def checkpoint_sha256(settings: dict) -> str | None:
 
 
 def add_flow_arguments(p: argparse.ArgumentParser) -> None:
-    """``--flow``, ``--checkpoint``, ``--train-data``, ``--ddim-steps``, ``--samples``."""
+    """``--flow``, ``--checkpoint``, ``--train-data``, ``--ddim-steps``, ``--samples``, ``--select``."""
     p.add_argument("--flow", choices=FLOW_SOURCES, default="oracle")
     p.add_argument("--checkpoint", help="--flow model: a model.pt from `ecflow train`")
     p.add_argument("--train-data", dest="train_data", help="--flow nearest: the training dataset to copy from")
     p.add_argument("--ddim-steps", dest="ddim_steps", type=int, default=5, help="--flow model: DDIM steps")
-    p.add_argument("--samples", type=int, default=1, help="--flow model: plan on the mean of this many sampled flows")
+    p.add_argument("--samples", type=int, default=1, help="--flow model: draw this many flows per plan")
+    p.add_argument("--select", choices=SELECT, default="mean",
+                   help="--samples > 1: plan on the draws' mean, or on the draw whose plan has the lowest residual")
+
+
+def check_flow_arguments(args: argparse.Namespace) -> None:
+    """Refuse ``--samples`` and ``--select`` where the flow source cannot honour them."""
+    if args.samples < 1 or (args.samples > 1 and args.flow != "model"):
+        raise InvalidInputError("--samples must be >= 1, and above 1 only with --flow model")
+    if args.select != "mean" and args.samples < 2:
+        raise InvalidInputError(f"--select {args.select} chooses among sampled flows: it needs --samples >= 2")

@@ -24,7 +24,7 @@ from ..errors import InvalidInputError
 from ..parallel import add_executor_arguments, check_executor
 from ..provenance import code_version
 from ..sim.scene import PERCEPTIONS
-from .flow_sources import add_flow_arguments, checkpoint_sha256, flow_source
+from .flow_sources import add_flow_arguments, check_flow_arguments, checkpoint_sha256, flow_source
 from .report import format_text, measured_row, paper_rows
 from .results import SETTINGS, summarize
 from .runner import recorded_episode, run_episodes
@@ -143,8 +143,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.workers < 1:
             raise InvalidInputError("--workers must be >= 1")
         check_executor(args.executor, args.ray_address)
-        if args.samples < 1 or (args.samples > 1 and args.flow != "model"):
-            raise InvalidInputError("--samples must be >= 1, and above 1 only with --flow model")
+        check_flow_arguments(args)
     except InvalidInputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

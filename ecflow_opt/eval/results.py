@@ -8,14 +8,14 @@ from pathlib import Path
 import numpy as np
 
 SETTINGS = ("flow", "mode", "gripper", "camera", "width", "height", "horizon", "points", "max_steps", "sampling",
-            "checkpoint", "train_data", "ddim_steps", "point_filter", "samples", "snap_grasp", "perception")
+            "checkpoint", "train_data", "ddim_steps", "point_filter", "samples", "select", "snap_grasp", "perception")
 """A Meta-World episode's settings."""
-ROBOSUITE_SETTINGS = ("flow", "checkpoint", "train_data", "ddim_steps", "samples", "mode", "camera", "width",
+ROBOSUITE_SETTINGS = ("flow", "checkpoint", "train_data", "ddim_steps", "samples", "select", "mode", "camera", "width",
                       "height", "horizon", "points", "perception", "max_seconds", "max_plans")
 """A robosuite episode's settings."""
 # settings added after results were first written: what records without them ran with
 _SETTING_DEFAULTS = {"sampling": "links", "checkpoint": None, "train_data": None, "ddim_steps": 5,
-                     "point_filter": "on", "samples": 1,
+                     "point_filter": "on", "samples": 1, "select": "mean",
                      "snap_grasp": 0.0, "perception": "ideal"}
 _OLD_NAMES = {"balanced": "links", "area": "uniform"}  # the first names of the sampling settings
 

@@ -27,7 +27,7 @@ from ..parallel import add_executor_arguments, check_executor
 from ..provenance import code_version
 from ..sim.mujoco_scene import PERCEPTIONS
 from ..sim.robosuite_env import ROBOSUITE_TASKS
-from .flow_sources import add_flow_arguments, checkpoint_sha256, flow_source
+from .flow_sources import add_flow_arguments, check_flow_arguments, checkpoint_sha256, flow_source
 from .results import ROBOSUITE_SETTINGS, summarize
 from .runner import recorded_episode, run_episodes
 from .selection import parse_robosuite_tasks, parse_seeds
@@ -100,6 +100,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.workers < 1:
             raise InvalidInputError("--workers must be >= 1")
         check_executor(args.executor, args.ray_address)
+        check_flow_arguments(args)
     except InvalidInputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

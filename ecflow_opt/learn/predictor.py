@@ -17,6 +17,7 @@ from .model import FlowModel
 from .schedule import CosineSchedule
 from .text import check_instruction, make_text_encoder
 
+COMBINE = ("mean", "each")  # what predict returns of several samples: their mean, or each of them
 DEFAULT_STEPS = 5  # measured: held-out EPE 1.45 px at 5 steps, 1.48 at 10, 1.53 at 50 (benchmarks/flow_model.py)
 
 
@@ -57,7 +58,7 @@ class FlowPredictor:
 
     def predict(self, rgb: np.ndarray, instruction: str, query_points: np.ndarray, camera: Camera | None = None,
                 q0: np.ndarray | None = None, depth: np.ndarray | None = None, steps: int | None = None,
-                seed: int = 0, samples: int = 1, return_goal: bool = False):
+                seed: int = 0, samples: int = 1, return_goal: bool = False, combine: str = "mean"):
         """Sample the EC-Flow of ``query_points`` over the model's T future frames.
 
         Args:
@@ -66,11 +67,13 @@ class FlowPredictor:
             query_points: (N, 2) pixels (u, v) on the robot in ``rgb``.
             camera, q0, depth: carried into the returned :class:`Flow` for :func:`solve_horizon`.
             steps: DDIM steps (default the predictor's). seed: seeds the sampling noise.
-            samples: draw this many flows in one batch and return their mean (less variance, more time).
+            samples: draw this many flows in one batch (less variance, more time).
             return_goal: also return the predicted goal image, (h, w, 3) uint8.
+            combine: ``"mean"`` returns the samples' mean, ``"each"`` the list of the ``samples`` flows.
 
         Returns:
-            The :class:`Flow` (N, T+1) in pixels of ``rgb`` (frame 0 = the queries), or (flow, goal image).
+            The :class:`Flow` (N, T+1) in pixels of ``rgb`` (frame 0 = the queries), or the list of them
+            (``combine="each"``); with ``return_goal``, (that, goal image).
         """
         rgb = np.asarray(rgb)
         if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
@@ -94,14 +97,23 @@ class FlowPredictor:
         if int(samples) != samples or samples < 1:
             raise InvalidInputError(f"samples must be a positive integer, got {samples!r}")
         k = int(samples)
+        if combine not in COMBINE:
+            raise InvalidInputError(f"combine must be one of {COMBINE}, got {combine!r}")
         tracks, goal = self.model.sample(image_tensor(small)[None].expand(k, -1, -1, -1),
                                          torch.from_numpy(text).expand(k, -1), start.expand(k, -1, -1),
                                          self.schedule, steps or self.steps, gen, with_goal=return_goal)
-        tr = tracks.double().mean(dim=0).numpy()
-        uv = pixels_from_normalised(tr[..., :2], (W, H))
-        uv[:, 0] = q
-        flow = Flow(uv, tr[..., 2], camera, q0, depth, instruction=instruction)
+        flows = [self._flow(tr, q, (W, H), camera, q0, depth, instruction)
+                 for tr in (tracks.double().mean(dim=0, keepdim=True) if combine == "mean" else tracks.double())]
+        flow = flows[0] if combine == "mean" else flows
         if not return_goal:
             return flow
         img = None if goal is None else ((goal[0].permute(1, 2, 0).numpy() + 1) * 127.5).round().astype(np.uint8)
         return flow, img
+
+    @staticmethod
+    def _flow(tracks: torch.Tensor, queries: np.ndarray, size: tuple[int, int], camera, q0, depth,
+              instruction: str) -> Flow:
+        """The :class:`Flow` of one sample's normalised tracks (N, T+1, 3: u, v, visibility)."""
+        uv = pixels_from_normalised(tracks.numpy()[..., :2], size)
+        uv[:, 0] = queries
+        return Flow(uv, tracks.numpy()[..., 2], camera, q0, depth, instruction=instruction)

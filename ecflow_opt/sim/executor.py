@@ -33,6 +33,7 @@ from ..solve import MODES, Solution, solve_horizon
 from ..solve_options import MODE_IGNORES
 from ..tabletop import object_points
 from ..timing import time_parameterize, transition
+from .predicted_flow import best_reproduced
 from .scene import Scene
 
 GRIPPER_RULES = ("paper", "flow")
@@ -150,7 +151,8 @@ class EpisodeResult:
 
 
 class Executor:
-    """Runs one episode in a :class:`Scene`, asking ``flow_source(scene)`` for a flow at every (re)plan."""
+    """Runs one episode in a :class:`Scene`, asking ``flow_source(scene)`` for a flow (or a list of candidate
+    flows) at every (re)plan."""
 
     def __init__(self, scene: Scene, flow_source: Callable[[Scene], Flow], config: ExecutorConfig | None = None,
                  on_step: Callable[[Scene, Plan | None, int], None] | None = None):
@@ -179,8 +181,13 @@ class Executor:
         t0 = time.perf_counter()
         sol = solve_horizon(flow, self.robot, q0=q0, mode=self.config.mode, **options)
         self._solve_s += time.perf_counter() - t0
-        self._solve_status.append(sol.status)
         return sol
+
+    def _solve_best(self, flows: Flow | list[Flow]) -> tuple[Flow, Solution]:
+        """The flow to plan on and its solution (of several candidates, :func:`best_reproduced`'s)."""
+        flow, sol = best_reproduced(flows, self._solve)
+        self._solve_status.append(sol.status)
+        return flow, sol
 
     def _gripper_closed(self, flow: Flow, sol: Solution, closed_now: bool) -> tuple[np.ndarray, np.ndarray]:
         """Closed (True) or open at waypoints 0..T, and whether the flow saw the fingers there."""
@@ -303,9 +310,9 @@ class Executor:
         closed_now = scene.gripper_separation() < cfg.close_ratio * self.open_separation
         here = scene.hand_position()
         t0 = time.perf_counter()
-        flow = self.flow_source(scene)
+        flows = self.flow_source(scene)
         self._flow_s += time.perf_counter() - t0
-        sol = self._solve(flow)
+        flow, sol = self._solve_best(flows)
         self.last_flow, self.last_solution = flow, sol
         self.first_flow = self.first_flow or flow
         grip_now = CLOSED if closed_now else OPEN

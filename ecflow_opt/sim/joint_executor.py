@@ -31,6 +31,7 @@ from ..solve import MODES, solve_horizon
 from ..tabletop import lift_image
 from ..timing import time_parameterize
 from .joint_control import JointController
+from .predicted_flow import best_reproduced
 from .robosuite_experts import CLOSED_M, GRASP_HOLD_TICKS, OPEN_M, PLAN_SCALE, TCP_FRAME, Leg, run_legs
 
 GRASP_RISE_M = 0.05  # the pick experts rise 8-15 cm before they move over; a lever turns up 2-3 cm
@@ -132,10 +133,11 @@ class JointExecutor:
         """One plan, executed; False when its solve failed or a command was refused."""
         scene, cfg, c = self.scene, self.config, self.controller
         t0 = time.perf_counter()
-        flow = self.flow_source(scene)
+        flows = self.flow_source(scene)
         t1 = time.perf_counter()
+        flow, sol = best_reproduced(flows, lambda f: solve_horizon(f, self.robot, mode=cfg.mode,
+                                                                   exclude_links=self.fingers))
         self.first_flow = self.first_flow or flow
-        sol = solve_horizon(flow, self.robot, mode=cfg.mode, exclude_links=self.fingers)
         keep = None if sol.ok else trusted_frames(sol)
         if keep is not None:  # plan the frames that can be trusted
             flow = flow.truncated(keep)
