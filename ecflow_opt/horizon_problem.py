@@ -22,6 +22,7 @@ import casadi as ca
 import numpy as np
 
 from .errors import InvalidInputError, MissingDependencyError
+from .horizon_start import levenberg_marquardt_start
 from .horizon_terms import WEIGHT_FLOOR, HorizonPoints, HorizonTerms
 from .prepared import PreparedPoints
 from .robot import Robot
@@ -102,7 +103,10 @@ class HorizonProblem:
     def __init__(self, robot: Robot, T: int, options: SolveOptions, terms: HorizonTerms):
         t0 = time.perf_counter()
         self.robot, self.T, self.terms, self.max_step = robot, T, terms, options.max_step
+        # the LM start ignores max_step's constraints: with them IPOPT starts at q_init
+        self.start_steps = options.start_steps if options.max_step is None else 0
         self.evaluation_time_s = 0.0  # of the last solve: in the callbacks, seconds
+        self.start_time_s = 0.0  # of the last solve: finding IPOPT's start, seconds
         self._clock = [0.0]  # the callbacks' running total
         n = robot.n_dof
         self._lock = threading.Lock()  # the terms hold one solve's points at a time
@@ -165,13 +169,16 @@ class HorizonProblem:
         """Solve for ``prep``'s points from ``q_init`` (T, n); returns (q, success, IPOPT status, iterations,
         the kept points' pixel errors at q (T, n_kept))."""
         robot, T = self.robot, self.T
-        args = {"x0": np.clip(q_init, robot.lower, robot.upper).ravel(), "p": prep.q0,
-                "lbx": np.tile(robot.lower, T), "ubx": np.tile(robot.upper, T)}
+        args = {"p": prep.q0, "lbx": np.tile(robot.lower, T), "ubx": np.tile(robot.upper, T)}
         if self.max_step is not None:
             args["lbg"], args["ubg"] = -self.max_step, self.max_step
         with self._lock:
             pts = horizon_points(prep)
             self._load(pts, prep)
+            t0 = time.perf_counter()
+            args["x0"] = levenberg_marquardt_start(self.terms, q_init, robot.lower, robot.upper,
+                                                   self.start_steps).ravel()
+            self.start_time_s = time.perf_counter() - t0
             self._clock[0] = 0.0
             res = self.solver(**args)
             st = self.solver.stats()
@@ -242,7 +249,7 @@ def horizon_problem(robot: Robot, T: int, options: SolveOptions) -> tuple[Horizo
     """The cached problem for this set-up, and whether this call built it. A ``jit`` problem met before
     the kernels loaded solves with the numpy terms and switches to the kernels once they are in."""
     key = (id(robot), robot.name, T, options.loss, options.loss_scale_px, options.max_step, options.max_iter,
-           options.tol, options.jit)
+           options.tol, options.jit, options.start_steps)
     cached = _PROBLEMS.get(key)
     if cached is not None:
         if options.jit and type(cached.terms) is HorizonTerms and _JIT["module"] is not None:
@@ -270,7 +277,8 @@ def solve_full(prep: PreparedPoints, q_init: np.ndarray | None) -> Solution:
     q, success, status, iters, errors = problem.solve(prep, q_init)
     stats = {"iterations": iters, "solve_time_s": time.perf_counter() - t0,
              "build_time_s": problem.build_time_s if built else 0.0,
-             "evaluation_time_s": getattr(problem, "evaluation_time_s", None)}
+             "evaluation_time_s": getattr(problem, "evaluation_time_s", None),
+             "start_time_s": getattr(problem, "start_time_s", None)}
     if errors is not None and not np.array_equal(np.clip(q, prep.robot.lower, prep.robot.upper), q):
         errors = None  # finish keeps the clipped q: its residuals are recomputed there
     return prep.finish(q, success, "solved" if success else f"solver failed: {status}", "full", stats, errors)

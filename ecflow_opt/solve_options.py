@@ -54,6 +54,9 @@ class SolveOptions:
             once per machine, then built ahead in a background thread, the numpy pass serving meanwhile),
             with the symbolic one to C by the system compiler (:mod:`ecflow_opt.compiled`, about 20 s the
             first time a problem is met).
+        start_steps: the structured backend's start: at most this many projected Levenberg-Marquardt steps
+            from ``q_init`` on the same cost before IPOPT (:mod:`ecflow_opt.horizon_start`), without
+            ``max_step``; 0 starts IPOPT at ``q_init``. The symbolic backend starts at ``q_init``.
     """
 
     loss: str = "cauchy"
@@ -73,6 +76,7 @@ class SolveOptions:
     hessian: str = "gauss-newton"
     backend: str = "structured"
     jit: bool = False
+    start_steps: int = 8
 
     def __post_init__(self) -> None:
         if self.loss not in LOSSES:
@@ -93,6 +97,8 @@ class SolveOptions:
             raise InvalidInputError("hessian='exact' needs the CasADi graph: use backend='symbolic'")
         if self.jit and self.hessian == "exact":
             raise InvalidInputError("jit=True compiles the Gauss-Newton Hessian: use hessian='gauss-newton'")
+        if int(self.start_steps) != self.start_steps or self.start_steps < 0:
+            raise InvalidInputError(f"start_steps must be a non-negative integer, got {self.start_steps!r}")
         if self.assignment not in ASSIGNMENT_RULES:
             raise InvalidInputError(f"assignment must be one of {ASSIGNMENT_RULES}, got {self.assignment!r}")
 
@@ -100,7 +106,7 @@ class SolveOptions:
 _DEFAULTS = SolveOptions()
 
 # what each mode does not read: setting one of these away from its default for that mode is refused
-_FULL_ONLY = ("smoothness", "max_step", "max_iter", "tol", "hessian", "backend", "jit")
+_FULL_ONLY = ("smoothness", "max_step", "max_iter", "tol", "hessian", "backend", "jit", "start_steps")
 MODE_IGNORES: dict[str, tuple[str, ...]] = {
     "full": ("max_pose_uncertainty_m",),
     "eef": ("loss", "min_points", "link_balance", *_FULL_ONLY),
