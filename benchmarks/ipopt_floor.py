@@ -3,7 +3,7 @@
 1. The benchmark's franka scenes (T=8, N=400) solved with ``max_iter`` capped at 1, 2, 4 and uncapped: the
    whole call, the solver call, the term evaluations inside it (``evaluation_time_s``), so that the cost splits
    into a per-solve intercept and a per-iteration slope (least squares over the caps), for the numpy terms and
-   the numba ones (``jit``).
+   the numba ones (``jit``); IPOPT starts at q0 repeated (``start_steps=0``), as its iterations are what is measured.
 2. IPOPT through CasADi on a problem whose evaluations cost nothing: the same 56 variables and bounds, the same
    options, a separable quartic (an SX graph, evaluated in C): the solver's own cost per call and per iteration,
    the floor of any evaluation scheme.
@@ -43,13 +43,13 @@ def solver_rows(robot: str, scenes: list, rounds: int, jit: bool) -> dict:
     """Medians per iteration cap, and the intercept / slope fits, for one robot and evaluation scheme."""
     for cap in CAPS:  # build every problem, load the kernels
         for s in scenes:
-            solve_horizon(s.flow, robot=robot, max_iter=cap, jit=jit)
+            solve_horizon(s.flow, robot=robot, max_iter=cap, jit=jit, start_steps=0)
     rows: dict[int, list] = {cap: [] for cap in CAPS}
     for _ in range(rounds):
         for cap in CAPS:  # interleaved: this machine's speed drifts
             for s in scenes:
                 t0 = time.perf_counter()
-                sol = solve_horizon(s.flow, robot=robot, max_iter=cap, jit=jit)
+                sol = solve_horizon(s.flow, robot=robot, max_iter=cap, jit=jit, start_steps=0)
                 wall = time.perf_counter() - t0
                 st = sol.stats
                 rows[cap].append((wall, st["solve_time_s"], st["evaluation_time_s"], st["iterations"]))

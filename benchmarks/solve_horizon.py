@@ -11,6 +11,7 @@ Reported: the median and p90 wall time of the whole solve_horizon call (for the 
 preparation, IPOPT itself and the term evaluations), ratios old/new, the end-effector
 position error (mm) against ground truth over the solutions reported ok, the largest end-effector
 difference between old and new (mm), and the first call in a fresh process (problem build included).
+"nostart" rows: the new solver with IPOPT started at q0 repeated (``start_steps=0``, the previous round).
 "replan" rows: the next control tick of a receding-horizon loop, the same scene's flow read again (0.3 px of
 fresh tracking noise) and solved warm-started from the previous plan (``q_init``).
 
@@ -51,9 +52,10 @@ REPLAN_NOISE_PX = 0.3
 
 
 def _variants(jit: bool) -> dict[str, dict]:
-    out = {"full_new": {}, "full_old": {"backend": "symbolic"}}
+    out = {"full_new": {}, "full_nostart": {"start_steps": 0}, "full_old": {"backend": "symbolic"}}
     if jit:
-        out.update({"full_jit_new": {"jit": True}, "full_jit_old": {"jit": True, "backend": "symbolic"}})
+        out.update({"full_jit_new": {"jit": True}, "full_jit_nostart": {"jit": True, "start_steps": 0},
+                    "full_jit_old": {"jit": True, "backend": "symbolic"}})
     out.update({"replan_new": {"replan": True}, "replan_old": {"replan": True, "backend": "symbolic"}})
     if jit:
         out["replan_jit_new"] = {"replan": True, "jit": True}
@@ -70,14 +72,16 @@ def _solve(robot: str, scene, kwargs: dict, replans: dict):
 
 
 def _breakdown(times: list[float], sols: list) -> dict | None:
-    """Median milliseconds outside the solver call (checks, filtering, assignment, residuals), in IPOPT and
-    CasADi themselves, and in the callbacks evaluating the terms (full mode's structured backend only)."""
+    """Median milliseconds outside the solver call (checks, filtering, assignment, residuals), finding
+    IPOPT's start, in IPOPT and CasADi themselves, and in the callbacks evaluating the terms (full mode's
+    structured backend only)."""
     if not sols or sols[0].stats.get("evaluation_time_s") is None:
         return None
     solve = np.array([s.stats["solve_time_s"] * 1000 for s in sols])
     evaluation = np.array([s.stats["evaluation_time_s"] * 1000 for s in sols])
-    return {"preparation_ms": float(np.median(np.array(times) - solve)),
-            "ipopt_ms": float(np.median(solve - evaluation)), "evaluations_ms": float(np.median(evaluation))}
+    start = np.array([s.stats["start_time_s"] * 1000 for s in sols])
+    return {"preparation_ms": float(np.median(np.array(times) - solve)), "start_ms": float(np.median(start)),
+            "ipopt_ms": float(np.median(solve - evaluation - start)), "evaluations_ms": float(np.median(evaluation))}
 
 
 def _summary(times: list[float], sols: list, scenes: list) -> dict:
@@ -122,9 +126,10 @@ def run(robot: str, n_scenes: int, rounds: int, repeat: int, jit: bool) -> dict:
                     times[name].append((time.perf_counter() - t0) * 1000)  # the whole call
                     solved[name].append(sc)
     out = {name: _summary(times[name], sols[name], solved[name]) for name in variants}
-    for new, old in [("full_new", "full_old"), ("replan_new", "replan_old")] + \
-            ([("full_jit_new", "full_jit_old")] if jit else []):
-        tag = new.removesuffix("_new")
+    pairs = [("full_new", "full_old"), ("replan_new", "replan_old"), ("full_new", "full_nostart")]
+    pairs += [("full_jit_new", "full_jit_old"), ("full_jit_new", "full_jit_nostart")] if jit else []
+    for new, old in pairs:
+        tag = new.removesuffix("_new") + ("_nostart" if old.endswith("_nostart") else "")
         out[f"speed-up_{tag}_old_over_new"] = out[old]["time_ms_median"] / out[new]["time_ms_median"]
         out[f"max_eef_difference_{tag}_mm"] = max(
             float(1000 * np.abs(a.eef_poses[:, :3, 3] - b.eef_poses[:, :3, 3]).max())
