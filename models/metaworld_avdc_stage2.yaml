@@ -1,7 +1,8 @@
 # The AVDC-protocol model (issue 20), its second stage: the same recipe as stage 1 (random shifts of up to 8 px
 # included), a warm restart of 8,000 steps from models/metaworld_avdc_stage1/model.pt, whose loss still fell.
-# Train: ecflow train --data data/metaworld_avdc --config models/metaworld_avdc.yaml \
-#            --init models/metaworld_avdc_stage1/model.pt --out models/metaworld_avdc
+# Train: ecflow train --data data/metaworld_avdc --config models/metaworld_avdc_stage2.yaml \
+#            --init models/metaworld_avdc_stage1/model.pt --out models/metaworld_avdc_stage2
+# (trained as models/metaworld_avdc.yaml into models/metaworld_avdc/; moved when stage 4 replaced it)
 model:
   horizon: 8
   image_size: [128, 96]     # the dataset's model copy (w, h)

@@ -1,7 +1,8 @@
 # The AVDC-protocol model (issue 20), its third stage: the same recipe again (random shifts of up to 8 px
 # included), a warm restart of 8,000 steps from stage 2, whose held-out flow error still fell (1.74 -> 1.35 px).
 # Train: ecflow train --data data/metaworld_avdc --config models/metaworld_avdc_stage3.yaml \
-#            --init models/metaworld_avdc/model.pt --out models/metaworld_avdc_r3
+#            --init models/metaworld_avdc_stage2/model.pt --out models/metaworld_avdc_stage3
+# (trained from models/metaworld_avdc/model.pt into models/metaworld_avdc_r3/; both moved since)
 model:
   horizon: 8
   image_size: [128, 96]     # the dataset's model copy (w, h)

@@ -30,6 +30,17 @@ def test_short_oracle_episode_succeeds():
     assert result.steps < 400 and result.plans == 1 and result.failed_solves == 0
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("task", ["basketball", "assembly"])
+def test_avdc_grasp_carry_place_tasks_succeed_with_the_oracle(task):
+    """AVDC's two tasks beyond the paper's nine: grasp, carry and place (a ball into the hoop, the ring onto
+    the peg) within Meta-World's 500 steps, in one plan."""
+    result, grip = _episode(task, 0)
+    assert result.success and result.status == "success"
+    assert result.steps < 400 and result.failed_solves == 0
+    assert grip[0] == -1.0 and np.any(grip == 1.0)  # open on approach, closed to carry
+
+
 def test_grasp_episode_closes_the_gripper_and_succeeds():
     result, grip = _episode("hammer", 0, gripper="flow")
     assert result.success
