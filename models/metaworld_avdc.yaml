@@ -1,5 +1,5 @@
-# The AVDC-protocol model (issue 20, the release for AVDC's protocol), its fourth stage: the same recipe again (random shifts of up to 8 px
-# included), a warm restart of 8,000 steps from stage 3, whose held-out flow error still fell (1.35 -> 1.20 px).
+# The release for AVDC's protocol (issue 20), its fourth stage: the same recipe again (random shifts of up
+# to 8 px included), a warm restart of 8,000 steps from stage 3, whose held-out flow error still fell (1.35 -> 1.20 px).
 # Train: ecflow train --data data/metaworld_avdc --config models/metaworld_avdc.yaml \
 #            --init models/metaworld_avdc_stage3/model.pt --out models/metaworld_avdc
 # (trained as models/metaworld_avdc_stage4.yaml from models/metaworld_avdc_r3/ into models/metaworld_avdc_r4/)
