@@ -34,7 +34,7 @@ def test_short_oracle_episode_succeeds():
 @pytest.mark.parametrize("task", ["basketball", "assembly"])
 def test_avdc_grasp_carry_place_tasks_succeed_with_the_oracle(task):
     """AVDC's two tasks beyond the paper's nine: grasp, carry and place (a ball into the hoop, the ring onto
-    the peg) within Meta-World's 500 steps, in one plan."""
+    the peg) within Meta-World's 500 steps."""
     result, grip = _episode(task, 0)
     assert result.success and result.status == "success"
     assert result.steps < 400 and result.failed_solves == 0
