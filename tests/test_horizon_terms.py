@@ -123,3 +123,54 @@ def test_numba_kinematics_equal_pinocchio(robot_name, request):
         pin.computeJointJacobians(robot.model, data, pinocchio_configuration(robot, q[t]))
         np.testing.assert_allclose(oM[t], [M.homogeneous for M in data.oMi], atol=1e-12)
         np.testing.assert_allclose(xi[t], data.J.T, atol=1e-12)
+
+
+@pytest.mark.slow
+def test_numba_damped_step_solves_the_block_tridiagonal_system(franka):
+    """The frame-by-frame elimination equals a dense solve of (H + S + μ D) Δ = −g, S the smoothness
+    Hessian; an indefinite block is reported, not solved."""
+    pytest.importorskip("numba")
+    from ecflow_opt.horizon_kernels import damped_step
+    from ecflow_opt.horizon_start import smoothness_matrix
+
+    rng = np.random.default_rng(3)
+    T, n, mu = 6, franka.n_dof, 0.3
+    F = rng.standard_normal((T, n, 2 * n))
+    H = F @ F.transpose(0, 2, 1) / n  # positive semi-definite blocks
+    g = rng.standard_normal((T, n))
+    terms = HorizonTerms(franka, T, "cauchy", 2.0)
+    terms.lam = 0.7  # the smoothness λ, as load sets it
+    sdiag, soff = terms.smoothness_hessian()
+    A = smoothness_matrix(terms)
+    for t in range(T):
+        A[t * n : (t + 1) * n, t * n : (t + 1) * n] += H[t]
+    M = A + mu * np.diag(np.diag(A))
+    step = np.empty((T, n))
+    assert damped_step(H, sdiag, soff, mu, g, step)
+    np.testing.assert_allclose(step.ravel(), np.linalg.solve(M, -g.ravel()), rtol=1e-9, atol=1e-12)
+    H[2] -= 10.0 * np.eye(n)
+    assert not damped_step(H, sdiag, soff, mu, g, step)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("robot_name", ["franka", "sawyer"])
+def test_numba_levenberg_marquardt_start_equals_the_numpy_loop(robot_name, request):
+    """The jit terms' one-kernel LM start takes the numpy loop's steps (the same accepted iterates, to float
+    rounding of the two linear solves) and leaves its cache at the returned q."""
+    pytest.importorskip("numba")
+    from ecflow_opt.horizon_kernels import CompiledHorizonTerms
+    from ecflow_opt.horizon_start import levenberg_marquardt_start
+
+    robot = request.getfixturevalue(robot_name)
+    plain, q = _terms(robot, seed=6)
+    jit, _ = _terms(robot, seed=6, cls=CompiledHorizonTerms)
+    q_plain = levenberg_marquardt_start(plain, q, robot.lower, robot.upper, 8)
+    q_jit = levenberg_marquardt_start(jit, q, robot.lower, robot.upper, 8)
+    np.testing.assert_allclose(q_jit, q_plain, atol=1e-8)
+    assert np.all((q_jit >= robot.lower) & (q_jit <= robot.upper))
+    assert plain.cost(q_plain) < 0.5 * plain.cost(q)
+    cached = jit.cost(q_jit), jit.gradient(q_jit).copy(), jit.hessian(q_jit).copy()
+    fresh, _ = _terms(robot, seed=6, cls=CompiledHorizonTerms)
+    assert cached[0] == pytest.approx(fresh.cost(q_jit), rel=1e-12)
+    np.testing.assert_allclose(cached[1], fresh.gradient(q_jit), rtol=1e-10, atol=1e-14)
+    np.testing.assert_allclose(cached[2], fresh.hessian(q_jit), rtol=1e-10, atol=1e-14)
