@@ -1,0 +1,36 @@
+# The one-hour recipe (issue 22, fourth try), second stage: a warm restart from the first stage with the
+# release's random shifts (shift_px: 8), 2,500 steps at the release's learning rate 3e-4.
+# Train: ecflow train --data data/metaworld --config models/metaworld_hour.yaml \
+#     --init models/metaworld_hour_stage1/model.pt --out models/metaworld_hour
+model:
+  horizon: 8
+  image_size: [128, 96]     # the dataset's model copy (w, h)
+  width: 128
+  depth: 4
+  heads: 4
+  mlp_ratio: 4.0
+  goal_branch: true
+  goal_size: [64, 48]
+  goal_patch: 8
+  goal_width: 128
+  goal_depth: 2
+  text_encoder: minilm
+  diffusion_steps: 1000
+train:
+  steps: 2500
+  batch_size: 16
+  n_points: 128
+  lr: 3.0e-4
+  goal_lr: 3.0e-4
+  weight_decay: 0.01
+  warmup: 200
+  grad_clip: 1.0
+  ema_decay: 0.999
+  goal_loss_weight: 0.4
+  start: mixed
+  samples_per_episode: 8
+  shift_px: 8
+  seed: 0
+  threads: 2
+  log_every: 25
+  checkpoint_every: 500
