@@ -228,120 +228,16 @@ def evaluate(q, q0, lam, P, oM, xi, cols, ncols, xT, xxT, uvT, w, segments, loss
     return cost + _smoothness(q, q0, lam, grad)
 
 
-@kernel
-def _spd_inverse(A, L, y, out):
-    """out = A⁻¹ for a symmetric positive definite A (n x n), through its Cholesky factor L; False when A
-    is not positive definite (or not finite)."""
-    n = A.shape[0]
-    for j in range(n):
-        s = A[j, j]
-        for k in range(j):
-            s -= L[j, k] * L[j, k]
-        if not s > 0.0:
-            return False
-        L[j, j] = np.sqrt(s)
-        for i in range(j + 1, n):
-            s = A[i, j]
-            for k in range(j):
-                s -= L[i, k] * L[j, k]
-            L[i, j] = s / L[j, j]
-    for c in range(n):  # L Lᵀ out[:, c] = e_c
-        for i in range(n):
-            s = 1.0 if i == c else 0.0
-            for k in range(i):
-                s -= L[i, k] * y[k]
-            y[i] = s / L[i, i]
-        for i in range(n - 1, -1, -1):
-            s = y[i]
-            for k in range(i + 1, n):
-                s -= L[k, i] * out[k, c]
-            out[i, c] = s / L[i, i]
-    return True
-
-
-@kernel
-def damped_step(hess, sdiag, soff, mu, grad, step):
-    """Solves (H + S + μ D) Δ = −g, D = diag(H + S), for Gauss-Newton blocks H (T, n, n) and the smoothness
-    Hessian S = tridiag(soff_{t−1} I, sdiag_t I, soff_t I): block elimination over the frames (the
-    off-diagonal blocks are multiples of I), M̃_t = M_t − soff_{t−1}² M̃_{t−1}⁻¹. Writes Δ (T, n) into
-    ``step``; False when a block is not positive definite."""
-    T, n = grad.shape
-    inv, y = np.empty((T, n, n)), np.empty((T, n))
-    M, L, scratch = np.empty((n, n)), np.empty((n, n)), np.empty(n)
-    for t in range(T):
-        for i in range(n):
-            for j in range(n):
-                M[i, j] = hess[t, i, j]
-            M[i, i] = (M[i, i] + sdiag[t]) * (1.0 + mu)
-            y[t, i] = -grad[t, i]
-        if t > 0:
-            b = soff[t - 1]
-            for i in range(n):
-                acc = 0.0
-                for j in range(n):
-                    M[i, j] -= b * b * inv[t - 1, i, j]
-                    acc += inv[t - 1, i, j] * y[t - 1, j]
-                scratch[i] = acc
-            for i in range(n):
-                y[t, i] -= b * scratch[i]
-        if not _spd_inverse(M, L, scratch, inv[t]):
-            return False
-    for t in range(T - 1, -1, -1):
-        for i in range(n):
-            scratch[i] = y[t, i] - (soff[t] * step[t + 1, i] if t < T - 1 else 0.0)
-        for i in range(n):
-            acc = 0.0
-            for j in range(n):
-                acc += inv[t, i, j] * scratch[j]
-            step[t, i] = acc
-    return True
-
-
-@kernel
-def levenberg_marquardt(q, lower, upper, steps, rel_decrease, mu, mu_up, mu_down, sdiag, soff, fk, terms,
-                        grad, hess, sq, coef, oM, xi):
-    """:func:`ecflow_opt.horizon_start.levenberg_marquardt_start`'s loop in one call: q (T, n), within the
-    limits, moves in place; ``fk`` and ``terms`` are :func:`joint_poses`' and :func:`evaluate`'s other
-    arguments. Returns the cost at the final q, where grad, hess and sq then hold its terms."""
-    q0, lam, P, cols, ncols, xT, xxT, uvT, w, segments, loss, c2 = terms
-    parent, placement, axis, prismatic, idx_v = fk
-    T, n = q.shape
-    joint_poses(q, parent, placement, axis, prismatic, idx_v, oM, xi)
-    cost = evaluate(q, q0, lam, P, oM, xi, cols, ncols, xT, xxT, uvT, w, segments, loss, c2, grad, hess, sq, coef)
-    g, H, s, step, trial = grad.copy(), hess.copy(), sq.copy(), np.empty((T, n)), np.empty((T, n))
-    for _ in range(steps):
-        if not damped_step(H, sdiag, soff, mu, g, step):
-            break
-        for t in range(T):
-            for j in range(n):
-                trial[t, j] = min(max(q[t, j] + step[t, j], lower[j]), upper[j])
-        joint_poses(trial, parent, placement, axis, prismatic, idx_v, oM, xi)
-        trial_cost = evaluate(trial, q0, lam, P, oM, xi, cols, ncols, xT, xxT, uvT, w, segments, loss, c2,
-                              grad, hess, sq, coef)
-        if trial_cost < cost:
-            decrease, cost, mu = cost - trial_cost, trial_cost, mu / mu_down
-            q[:] = trial
-            g[:] = grad
-            H[:] = hess
-            s[:] = sq
-            if decrease < rel_decrease * cost:
-                break
-        else:
-            mu *= mu_up
-    grad[:] = g
-    hess[:] = H
-    sq[:] = s
-    return cost
-
-
 class CompiledHorizonTerms(HorizonTerms):
     """:class:`HorizonTerms` whose pass runs in the kernels: one pass gives cost, gradient and Hessian."""
+
+    compiled = True
 
     def __init__(self, robot: Robot, T: int, loss: str, loss_scale_px: float):
         super().__init__(robot, T, loss, loss_scale_px)
         model = robot.model
         kinds = [("fixed", np.zeros(3))] + [joint_kind(model.joints[k]) for k in range(1, self.K)]
-        self._fk_args = (np.array([max(model.parents[k], 0) for k in range(self.K)], dtype=np.int64),
+        self.fk_args = (np.array([max(model.parents[k], 0) for k in range(self.K)], dtype=np.int64),
                          np.stack([model.jointPlacements[k].homogeneous for k in range(self.K)]),
                          np.stack([axis for _, axis in kinds]).astype(float),
                          np.array([kind == "prismatic" for kind, _ in kinds]),
@@ -360,7 +256,7 @@ class CompiledHorizonTerms(HorizonTerms):
         self._xxT = np.ascontiguousarray(self._xx[:, [4 * b + d for b, d in MONOMIALS]].T)  # the 10 distinct
         self._s_buf, self._coef = np.empty((self.T, len(pts.x))), np.empty((7, len(pts.x)))
 
-    def _terms_args(self) -> tuple:
+    def evaluate_args(self) -> tuple:
         """:func:`evaluate`'s arguments that hold for the whole solve."""
         pts = self._pts
         return (self.q0, self.lam, pts.P, self._cols, self._ncols, self._xT, self._xxT, self._uvT, pts.w,
@@ -371,27 +267,20 @@ class CompiledHorizonTerms(HorizonTerms):
         if key == self._key:
             return
         self._key = key
-        joint_poses(q, *self._fk_args, self._oM, self._xi)
-        q0, lam, P, cols, ncols, xT, xxT, uvT, w, segments, loss, c2 = self._terms_args()
+        joint_poses(q, *self.fk_args, self._oM, self._xi)
+        q0, lam, P, cols, ncols, xT, xxT, uvT, w, segments, loss, c2 = self.evaluate_args()
         self._cost = evaluate(q, q0, lam, P, self._oM, self._xi, cols, ncols, xT, xxT, uvT, w, segments, loss,
                               c2, self._grad_buf, self._hess_buf, self._s_buf, self._coef)
         self._grad, self._hess, self._s = self._grad_buf, self._hess_buf, self._s_buf
 
-    def levenberg_marquardt(self, q: np.ndarray, lower: np.ndarray, upper: np.ndarray, steps: int,
-                            rel_decrease: float, mu: float, mu_up: float, mu_down: float) -> np.ndarray:
-        """:func:`ecflow_opt.horizon_start.levenberg_marquardt_start` run by the :func:`levenberg_marquardt`
-        kernel, from q (T, n) within the limits; the terms' cache then holds the returned q."""
-        q = np.array(q, dtype=float)
-        diag, off = self.smoothness_hessian()
-        self._cost = levenberg_marquardt(q, lower, upper, steps, rel_decrease, mu, mu_up, mu_down, diag, off,
-                                         self._fk_args, self._terms_args(), self._grad_buf, self._hess_buf,
-                                         self._s_buf, self._coef, self._oM, self._xi)
-        self._key, self._grad, self._hess, self._s = q.tobytes(), self._grad_buf, self._hess_buf, self._s_buf
-        return q
+    def hold(self, q: np.ndarray, cost: float) -> None:
+        """The buffers hold the terms at q (T, n), of cost ``cost``, computed by another kernel: cache them."""
+        self._key, self._cost = q.tobytes(), cost
+        self._grad, self._hess, self._s = self._grad_buf, self._hess_buf, self._s_buf
 
-
-def warm() -> None:
-    """Run the kernels once on a one-point problem: compiles them, or loads them from numba's cache."""
+def warm() -> CompiledHorizonTerms:
+    """Run the kernels once on a one-point problem (returned): compiles them, or loads them from numba's
+    cache."""
     from .robot_loading import load_robot
 
     robot = load_robot("franka")
@@ -400,5 +289,4 @@ def warm() -> None:
     terms.load(HorizonPoints(x=x, uv=np.zeros((1, 1, 2)), w=np.ones((1, 1)), segments=[(robot.model.njoints - 1, 0, 1)],
                              P=np.eye(3, 4), order=np.zeros(1, dtype=int)), np.zeros(robot.n_dof), 1e-3)
     terms.hessian(np.zeros((1, robot.n_dof)))
-    q = np.clip(np.zeros((1, robot.n_dof)), robot.lower, robot.upper)
-    terms.levenberg_marquardt(q, robot.lower, robot.upper, 1, 1e-3, 1e-3, 4.0, 3.0)
+    return terms

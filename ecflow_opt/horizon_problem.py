@@ -209,9 +209,9 @@ def horizon_points(prep: PreparedPoints) -> HorizonPoints:
 
 def _load_kernels() -> None:
     try:
-        from . import horizon_kernels
+        from . import horizon_kernels, horizon_start_kernels
 
-        horizon_kernels.warm()
+        horizon_start_kernels.warm()  # both modules' kernels
         _JIT["module"] = horizon_kernels
     except Exception as exc:  # noqa: BLE001 - kept, raised by compile_kernels(block=True)
         _JIT["error"] = exc

@@ -37,9 +37,10 @@ def levenberg_marquardt_start(terms: HorizonTerms, q: np.ndarray, lower: np.ndar
     q = np.clip(q, lower, upper)
     if steps <= 0:
         return q
-    compiled = getattr(terms, "levenberg_marquardt", None)  # the jit terms run this loop in one kernel
-    if compiled is not None:
-        return compiled(q, lower, upper, steps, REL_DECREASE, MU_INIT, MU_UP, MU_DOWN)
+    if terms.compiled:  # the jit terms run this loop in one kernel
+        from .horizon_start_kernels import compiled_start
+
+        return compiled_start(terms, q, lower, upper, steps, REL_DECREASE, MU_INIT, MU_UP, MU_DOWN)
     S = smoothness_matrix(terms)
     A, diagonal = np.empty_like(S), np.diag_indices_from(S)
     A4, frames = A.reshape(T, n, T, n), np.arange(T)

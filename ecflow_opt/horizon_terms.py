@@ -104,6 +104,8 @@ class HorizonTerms:
     """Cost, gradient and Gauss-Newton Hessian of the data term for one robot and horizon, plus the
     smoothness λ Σ_t ‖q_t − q_{t−1}‖²; ``load`` sets a solve's points, q0 and λ."""
 
+    compiled = False  # the numba terms (:mod:`ecflow_opt.horizon_kernels`) say True
+
     def __init__(self, robot: Robot, T: int, loss: str, loss_scale_px: float):
         self.robot, self.T, self.n, self.K = robot, T, robot.n_dof, robot.model.njoints
         self.loss, self.c = loss, loss_scale_px

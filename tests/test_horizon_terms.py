@@ -117,7 +117,7 @@ def test_numba_kinematics_equal_pinocchio(robot_name, request):
     robot = request.getfixturevalue(robot_name)
     terms, q = _bare_terms(robot, 8, seed=5, cls=CompiledHorizonTerms)
     oM, xi = np.empty((len(q), robot.model.njoints, 4, 4)), np.empty((len(q), robot.n_dof, 6))
-    joint_poses(q, *terms._fk_args, oM, xi)
+    joint_poses(q, *terms.fk_args, oM, xi)
     data = robot.model.createData()
     for t in range(len(q)):
         pin.computeJointJacobians(robot.model, data, pinocchio_configuration(robot, q[t]))
@@ -130,8 +130,8 @@ def test_numba_damped_step_solves_the_block_tridiagonal_system(franka):
     """The frame-by-frame elimination equals a dense solve of (H + S + μ D) Δ = −g, S the smoothness
     Hessian; an indefinite block is reported, not solved."""
     pytest.importorskip("numba")
-    from ecflow_opt.horizon_kernels import damped_step
     from ecflow_opt.horizon_start import smoothness_matrix
+    from ecflow_opt.horizon_start_kernels import damped_step
 
     rng = np.random.default_rng(3)
     T, n, mu = 6, franka.n_dof, 0.3
