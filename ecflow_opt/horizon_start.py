@@ -9,7 +9,8 @@ and moves to clip(q + Δ, q_min, q_max) when that lowers f (μ ÷ 3), else damps
 step lowers f by under ``REL_DECREASE`` of f, or after ``steps`` tries. A step costs one pass over the
 points and a 56 x 56 solve at T=8 (about a third of an IPOPT iteration through CasADi), and IPOPT, started
 close to its answer, needs about half its iterations: IPOPT still decides the solution, its bounds and
-its convergence. ``SolveOptions.start_steps`` = 0 starts IPOPT from ``q_init`` itself.
+its convergence. ``SolveOptions.start_steps`` = 0 starts IPOPT from ``q_init`` itself. With the ``jit``
+terms the same loop runs in one numba kernel (:mod:`ecflow_opt.horizon_start_kernels`).
 """
 
 from __future__ import annotations
