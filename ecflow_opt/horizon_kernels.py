@@ -228,6 +228,17 @@ def evaluate(q, q0, lam, P, oM, xi, cols, ncols, xT, xxT, uvT, w, segments, loss
     return cost + _smoothness(q, q0, lam, grad)
 
 
+@kernel
+def evaluate_at(q, fk, consts, buffers):
+    """:func:`joint_poses` then :func:`evaluate` at q (T, n): ``fk`` the former's model arguments, ``consts``
+    the latter's per-solve ones (q0 to c2), ``buffers`` (oM, xi, grad, hess, sq, coef); returns the cost."""
+    parent, placement, axis, prismatic, idx_v = fk
+    q0, lam, P, cols, ncols, xT, xxT, uvT, w, segments, loss, c2 = consts
+    oM, xi, grad, hess, sq, coef = buffers
+    joint_poses(q, parent, placement, axis, prismatic, idx_v, oM, xi)
+    return evaluate(q, q0, lam, P, oM, xi, cols, ncols, xT, xxT, uvT, w, segments, loss, c2, grad, hess, sq, coef)
+
+
 class CompiledHorizonTerms(HorizonTerms):
     """:class:`HorizonTerms` whose pass runs in the kernels: one pass gives cost, gradient and Hessian."""
 
@@ -255,22 +266,17 @@ class CompiledHorizonTerms(HorizonTerms):
         self._segments = np.array(pts.segments, dtype=np.int64).reshape(-1, 3)
         self._xxT = np.ascontiguousarray(self._xx[:, [4 * b + d for b, d in MONOMIALS]].T)  # the 10 distinct
         self._s_buf, self._coef = np.empty((self.T, len(pts.x))), np.empty((7, len(pts.x)))
-
-    def evaluate_args(self) -> tuple:
-        """:func:`evaluate`'s arguments that hold for the whole solve."""
-        pts = self._pts
-        return (self.q0, self.lam, pts.P, self._cols, self._ncols, self._xT, self._xxT, self._uvT, pts.w,
-                self._segments, LOSS_CODES[self.loss], self.c * self.c)
+        # :func:`evaluate_at`'s arguments for this solve
+        self.consts = (self.q0, self.lam, pts.P, self._cols, self._ncols, self._xT, self._xxT, self._uvT, pts.w,
+                       self._segments, LOSS_CODES[self.loss], self.c * self.c)
+        self.buffers = (self._oM, self._xi, self._grad_buf, self._hess_buf, self._s_buf, self._coef)
 
     def _at(self, q: np.ndarray) -> None:
         key = q.tobytes()
         if key == self._key:
             return
         self._key = key
-        joint_poses(q, *self.fk_args, self._oM, self._xi)
-        q0, lam, P, cols, ncols, xT, xxT, uvT, w, segments, loss, c2 = self.evaluate_args()
-        self._cost = evaluate(q, q0, lam, P, self._oM, self._xi, cols, ncols, xT, xxT, uvT, w, segments, loss,
-                              c2, self._grad_buf, self._hess_buf, self._s_buf, self._coef)
+        self._cost = evaluate_at(q, self.fk_args, self.consts, self.buffers)
         self._grad, self._hess, self._s = self._grad_buf, self._hess_buf, self._s_buf
 
     def hold(self, q: np.ndarray, cost: float) -> None:

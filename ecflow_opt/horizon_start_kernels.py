@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .horizon_kernels import CompiledHorizonTerms, evaluate, joint_poses, kernel
+from .horizon_kernels import CompiledHorizonTerms, evaluate_at, kernel
 from .horizon_kernels import warm as warm_terms
 
 
@@ -83,16 +83,14 @@ def damped_step(hess, sdiag, soff, mu, grad, step):
 
 
 @kernel
-def levenberg_marquardt(q, lower, upper, steps, rel_decrease, mu, mu_up, mu_down, sdiag, soff, fk, terms,
-                        grad, hess, sq, coef, oM, xi):
+def levenberg_marquardt(q, lower, upper, steps, rel_decrease, mu, mu_up, mu_down, sdiag, soff, fk, consts,
+                        buffers):
     """:func:`ecflow_opt.horizon_start.levenberg_marquardt_start`'s loop in one call: q (T, n), within the
-    limits, moves in place; ``fk`` and ``terms`` are :func:`joint_poses`' and :func:`evaluate`'s other
-    arguments. Returns the cost at the final q, where grad, hess and sq then hold its terms."""
-    q0, lam, P, cols, ncols, xT, xxT, uvT, w, segments, loss, c2 = terms
-    parent, placement, axis, prismatic, idx_v = fk
+    limits, moves in place; ``fk``, ``consts`` and ``buffers`` are :func:`evaluate_at`'s. Returns the cost at
+    the final q, where the buffers' grad, hess and sq then hold its terms."""
+    grad, hess, sq = buffers[2], buffers[3], buffers[4]
     T, n = q.shape
-    joint_poses(q, parent, placement, axis, prismatic, idx_v, oM, xi)
-    cost = evaluate(q, q0, lam, P, oM, xi, cols, ncols, xT, xxT, uvT, w, segments, loss, c2, grad, hess, sq, coef)
+    cost = evaluate_at(q, fk, consts, buffers)
     g, H, s, step, trial = grad.copy(), hess.copy(), sq.copy(), np.empty((T, n)), np.empty((T, n))
     for _ in range(steps):
         if not damped_step(H, sdiag, soff, mu, g, step):
@@ -100,9 +98,7 @@ def levenberg_marquardt(q, lower, upper, steps, rel_decrease, mu, mu_up, mu_down
         for t in range(T):
             for j in range(n):
                 trial[t, j] = min(max(q[t, j] + step[t, j], lower[j]), upper[j])
-        joint_poses(trial, parent, placement, axis, prismatic, idx_v, oM, xi)
-        trial_cost = evaluate(trial, q0, lam, P, oM, xi, cols, ncols, xT, xxT, uvT, w, segments, loss, c2,
-                              grad, hess, sq, coef)
+        trial_cost = evaluate_at(trial, fk, consts, buffers)
         if trial_cost < cost:
             decrease, cost, mu = cost - trial_cost, trial_cost, mu / mu_down
             q[:] = trial
@@ -126,8 +122,7 @@ def compiled_start(terms: CompiledHorizonTerms, q: np.ndarray, lower: np.ndarray
     q = np.array(q, dtype=float)
     diag, off = terms.smoothness_hessian()
     cost = levenberg_marquardt(q, lower, upper, steps, rel_decrease, mu, mu_up, mu_down, diag, off, terms.fk_args,
-                               terms.evaluate_args(), terms._grad_buf, terms._hess_buf, terms._s_buf, terms._coef,
-                               terms._oM, terms._xi)
+                               terms.consts, terms.buffers)
     terms.hold(q, cost)
     return q
 
