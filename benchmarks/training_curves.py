@@ -3,7 +3,8 @@
 Each recipe is a chain of runs (a warm restart continues the previous run's clock): ``label=a/loss.csv+b/loss.csv``.
 The loss is the logged training loss (flow + 0.4 image, mean over each logging interval), smoothed over 10
 intervals. With ``--heldout label=results.json`` the recipe's held-out endpoint error (from
-``benchmarks/flow_model.py``) is printed beside its wall time.
+``benchmarks/flow_model.py``) is printed beside its wall time and shown in the legend; ``--limit-minutes``
+draws a time budget as a dashed line.
 
     python benchmarks/training_curves.py \
         --recipe "release (2 x 6,000 steps)=models/metaworld_stage1/loss.csv+models/metaworld/loss.csv" \
@@ -45,6 +46,7 @@ def main() -> None:
     p.add_argument("--recipe", action="append", required=True, help="label=loss.csv[+loss.csv...]")
     p.add_argument("--heldout", action="append", default=[], help="label=benchmarks/flow_model.py JSON")
     p.add_argument("--png")
+    p.add_argument("--limit-minutes", type=float, help="draw this wall-time budget")
     args = p.parse_args()
     heldout = dict(item.split("=", 1) for item in args.heldout)
     report, curves = {}, {}
@@ -62,9 +64,12 @@ def main() -> None:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        fig, ax = plt.subplots(figsize=(7, 4))
+        fig, ax = plt.subplots(figsize=(8, 4.5))
         for label, (t, loss) in curves.items():
-            ax.plot(t / 60, loss, label=label)
+            epe = report[label].get("heldout_epe_px")
+            ax.plot(t / 60, loss, label=label if epe is None else f"{label}: {epe:.2f} px held-out")
+        if args.limit_minutes:
+            ax.axvline(args.limit_minutes, color="0.4", linestyle="--", linewidth=1)
         ax.set(xlabel="wall time (minutes, this 2-core machine)", ylabel="training loss (smoothed)", yscale="log")
         ax.grid(alpha=0.3)
         ax.legend()
