@@ -10,6 +10,7 @@ URDF are frames). Continuous joints use one angle in ``q``; pinocchio's (cos, si
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Sequence
 
 import casadi as ca
@@ -20,6 +21,8 @@ from .errors import InvalidInputError, RobotModelError
 from .robot import Robot
 from .validate import as_array
 
+_SCRATCH = threading.local()  # per thread: id(model) -> (model, its pinocchio Data)
+SCRATCH_MODELS = 16  # a thread keeps the Data of this many models at most
 _AXIS = {"X": np.array([1.0, 0.0, 0.0]), "Y": np.array([0.0, 1.0, 0.0]), "Z": np.array([0.0, 0.0, 1.0])}
 
 
@@ -45,6 +48,18 @@ def joint_kind(joint) -> tuple[str, np.ndarray]:
     if name == "JointModelPrismaticUnaligned":
         return "prismatic", _subspace_axis(joint)[:3]
     raise RobotModelError(f"joint type {name} is not supported (revolute, continuous, prismatic, fixed only)")
+
+
+def scratch_data(model: pin.Model) -> pin.Data:
+    """A pinocchio ``Data`` for ``model`` reused by this thread's calls (creating one costs about 20 µs, a
+    tenth of a small FK call); every function here overwrites what it reads before reading it."""
+    cache = _SCRATCH.__dict__.setdefault("data", {})
+    held = cache.get(id(model))
+    if held is None or held[0] is not model:  # a model's id may be reused once it is gone
+        if len(cache) >= SCRATCH_MODELS:
+            cache.clear()
+        held = cache[id(model)] = (model, model.createData())
+    return held[1]
 
 
 def pinocchio_configuration(robot: Robot, q: np.ndarray) -> np.ndarray:
@@ -76,7 +91,7 @@ def frame_poses(robot: Robot, q: object, frames: Sequence[str] | None = None) ->
     qv = np.asarray(q, dtype=float)
     batch = qv.reshape(-1, robot.n_dof)
     ids = [link.frame_id for link in robot.links] if frames is None else [robot.frame_id(f) for f in frames]
-    data = robot.model.createData()
+    data = scratch_data(robot.model)
     out = np.empty((len(batch), len(ids), 4, 4))
     for t, qt in enumerate(batch):
         pin.forwardKinematics(robot.model, data, pinocchio_configuration(robot, qt))
@@ -93,7 +108,7 @@ def point_jacobians(robot: Robot, q: object, link_of: np.ndarray, p_link: np.nda
     """
     q = as_array(q, "q", (robot.n_dof,))
     link_of, p_link = np.asarray(link_of, dtype=int), as_array(p_link, "p_link", (len(link_of), 3))
-    model, data = robot.model, robot.model.createData()
+    model, data = robot.model, scratch_data(robot.model)
     pin.computeJointJacobians(model, data, pinocchio_configuration(robot, q))
     pin.updateFramePlacements(model, data)
     out = np.empty((len(link_of), 3, model.nv))
@@ -131,7 +146,7 @@ def link_poses(robot: Robot, q: object, g: object | None = None) -> np.ndarray:
     :func:`frame_poses` holds the fingers at the reference: (L, 4, 4)."""
     q = as_array(q, "q", (robot.n_dof,))
     fm = robot.full_model if robot.full_model is not None else robot.model
-    data = fm.createData()
+    data = scratch_data(fm)
     qf = full_configuration(robot, q, g) if robot.full_model is not None else pinocchio_configuration(robot, q)
     pin.framesForwardKinematics(fm, data, qf)
     return np.stack([data.oMf[fm.getFrameId(link.name)].homogeneous for link in robot.links])
