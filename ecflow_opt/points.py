@@ -135,22 +135,20 @@ def assign_points(
     elif rule == "box_3d":
         poses = frame_poses(robot, q0) if gripper is None else link_poses(robot, q0, gripper)
         p = in_link_frames(poses, X_world)
-        centre, half = (upper + lower) / 2, (upper - lower) / 2 + margin_m
         with np.errstate(invalid="ignore"):  # a NaN point is inside nothing
-            inside = np.abs(p[..., 0] - centre[:, 0]) <= half[:, 0]  # (N, L), axis by axis (faster than a
-            for a in (1, 2):                                           # reduction over an axis of 3)
-                inside &= np.abs(p[..., a] - centre[:, a]) <= half[:, a]
+            near = np.abs(p - (upper + lower) / 2) <= (upper - lower) / 2 + margin_m  # (N, L, 3)
+        inside = near[..., 0] & near[..., 1] & near[..., 2]  # (N, L); faster than all() over an axis of 3
     else:
         raise InvalidInputError(f"assignment rule must be one of {ASSIGNMENT_RULES}, got {rule!r}")
     joint_of = robot.link_joints
     volume = np.prod(upper - lower, axis=1)
     # unique up to links rigidly attached to one joint: give the point to the smallest such box
     smallest = np.argmin(np.where(inside, volume[None, :], np.inf), axis=1)
-    joints_hit = np.where(inside, joint_of[None, :], -1)
-    first_joint = joints_hit.max(axis=1)
-    unique = inside.any(axis=1) & np.all((joints_hit == -1) | (joints_hit == first_joint[:, None]), axis=1)
+    last_joint = np.where(inside, joint_of[None, :], -1).max(axis=1)  # -1: inside no box
+    first_joint = np.where(inside, joint_of[None, :], robot.model.njoints).min(axis=1)
+    unique = (last_joint >= 0) & (first_joint == last_joint)
     link_of = np.where(unique, smallest, NO_LINK)
-    ambiguous = inside.any(axis=1) & ~unique
+    ambiguous = (last_joint >= 0) & ~unique
     if rule == "box_3d" and np.any(ambiguous):
         # distance of each ambiguous point to the nearest surface sample of each candidate link
         idx = np.flatnonzero(ambiguous)
