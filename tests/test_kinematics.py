@@ -97,3 +97,33 @@ def test_point_jacobians_match_finite_differences(sawyer, rng):
                         - link_points_to_world(frame_poses(sawyer, q - eps * e), link_of, p_link)) / (2 * eps)
                        for e in np.eye(sawyer.n_dof)], axis=-1)
         np.testing.assert_allclose(J, fd, atol=1e-8)
+
+
+def test_reused_data_gives_fresh_data_results_across_calls_and_threads(franka, sawyer):
+    """Every FK call reuses one pinocchio Data per model and thread: interleaved robots and functions, and two
+    threads at once, give what a fresh Data gives."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from ecflow_opt.kinematics import link_poses, point_jacobians, scratch_data
+
+    rng = np.random.default_rng(3)
+    qs = {r.name: [r.random_configuration(rng) for _ in range(20)] for r in (franka, sawyer)}
+
+    def fresh(robot, q):
+        model, data = robot.model, robot.model.createData()
+        pin.forwardKinematics(model, data, pinocchio_configuration(robot, q))
+        return np.stack([pin.updateFramePlacement(model, data, link.frame_id).homogeneous for link in robot.links])
+
+    def run(robot):
+        worst = 0.0
+        for q in qs[robot.name]:
+            point_jacobians(robot, q, np.zeros(1, dtype=int), np.zeros((1, 3)))  # leaves other state in the Data
+            link_poses(robot, q)
+            worst = max(worst, float(np.abs(frame_poses(robot, q) - fresh(robot, q)).max()))
+        return worst
+
+    assert max(run(franka), run(sawyer)) == 0.0
+    with ThreadPoolExecutor(2) as pool:
+        assert max(pool.map(run, [franka, sawyer, sawyer, franka])) == 0.0
+    assert scratch_data(franka.model) is scratch_data(franka.model)
+    assert scratch_data(franka.model) is not scratch_data(sawyer.model)

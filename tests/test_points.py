@@ -81,6 +81,37 @@ def test_assign_points_finds_the_links_the_points_were_sampled_on(franka, rule):
         assign_points(franka, flow.camera, scene.q_true[0], flow.uv[:, 0], flow.points_3d, "nearest")
 
 
+@pytest.mark.parametrize("robot_name", ["franka", "sawyer"])
+def test_box_3d_follows_its_rule_point_by_point(robot_name, request):
+    """Against the rule written out per point: inside no box -> no link; boxes on one joint only -> the
+    smallest of them; boxes on several joints -> one of those links or none (the surface decides)."""
+    from ecflow_opt.kinematics import frame_poses
+
+    robot = request.getfixturevalue(robot_name)
+    rng = np.random.default_rng(5)
+    q0 = robot.random_configuration(rng)
+    poses = frame_poses(robot, q0)
+    X = np.concatenate([poses[:, :3, 3][rng.integers(0, len(poses), 600)] + rng.normal(0.0, 0.08, (600, 3)),
+                        np.full((3, 3), np.nan)])
+    link_of = assign_points(robot, _camera(), q0, np.zeros((len(X), 2)), X, "box_3d", margin_m=0.01)
+    lower, upper = robot.link_boxes
+    volume, centre, half = np.prod(upper - lower, axis=1), (upper + lower) / 2, (upper - lower) / 2 + 0.01
+    cases = {"none": 0, "one joint": 0, "several joints": 0}
+    for x, got in zip(X, link_of, strict=True):
+        inside = [j for j, T in enumerate(poses) if np.all(np.abs(T[:3, :3].T @ (x - T[:3, 3]) - centre[j]) <= half[j])]
+        joints = {int(robot.link_joints[j]) for j in inside}
+        if not inside:
+            cases["none"] += 1
+            assert got == NO_LINK
+        elif len(joints) == 1:
+            cases["one joint"] += 1
+            assert got == inside[int(np.argmin(volume[inside]))]
+        else:
+            cases["several joints"] += 1
+            assert got == NO_LINK or got in inside
+    assert min(cases.values()) >= 10, cases  # every branch of the rule is exercised
+
+
 def test_assign_points_drops_background(franka):
     scene = synthetic_scene(franka, noise_px=0.0, seed=1)
     far = scene.flow.points_3d[:5] + np.array([0.0, 0.0, 5.0])  # 5 m above the robot
