@@ -275,14 +275,14 @@ class CompiledHorizonTerms(HorizonTerms):
         key = q.tobytes()
         if key == self._key:
             return
-        self._key = key
-        self._cost = evaluate_at(q, self.fk_args, self.consts, self.buffers)
-        self._grad, self._hess, self._s = self._grad_buf, self._hess_buf, self._s_buf
+        self.hold(q, evaluate_at(q, self.fk_args, self.consts, self.buffers))
 
     def hold(self, q: np.ndarray, cost: float) -> None:
-        """The buffers hold the terms at q (T, n), of cost ``cost``, computed by another kernel: cache them."""
+        """The buffers hold the terms at q (T, n), of cost ``cost`` (from ``_at`` or the LM start's kernel):
+        cache them."""
         self._key, self._cost = q.tobytes(), cost
         self._grad, self._hess, self._s = self._grad_buf, self._hess_buf, self._s_buf
+
 
 def warm() -> CompiledHorizonTerms:
     """Run the kernels once on a one-point problem (returned): compiles them, or loads them from numba's

@@ -51,14 +51,14 @@ def joint_kind(joint) -> tuple[str, np.ndarray]:
 
 
 def scratch_data(model: pin.Model) -> pin.Data:
-    """A pinocchio ``Data`` for ``model`` reused by this thread's calls (creating one costs about 20 µs, a
-    tenth of a small FK call); every function here overwrites what it reads before reading it."""
+    """A pinocchio ``Data`` for ``model`` reused by this thread's calls (creating one costs about 20 µs, as
+    much as one configuration's FK); every function here overwrites what it reads before reading it."""
     cache = _SCRATCH.__dict__.setdefault("data", {})
     held = cache.get(id(model))
-    if held is None or held[0] is not model:  # a model's id may be reused once it is gone
+    if held is None:
         if len(cache) >= SCRATCH_MODELS:
             cache.clear()
-        held = cache[id(model)] = (model, model.createData())
+        held = cache[id(model)] = (model, model.createData())  # holding the model keeps its id from reuse
     return held[1]
 
 

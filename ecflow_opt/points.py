@@ -144,11 +144,12 @@ def assign_points(
     volume = np.prod(upper - lower, axis=1)
     # unique up to links rigidly attached to one joint: give the point to the smallest such box
     smallest = np.argmin(np.where(inside, volume[None, :], np.inf), axis=1)
-    last_joint = np.where(inside, joint_of[None, :], -1).max(axis=1)  # -1: inside no box
+    last_joint = np.where(inside, joint_of[None, :], -1).max(axis=1)
     first_joint = np.where(inside, joint_of[None, :], robot.model.njoints).min(axis=1)
-    unique = (last_joint >= 0) & (first_joint == last_joint)
+    in_a_box = last_joint >= 0
+    unique = in_a_box & (first_joint == last_joint)
     link_of = np.where(unique, smallest, NO_LINK)
-    ambiguous = (last_joint >= 0) & ~unique
+    ambiguous = in_a_box & ~unique
     if rule == "box_3d" and np.any(ambiguous):
         # distance of each ambiguous point to the nearest surface sample of each candidate link
         idx = np.flatnonzero(ambiguous)
