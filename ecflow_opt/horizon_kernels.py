@@ -19,6 +19,7 @@ kernel = numba.njit(cache=True, nogil=True)
 sum_kernel = numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
 LOSS_CODES = {"l2": 0, "cauchy": 1, "huber": 2}
 MONOMIALS = ((0, 0), (0, 1), (0, 2), (0, 3), (1, 1), (1, 2), (1, 3), (2, 2), (2, 3), (3, 3))  # x_b x_d, b <= d
+_MONOMIAL_B, _MONOMIAL_D = (np.array(ix) for ix in zip(*MONOMIALS, strict=True))
 
 
 @kernel
@@ -261,10 +262,9 @@ class CompiledHorizonTerms(HorizonTerms):
         for k in range(self.K):
             self._cols[k, : self._ncols[k]] = np.flatnonzero(self._support[k])
 
-    def load(self, pts: HorizonPoints, q0: np.ndarray, smoothness: float) -> None:
-        super().load(pts, q0, smoothness)
+    def _layout(self, pts: HorizonPoints) -> None:
         self._segments = np.array(pts.segments, dtype=np.int64).reshape(-1, 3)
-        self._xxT = np.ascontiguousarray(self._xx[:, [4 * b + d for b, d in MONOMIALS]].T)  # the 10 distinct
+        self._xxT = self._xT[_MONOMIAL_B] * self._xT[_MONOMIAL_D]  # (10, M): the distinct entries of x xᵀ
         self._s_buf, self._coef = np.empty((self.T, len(pts.x))), np.empty((7, len(pts.x)))
         # :func:`evaluate_at`'s arguments for this solve
         self.consts = (self.q0, self.lam, pts.P, self._cols, self._ncols, self._xT, self._xxT, self._uvT, pts.w,

@@ -31,7 +31,8 @@ from .solve_options import SolveOptions, ipopt_options
 from .symbolic_problem import symbolic_problem
 
 log = logging.getLogger(__name__)
-_JIT: dict = {"module": None, "thread": None, "error": None}  # the numba kernels, loaded once per process
+# the numba kernels, loaded once per process: the terms' ("module") and the preparation's ("prepare")
+_JIT: dict = {"module": None, "prepare": None, "thread": None, "error": None}
 _JIT_LOCK = threading.Lock()
 
 
@@ -209,9 +210,11 @@ def horizon_points(prep: PreparedPoints) -> HorizonPoints:
 
 def _load_kernels() -> None:
     try:
-        from . import horizon_kernels, horizon_start_kernels
+        from . import horizon_kernels, horizon_start_kernels, prepare_kernels
 
         horizon_start_kernels.warm()  # both modules' kernels
+        prepare_kernels.warm()
+        _JIT["prepare"] = prepare_kernels
         _JIT["module"] = horizon_kernels
     except Exception as exc:  # noqa: BLE001 - kept, raised by compile_kernels(block=True)
         _JIT["error"] = exc
@@ -233,6 +236,12 @@ def compile_kernels(block: bool = True) -> bool:
         if _JIT["error"] is not None:
             raise _JIT["error"]
     return _JIT["module"] is not None
+
+
+def jit_preparation():
+    """:mod:`ecflow_opt.prepare_kernels` once the ``jit`` kernels are loaded (the load starts in the background),
+    else None."""
+    return _JIT["prepare"] if compile_kernels(block=False) else None
 
 
 def _terms(robot: Robot, T: int, options: SolveOptions) -> HorizonTerms:

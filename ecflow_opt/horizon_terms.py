@@ -121,14 +121,18 @@ class HorizonTerms:
     def load(self, pts: HorizonPoints, q0: np.ndarray, smoothness: float) -> None:
         self._pts, self.q0, self.lam = pts, np.asarray(q0, dtype=float), float(smoothness)
         self._xT = np.ascontiguousarray(pts.x.T)  # (4, M)
-        self._xx = (pts.x[:, :, None] * pts.x[:, None, :]).reshape(len(pts.x), 16)  # x xᵀ per point
         self._uvT = np.ascontiguousarray(pts.uv.transpose(2, 0, 1))  # (2, T, M)
+        self._layout(pts)
+        self._key = None
+
+    def _layout(self, pts: HorizonPoints) -> None:
+        """The points laid out for this class's pass (the compiled terms lay them out for their kernels)."""
+        self._xx = (pts.x[:, :, None] * pts.x[:, None, :]).reshape(len(pts.x), 16)  # x xᵀ per point
         self._segment_joints = np.array([k for k, _, _ in pts.segments], dtype=int)
         self._segment_support = self._support[self._segment_joints]  # (S, n), read every pass
         self._x_by_segment = np.zeros((len(pts.x), 4 * len(pts.segments)))  # x_i in its segment's 4 columns
         for s, (_, a, b) in enumerate(pts.segments):
             self._x_by_segment[a:b, 4 * s : 4 * s + 4] = pts.x[a:b]
-        self._key = None
 
     # -- one pass ------------------------------------------------------------------------------------------
     def _at(self, q: np.ndarray) -> None:

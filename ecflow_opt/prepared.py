@@ -30,7 +30,8 @@ class PreparedPoints:
     Attributes:
         vis: (N, T+1) visibility, zero outside the image. kept: (N,) the points the solve uses.
         link_of: (N,) link index or -1. p_link: (N, 3) link-frame coordinates at q0 (NaN off-link).
-        removed: points removed per filter criterion. weights: (N, T) w_{i,t} for frames 1..T.
+        removed: points removed per filter criterion. weights: (N, T) w_{i,t} for frames 1..T (computed
+            when not given; the ``jit`` preparation gives them).
         seen: (N, T+1) whether each point counts as visible (``point_filter.visibility_threshold``).
     """
 
@@ -44,10 +45,13 @@ class PreparedPoints:
     p_link: np.ndarray
     options: SolveOptions
     removed: dict
-    weights: np.ndarray = field(init=False)
+    weights: np.ndarray | None = None
     seen: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
+        self.seen = self.vis >= self.options.point_filter.visibility_threshold
+        if self.weights is not None:
+            return
         v = self.vis[:, 1:] * self.kept[:, None]
         L, link = len(self.robot.links), np.where(self.kept, self.link_of, 0)
         on_link = np.arange(L)[:, None] == link[self.kept][None, :]  # (L, n_kept)
@@ -57,7 +61,6 @@ class PreparedPoints:
             scale = count[:, None] ** -self.options.link_balance / count[:, None]
             link_w = np.where(count[:, None] > 0, link_sum * scale, 0.0)
         self.weights = v * np.where(self.kept[:, None], link_w[np.maximum(self.link_of, 0)], 0.0)
-        self.seen = self.vis >= self.options.point_filter.visibility_threshold
 
     @property
     def T(self) -> int:

@@ -20,7 +20,8 @@ from .camera import Camera
 from .eef_mode import PNP_MIN_POINTS, solve_eef
 from .errors import InvalidInputError
 from .flow import Flow
-from .horizon_problem import solve_full
+from .horizon_problem import jit_preparation, solve_full
+from .kinematics import frame_poses, link_poses
 from .per_step_mode import solve_per_step
 from .points import NO_LINK, assign_points, filter_points, lift_points, link_coordinates
 from .prepared import PreparedPoints
@@ -117,9 +118,18 @@ def _observation(flow: Flow, robot: Robot, camera, q0, depth, points_3d):
 
 def _prepare(flow: Flow, robot: Robot, camera: Camera, q0: np.ndarray, depth, points_3d, mode: str,
              options: SolveOptions) -> PreparedPoints:
-    """Visibility (none outside the image), lifting, filtering, link assignment and the mode's point set."""
-    vis = np.where(camera.in_image(flow.uv), flow.visible, 0.0)
+    """Visibility (none outside the image), lifting, filtering, link assignment and the mode's point set;
+    compiled with ``jit`` in ``full`` mode's structured solve (:mod:`ecflow_opt.prepare_kernels`)."""
     X = lift_points(flow, camera, depth, points_3d)
+    compiled = (options.jit and mode == "full" and options.backend == "structured" and options.assignment == "box_3d"
+                and jit_preparation())
+    if compiled:
+        ref = frame_poses(robot, q0)
+        poses = ref if flow.gripper0 is None else link_poses(robot, q0, flow.gripper0)
+        vis, kept, link_of, p_link, weights, removed = compiled.prepare_arrays(robot, camera, flow, X, poses, ref,
+                                                                               options)
+        return PreparedPoints(robot, camera, flow, vis, q0, kept, link_of, p_link, options, removed, weights)
+    vis = np.where(camera.in_image(flow.uv), flow.visible, 0.0)
     kept, removed = filter_points(flow, camera, X, options.point_filter, visible=vis)
     link_of = np.full(flow.n_points, NO_LINK)
     link_of[kept] = assign_points(robot, camera, q0, flow.uv[kept, 0], X[kept], options.assignment,

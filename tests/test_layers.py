@@ -17,7 +17,7 @@ LAYERS = [
     ["kinematics", "flow", "compiled", "ik"],
     ["points", "losses", "synthetic", "plots", "tabletop", "dynamics"],
     ["solve_options", "solution", "prepared", "horizon_terms", "horizon_kernels", "horizon_start_kernels",
-     "horizon_start", "symbolic_problem", "horizon_problem", "eef_mode", "per_step_mode", "solve"],
+     "prepare_kernels", "horizon_start", "symbolic_problem", "horizon_problem", "eef_mode", "per_step_mode", "solve"],
     ["timing", "gripper", "grasp"],
     ["data"],
     ["learn", "sim"],
