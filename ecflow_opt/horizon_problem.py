@@ -191,7 +191,10 @@ class HorizonProblem:
 
 
 def horizon_points(prep: PreparedPoints) -> HorizonPoints:
-    """The kept points sorted by joint, in their joint's frame, with targets, normalised weights and P."""
+    """The kept points sorted by joint, in their joint's frame, with targets, normalised weights and P; in one
+    kernel with ``jit`` once the kernels are loaded (:func:`ecflow_opt.prepare_kernels.horizon_points`)."""
+    if prep.options.jit and _JIT["prepare"] is not None:
+        return _JIT["prepare"].horizon_points(prep)
     robot = prep.robot
     idx = np.flatnonzero(prep.kept)
     joint = robot.link_joints[prep.link_of[idx]]

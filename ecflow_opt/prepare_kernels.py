@@ -4,7 +4,8 @@ One pass per point does what :func:`ecflow_opt.solve.prepare` does with numpy: v
 image, the point filter (:func:`~ecflow_opt.points.filter_points`), the ``box_3d`` assignment
 (:func:`~ecflow_opt.points.assign_points`; the nearest surface sample of each candidate link found by a
 scan over that link's samples, which is what the k-d tree finds), the link-frame coordinates at q0 and the
-weights (:class:`~ecflow_opt.prepared.PreparedPoints`). Those numpy functions are the reference the kernel is
+weights (:class:`~ecflow_opt.prepared.PreparedPoints`); a second kernel sorts the kept points by joint for the
+terms (:func:`~ecflow_opt.horizon_problem.horizon_points`). Those numpy functions are the reference the kernel is
 tested against (``tests/test_prepare_kernels.py``: the same points, links, coordinates and weights); numpy's
 per-call overhead on a few dozen small arrays, not arithmetic, is what the kernel saves.
 """
@@ -16,7 +17,9 @@ import numpy as np
 from .camera import Camera
 from .flow import Flow
 from .horizon_kernels import kernel
+from .horizon_terms import WEIGHT_FLOOR, HorizonPoints
 from .points import BOX_MARGIN_M, NEAREST_SURFACE_RATIO, NO_LINK
+from .prepared import PreparedPoints
 from .robot import Robot
 from .solve_options import SolveOptions
 
@@ -168,6 +171,41 @@ def _coordinates_and_weights(X, vis, kept, link_of, ref_poses, excluded, link_ba
                 weights[i, t] = 0.0
 
 
+@kernel
+def _layout(kept, link_of, p_link, weights, uv, joint_of_link, link_in_joint, K, weight_floor, x, uvT, w, order,
+            bounds):
+    """The kept points sorted by joint (stably, a counting sort over the K joints): x (M, 4) in their joint's
+    frame, uvT (T, M, 2) targets, w (T, M) normalised weights, order (M,) their places among the kept points,
+    bounds (K + 1,) each joint's run."""
+    N, T = weights.shape
+    bounds[:] = 0
+    for i in range(N):
+        if kept[i]:
+            bounds[joint_of_link[link_of[i]] + 1] += 1
+    for k in range(K):
+        bounds[k + 1] += bounds[k]
+    fill, rank, total = bounds[:K].copy(), 0, 0.0
+    for i in range(N):
+        if not kept[i]:
+            continue
+        j = link_of[i]
+        m = fill[joint_of_link[j]]
+        fill[joint_of_link[j]] += 1
+        order[m] = rank
+        rank += 1
+        for r in range(4):
+            x[m, r] = (link_in_joint[j, r, 0] * p_link[i, 0] + link_in_joint[j, r, 1] * p_link[i, 1]
+                       + link_in_joint[j, r, 2] * p_link[i, 2] + link_in_joint[j, r, 3])
+        for t in range(T):
+            uvT[t, m, 0], uvT[t, m, 1] = uv[i, t + 1, 0], uv[i, t + 1, 1]
+            w[t, m] = weights[i, t]
+            total += weights[i, t]
+    scale = 1.0 / max(total, weight_floor)
+    for t in range(T):
+        for m in range(len(order)):
+            w[t, m] *= scale
+
+
 class RobotConstants:
     """What the kernels read of a robot, gathered once: box centres and half sizes with the margin, volumes,
     joints, and every link's surface samples laid end to end, each link's sorted along its longest extent."""
@@ -178,6 +216,7 @@ class RobotConstants:
         self.half = (upper - lower) / 2 + BOX_MARGIN_M
         self.volume = np.prod(upper - lower, axis=1)
         self.joint_of = np.asarray(robot.link_joints, dtype=np.int64)
+        self.link_in_joint = np.ascontiguousarray(robot.link_in_joint, dtype=float)
         sorted_samples, axes = [], []
         for link in robot.links:
             pts = np.asarray(link.surface_points, dtype=float).reshape(-1, 3)
@@ -226,6 +265,18 @@ def prepare_arrays(robot: Robot, camera: Camera, flow: Flow, X: np.ndarray, pose
     return vis, kept, link_of, p_link, weights, {n: int(removed[s]) for n, s in zip(names, slots, strict=True)}
 
 
+def horizon_points(prep: PreparedPoints) -> HorizonPoints:
+    """:func:`ecflow_opt.horizon_problem.horizon_points` in one kernel."""
+    robot, c = prep.robot, robot_constants(prep.robot)
+    M, T, K = int(prep.kept.sum()), prep.T, robot.model.njoints
+    x, uv, w = np.empty((M, 4)), np.empty((T, M, 2)), np.empty((T, M))
+    order, bounds = np.empty(M, dtype=np.int64), np.empty(K + 1, dtype=np.int64)
+    _layout(prep.kept, prep.link_of, prep.p_link, prep.weights, np.ascontiguousarray(prep.flow.uv, dtype=float),
+            c.joint_of, c.link_in_joint, K, WEIGHT_FLOOR, x, uv, w, order, bounds)
+    segments = [(k, int(bounds[k]), int(bounds[k + 1])) for k in range(K) if bounds[k + 1] > bounds[k]]
+    return HorizonPoints(x=x, uv=uv, w=w, segments=segments, P=prep.camera.projection_matrix, order=order)
+
+
 def warm() -> None:
     """Run the kernels once on a small problem: compiles them, or loads them from numba's cache."""
     from .robot_loading import load_robot
@@ -234,4 +285,7 @@ def warm() -> None:
     robot = load_robot("franka")
     scene = synthetic_scene("franka", horizon=2, n_points=8, seed=0)
     poses = np.repeat(np.eye(4)[None], len(robot.links), axis=0)
-    prepare_arrays(robot, scene.flow.camera, scene.flow, scene.flow.points_3d, poses, poses, SolveOptions())
+    arrays = prepare_arrays(robot, scene.flow.camera, scene.flow, scene.flow.points_3d, poses, poses, SolveOptions())
+    vis, kept, link_of, p_link, weights, removed = arrays
+    horizon_points(PreparedPoints(robot, scene.flow.camera, scene.flow, vis, scene.flow.q0, kept, link_of, p_link,
+                                  SolveOptions(), removed, weights))

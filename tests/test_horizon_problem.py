@@ -51,7 +51,8 @@ def test_the_levenberg_marquardt_start_leaves_ipopt_the_same_answer_in_fewer_ite
         assert started.stats["iterations"] < plain.stats["iterations"]
         gap = np.linalg.norm(started.eef_poses[:, :3, 3] - plain.eef_poses[:, :3, 3], axis=1)
         assert gap.max() < 5e-5
-    problem = next(p for key, p in horizon_problem._PROBLEMS.items() if key[1] == robot.name and key[-1] == 8)
+    problem = next(p for key, p in horizon_problem._PROBLEMS.items()
+                   if key[1] == robot.name and key[-1] == 8 and not key[-2])  # the numpy terms, 8 start steps
     q0 = np.tile(scene.flow.q0, (scene.flow.horizon, 1))
     cost0 = problem.terms.cost(q0)
     q = levenberg_marquardt_start(problem.terms, q0, robot.lower, robot.upper, 8)
@@ -71,10 +72,10 @@ def test_hessian_pattern_is_the_block_tridiagonal_upper_triangle():
 
 
 def test_jit_solves_with_numpy_until_the_kernels_load_then_switches(franka, monkeypatch):
-    """A jit problem met before the kernels have loaded is solved at once by the numpy terms (the load runs
-    in the background), then by the kernels: the same answer both times."""
+    """A jit problem met before the kernels have loaded is solved at once by the numpy terms and preparation
+    (the load runs in the background), then by the kernels: the same answer both times."""
     pytest.importorskip("numba")
-    monkeypatch.setattr(horizon_problem, "_JIT", {"module": None, "thread": None, "error": None})
+    monkeypatch.setattr(horizon_problem, "_JIT", {"module": None, "prepare": None, "thread": None, "error": None})
     monkeypatch.setattr(horizon_problem, "_PROBLEMS", {})
     gate = threading.Event()
     monkeypatch.setattr(horizon_problem, "_load_kernels", lambda: (gate.wait(60), _REAL_LOAD()))

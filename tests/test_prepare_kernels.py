@@ -16,7 +16,7 @@ from ecflow_opt.synthetic import synthetic_scene
 
 pytest.importorskip("numba")
 from ecflow_opt import prepare_kernels  # noqa: E402
-from ecflow_opt.horizon_problem import compile_kernels  # noqa: E402
+from ecflow_opt.horizon_problem import compile_kernels, horizon_points  # noqa: E402
 
 DEPTH_NOISE_M = 0.004
 ON_A_FACE_M = 1e-12  # a point this close to a box face is inside or not by rounding: either answer is right
@@ -104,3 +104,20 @@ def test_nearest_sample_sweep_equals_the_kd_tree(seed):
         got = prepare_kernels._nearest_sample(p, consts.samples, consts.sample_axis[j], consts.sample_bounds[j],
                                               consts.sample_bounds[j + 1])
         assert got == pytest.approx(tree.query(p + offsets[j])[0], abs=1e-12)
+
+
+@pytest.mark.parametrize("robot_name", ["franka", "sawyer"])
+def test_compiled_horizon_points_equal_numpy(robot_name, request):
+    robot = request.getfixturevalue(robot_name)
+    for seed in range(4):
+        for flow in _flows(robot, seed):
+            camera, q0, depth, points = _observation(flow, robot, None, None, None, None)
+            prep = _prepare(flow, robot, camera, q0, depth, points, "full", SolveOptions())
+            got = prepare_kernels.horizon_points(prep)
+            want = horizon_points(prep)  # numpy: prep's options say no jit
+            assert got.segments == want.segments
+            np.testing.assert_array_equal(got.order, want.order)
+            np.testing.assert_allclose(got.x, want.x, rtol=0, atol=1e-15)
+            np.testing.assert_array_equal(got.uv, want.uv)
+            np.testing.assert_allclose(got.w, want.w, rtol=1e-13, atol=0)
+            np.testing.assert_array_equal(got.P, want.P)
