@@ -29,14 +29,15 @@ NOT_VISIBLE, STATIC, INVALID_DEPTH, NO_LINK_FOUND, EXCLUDED = range(5)
 
 @kernel
 def _filter(uv, visible, X, size, cam_t, cam_z, threshold, min_pairs, min_motion2, depth_range, enabled, vis,
-            kept, removed):
-    """vis (N, F): the visibilities, zero outside the image; kept (N,): the filter's verdict; removed: counts."""
+            inside, kept, removed):
+    """vis (N, F): the visibilities, zero outside the image; inside (N, F): in the image; kept (N,): the
+    filter's verdict; removed: counts."""
     N, F = visible.shape
     for i in range(N):
         for f in range(F):
             u, v = uv[i, f, 0], uv[i, f, 1]
-            inside = u >= -0.5 and u <= size[0] - 0.5 and v >= -0.5 and v <= size[1] - 0.5  # NaN: outside
-            vis[i, f] = visible[i, f] if inside else 0.0
+            inside[i, f] = u >= -0.5 and u <= size[0] - 0.5 and v >= -0.5 and v <= size[1] - 0.5  # NaN: outside
+            vis[i, f] = visible[i, f] if inside[i, f] else 0.0
         finite = np.isfinite(X[i, 0]) and np.isfinite(X[i, 1]) and np.isfinite(X[i, 2])
         if not enabled:
             kept[i] = finite
@@ -137,9 +138,11 @@ def _assign(X, kept, poses, centre, half, volume, joint_of, samples, sample_axis
 
 
 @kernel
-def _coordinates_and_weights(X, vis, kept, link_of, ref_poses, excluded, link_balance, p_link, weights, removed):
+def _coordinates_and_weights(X, vis, inside, threshold, kept, link_of, ref_poses, excluded, link_balance, p_link,
+                             weights, frame_counts, removed):
     """p_link (N, 3) of every assigned point at the reference poses; kept less the points without a link and
-    on excluded links; weights (N, T) w_{i,t} = v_{i,t} · mean_{i∈j} v_{i,t} · n_j^(−α)."""
+    on excluded links; weights (N, T) w_{i,t} = v_{i,t} · mean_{i∈j} v_{i,t} · n_j^(−α); frame_counts (2, T)
+    the kept points seen, and those outside the image, per future frame."""
     N, F = vis.shape
     L = len(excluded)
     count, link_sum = np.zeros(L), np.zeros((L, F - 1))
@@ -162,10 +165,13 @@ def _coordinates_and_weights(X, vis, kept, link_of, ref_poses, excluded, link_ba
         count[j] += 1.0
         for t in range(F - 1):
             link_sum[j, t] += vis[i, t + 1]
+    frame_counts[:] = 0
     for i in range(N):
         j = link_of[i]
         for t in range(F - 1):
             if kept[i]:
+                frame_counts[0, t] += vis[i, t + 1] >= threshold
+                frame_counts[1, t] += not inside[i, t + 1]
                 weights[i, t] = vis[i, t + 1] * (link_sum[j, t] * (count[j] ** -link_balance / count[j]))
             else:
                 weights[i, t] = 0.0
@@ -240,29 +246,32 @@ def robot_constants(robot: Robot) -> RobotConstants:
 
 def prepare_arrays(robot: Robot, camera: Camera, flow: Flow, X: np.ndarray, poses: np.ndarray,
                    ref_poses: np.ndarray, options: SolveOptions) -> tuple:
-    """(vis, kept, link_of, p_link, weights, removed) of ``flow``'s points lifted to ``X`` (N, 3), assigned with
-    the links at ``poses`` (L, 4, 4) and expressed in them at ``ref_poses`` (see the module docstring)."""
+    """(vis, kept, link_of, p_link, weights, frame_counts, removed) of ``flow``'s points lifted to ``X`` (N, 3),
+    assigned with the links at ``poses`` (L, 4, 4) and expressed in them at ``ref_poses`` (see the module
+    docstring)."""
     c, pf = robot_constants(robot), options.point_filter
     N, F = flow.visible.shape
-    vis, kept, removed = np.empty((N, F)), np.empty(N, dtype=np.bool_), np.zeros(5, dtype=np.int64)
+    vis, inside, kept = np.empty((N, F)), np.empty((N, F), dtype=np.bool_), np.empty(N, dtype=np.bool_)
+    removed = np.zeros(5, dtype=np.int64)
     Tc = camera.T_world_camera
     X, uv, visible = (np.ascontiguousarray(a, dtype=float) for a in (X, flow.uv, flow.visible))  # one signature
     _filter(uv, visible, X, np.array([camera.width, camera.height], dtype=float), Tc[:3, 3], Tc[:3, 2],
             pf.visibility_threshold, pf.min_consistent_pairs, pf.min_motion_px**2,
-            np.asarray(pf.depth_range, dtype=float), pf.enabled, vis, kept, removed)
+            np.asarray(pf.depth_range, dtype=float), pf.enabled, vis, inside, kept, removed)
     link_of = np.empty(N, dtype=np.int64)
     _assign(X, kept, np.ascontiguousarray(poses), c.centre, c.half, c.volume, c.joint_of, c.samples,
             c.sample_axis, c.sample_bounds, link_of, np.empty((len(c.volume), 3)))
     excluded = np.zeros(len(c.volume), dtype=np.bool_)
     excluded[[robot.link_index(name) for name in options.exclude_links]] = True
-    p_link, weights = np.empty((N, 3)), np.empty((N, F - 1))
-    _coordinates_and_weights(X, vis, kept, link_of, np.ascontiguousarray(ref_poses), excluded,
-                             float(options.link_balance), p_link, weights, removed)
+    p_link, weights, counts = np.empty((N, 3)), np.empty((N, F - 1)), np.empty((2, F - 1), dtype=np.int64)
+    _coordinates_and_weights(X, vis, inside, pf.visibility_threshold, kept, link_of, np.ascontiguousarray(ref_poses),
+                             excluded, float(options.link_balance), p_link, weights, counts, removed)
     names = (["not_visible", "static", "invalid_depth"] if pf.enabled else ["invalid_depth"]) + ["no_link"]
     slots = ([NOT_VISIBLE, STATIC, INVALID_DEPTH] if pf.enabled else [INVALID_DEPTH]) + [NO_LINK_FOUND]
     if options.exclude_links:
         names, slots = [*names, "excluded_link"], [*slots, EXCLUDED]
-    return vis, kept, link_of, p_link, weights, {n: int(removed[s]) for n, s in zip(names, slots, strict=True)}
+    removed_by = {n: int(removed[s]) for n, s in zip(names, slots, strict=True)}
+    return vis, kept, link_of, p_link, weights, counts, removed_by
 
 
 def horizon_points(prep: PreparedPoints) -> HorizonPoints:
@@ -286,6 +295,6 @@ def warm() -> None:
     scene = synthetic_scene("franka", horizon=2, n_points=8, seed=0)
     poses = np.repeat(np.eye(4)[None], len(robot.links), axis=0)
     arrays = prepare_arrays(robot, scene.flow.camera, scene.flow, scene.flow.points_3d, poses, poses, SolveOptions())
-    vis, kept, link_of, p_link, weights, removed = arrays
+    vis, kept, link_of, p_link, weights, counts, removed = arrays
     horizon_points(PreparedPoints(robot, scene.flow.camera, scene.flow, vis, scene.flow.q0, kept, link_of, p_link,
-                                  SolveOptions(), removed, weights))
+                                  SolveOptions(), removed, weights, counts))

@@ -30,8 +30,9 @@ class PreparedPoints:
     Attributes:
         vis: (N, T+1) visibility, zero outside the image. kept: (N,) the points the solve uses.
         link_of: (N,) link index or -1. p_link: (N, 3) link-frame coordinates at q0 (NaN off-link).
-        removed: points removed per filter criterion. weights: (N, T) w_{i,t} for frames 1..T (computed
-            when not given; the ``jit`` preparation gives them).
+        removed: points removed per filter criterion. weights: (N, T) w_{i,t} for frames 1..T.
+        frame_counts: (2, T) the kept points seen, and those outside the image, at frames 1..T.
+        weights and frame_counts are computed when not given (the ``jit`` preparation gives them).
         seen: (N, T+1) whether each point counts as visible (``point_filter.visibility_threshold``).
     """
 
@@ -46,12 +47,18 @@ class PreparedPoints:
     options: SolveOptions
     removed: dict
     weights: np.ndarray | None = None
+    frame_counts: np.ndarray | None = None
     seen: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
         self.seen = self.vis >= self.options.point_filter.visibility_threshold
-        if self.weights is not None:
-            return
+        if self.frame_counts is None:
+            outside = ~self.camera.in_image(self.flow.uv[self.kept, 1:])
+            self.frame_counts = np.stack([self.seen[self.kept, 1:].sum(axis=0), outside.sum(axis=0)])
+        if self.weights is None:
+            self.weights = self._weights()
+
+    def _weights(self) -> np.ndarray:
         v = self.vis[:, 1:] * self.kept[:, None]
         L, link = len(self.robot.links), np.where(self.kept, self.link_of, 0)
         on_link = np.arange(L)[:, None] == link[self.kept][None, :]  # (L, n_kept)
@@ -60,7 +67,7 @@ class PreparedPoints:
         with np.errstate(invalid="ignore", divide="ignore"):
             scale = count[:, None] ** -self.options.link_balance / count[:, None]
             link_w = np.where(count[:, None] > 0, link_sum * scale, 0.0)
-        self.weights = v * np.where(self.kept[:, None], link_w[np.maximum(self.link_of, 0)], 0.0)
+        return v * np.where(self.kept[:, None], link_w[np.maximum(self.link_of, 0)], 0.0)
 
     @property
     def T(self) -> int:
@@ -73,8 +80,7 @@ class PreparedPoints:
         if n_kept < min_points:
             return (f"too few points on visible links: {n_kept} kept, at least {min_points} needed "
                     f"({self.removed})", None)
-        seen = self.seen[self.kept, 1:].sum(axis=0)
-        outside = 1.0 - self.camera.in_image(self.flow.uv[self.kept, 1:]).mean(axis=0)
+        seen, outside = self.frame_counts[0], self.frame_counts[1] / n_kept
         for t in range(self.T):
             if seen[t] < min_points:
                 return f"too few visible points at frame {t + 1}: {int(seen[t])} < {min_points}", t + 1

@@ -74,6 +74,7 @@ def test_compiled_preparation_equals_numpy(robot_name, request):
                 np.testing.assert_allclose(got.p_link[same], want.p_link[same], atol=1e-14, rtol=0)
                 if same.all():
                     assert got.removed == want.removed
+                    np.testing.assert_array_equal(got.frame_counts, want.frame_counts)
                     np.testing.assert_allclose(got.weights, want.weights, rtol=1e-12, atol=1e-15)
                     compared += 1
     assert compared >= 80  # nearly every case has no point on a face
