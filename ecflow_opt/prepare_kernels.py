@@ -245,10 +245,10 @@ def robot_constants(robot: Robot) -> RobotConstants:
 
 
 def prepare_arrays(robot: Robot, camera: Camera, flow: Flow, X: np.ndarray, poses: np.ndarray,
-                   ref_poses: np.ndarray, options: SolveOptions) -> tuple:
-    """(vis, kept, link_of, p_link, weights, frame_counts, removed) of ``flow``'s points lifted to ``X`` (N, 3),
-    assigned with the links at ``poses`` (L, 4, 4) and expressed in them at ``ref_poses`` (see the module
-    docstring)."""
+                   ref_poses: np.ndarray, options: SolveOptions) -> dict:
+    """:class:`~ecflow_opt.prepared.PreparedPoints`' arrays (vis, kept, link_of, p_link, weights, frame_counts,
+    removed) for ``flow``'s points lifted to ``X`` (N, 3), assigned with the links at ``poses`` (L, 4, 4) and
+    expressed in them at ``ref_poses`` (see the module docstring)."""
     c, pf = robot_constants(robot), options.point_filter
     N, F = flow.visible.shape
     vis, inside, kept = np.empty((N, F)), np.empty((N, F), dtype=np.bool_), np.empty(N, dtype=np.bool_)
@@ -270,8 +270,8 @@ def prepare_arrays(robot: Robot, camera: Camera, flow: Flow, X: np.ndarray, pose
     slots = ([NOT_VISIBLE, STATIC, INVALID_DEPTH] if pf.enabled else [INVALID_DEPTH]) + [NO_LINK_FOUND]
     if options.exclude_links:
         names, slots = [*names, "excluded_link"], [*slots, EXCLUDED]
-    removed_by = {n: int(removed[s]) for n, s in zip(names, slots, strict=True)}
-    return vis, kept, link_of, p_link, weights, counts, removed_by
+    return {"vis": vis, "kept": kept, "link_of": link_of, "p_link": p_link, "weights": weights, "frame_counts": counts,
+            "removed": {n: int(removed[s]) for n, s in zip(names, slots, strict=True)}}
 
 
 def horizon_points(prep: PreparedPoints) -> HorizonPoints:
@@ -295,6 +295,5 @@ def warm() -> None:
     scene = synthetic_scene("franka", horizon=2, n_points=8, seed=0)
     poses = np.repeat(np.eye(4)[None], len(robot.links), axis=0)
     arrays = prepare_arrays(robot, scene.flow.camera, scene.flow, scene.flow.points_3d, poses, poses, SolveOptions())
-    vis, kept, link_of, p_link, weights, counts, removed = arrays
-    horizon_points(PreparedPoints(robot, scene.flow.camera, scene.flow, vis, scene.flow.q0, kept, link_of, p_link,
-                                  SolveOptions(), removed, weights, counts))
+    horizon_points(PreparedPoints(robot, scene.flow.camera, scene.flow, q0=scene.flow.q0, options=SolveOptions(),
+                                  **arrays))

@@ -126,9 +126,8 @@ def _prepare(flow: Flow, robot: Robot, camera: Camera, q0: np.ndarray, depth, po
     if compiled:
         ref = frame_poses(robot, q0)
         poses = ref if flow.gripper0 is None else link_poses(robot, q0, flow.gripper0)
-        *arrays, removed = compiled.prepare_arrays(robot, camera, flow, X, poses, ref, options)
-        vis, kept, link_of, p_link, weights, counts = arrays
-        return PreparedPoints(robot, camera, flow, vis, q0, kept, link_of, p_link, options, removed, weights, counts)
+        arrays = compiled.prepare_arrays(robot, camera, flow, X, poses, ref, options)
+        return PreparedPoints(robot, camera, flow, q0=q0, options=options, **arrays)
     vis = np.where(camera.in_image(flow.uv), flow.visible, 0.0)
     kept, removed = filter_points(flow, camera, X, options.point_filter, visible=vis)
     link_of = np.full(flow.n_points, NO_LINK)
