@@ -86,9 +86,18 @@ def swapped(variant: str, oracle: np.ndarray, tracked: np.ndarray, group: np.nda
     return new
 
 
+def _tracked(tracks: str, name: str) -> np.ndarray:
+    path = Path(tracks) / f"{name}.npz"
+    if not path.exists():
+        raise SystemExit(f"{path} is missing: run `python benchmarks/track_swap.py tracks --out {tracks}` first")
+    return np.load(path)["tracks"].astype(float)
+
+
 def build(data: str, tracks: str, variant: str, out: str) -> None:
     src, dst = Path(data), Path(out)
     ds = open_dataset(src)
+    for name in ds.names:  # every episode's tracks, before anything is written
+        _tracked(tracks, name)
     (dst / "episodes").mkdir(parents=True, exist_ok=True)
     shutil.copy(src / "zarr.json", dst / "zarr.json")
     for name in ds.names:
@@ -96,8 +105,7 @@ def build(data: str, tracks: str, variant: str, out: str) -> None:
         if final.exists():
             continue
         ep = ds.load(name, frames=False)
-        tracked = np.load(Path(tracks) / f"{name}.npz")["tracks"].astype(float)
-        new = swapped(variant, ep.tracks.astype(float), tracked, groups(ep))
+        new = swapped(variant, ep.tracks.astype(float), _tracked(tracks, name), groups(ep))
         shutil.rmtree(tmp, ignore_errors=True)
         subprocess.run(["cp", "-as", str((src / "episodes" / name).resolve()), str(tmp)], check=True)
         shutil.rmtree(tmp / "tracks")
@@ -115,8 +123,7 @@ def errors(data: str, tracks: str) -> dict:
     rows: dict = {}
     for name in ds.names:
         ep = ds.load(name, frames=False)
-        oracle = ep.tracks.astype(float)
-        tracked = np.load(Path(tracks) / f"{name}.npz")["tracks"].astype(float)
+        oracle, tracked = ep.tracks.astype(float), _tracked(tracks, name)
         frames = np.round(np.linspace(0, oracle.shape[1] - 1, 9)).astype(int)[1:]
         moved = tracked[:, frames, :2] - tracked[:, :1, :2]
         err = np.linalg.norm(moved - (oracle[:, frames, :2] - oracle[:, :1, :2]), axis=-1)
@@ -139,12 +146,16 @@ def main() -> None:
     p.add_argument("--json")
     args = p.parse_args()
     if args.step == "tracks":
+        if not args.out:
+            p.error("tracks needs --out")
         Path(args.out).mkdir(parents=True, exist_ok=True)
         names = open_dataset(args.data).names
         with ProcessPoolExecutor(args.workers) as pool:
             for name in pool.map(_track_one, [args.data] * len(names), names, [args.out] * len(names)):
                 print(name, flush=True)
     elif args.step == "build":
+        if not (args.variant and args.out):
+            p.error("build needs --variant and --out")
         build(args.data, args.tracks, args.variant, args.out)
     else:
         table = errors(args.data, args.tracks)
