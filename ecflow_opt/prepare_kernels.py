@@ -1,10 +1,11 @@
 """The points' preparation of ``solve_horizon`` compiled by numba (``jit=True``, ``full`` mode, ``box_3d``).
 
-One pass per point does what :func:`ecflow_opt.solve.prepare` does with numpy: visibility zero outside the
+Loops over the points do what ``ecflow_opt.solve._prepare`` does with numpy: visibility zero outside the
 image, the point filter (:func:`~ecflow_opt.points.filter_points`), the ``box_3d`` assignment
-(:func:`~ecflow_opt.points.assign_points`; the nearest surface sample of each candidate link found by a
-scan over that link's samples, which is what the k-d tree finds), the link-frame coordinates at q0 and the
-weights (:class:`~ecflow_opt.prepared.PreparedPoints`); a second kernel sorts the kept points by joint for the
+(:func:`~ecflow_opt.points.assign_points`; an ambiguous point's nearest surface sample on each candidate link
+found by a sweep over the link's samples sorted along its longest extent: exact, what the k-d tree finds), the
+link-frame coordinates at q0, the weights and the pre-checks' per-frame counts
+(:class:`~ecflow_opt.prepared.PreparedPoints`); a second kernel sorts the kept points by joint for the
 terms (:func:`~ecflow_opt.horizon_problem.horizon_points`). Those numpy functions are the reference the kernel is
 tested against (``tests/test_prepare_kernels.py``: the same points, links, coordinates and weights); numpy's
 per-call overhead on a few dozen small arrays, not arithmetic, is what the kernel saves.
