@@ -86,18 +86,22 @@ def swapped(variant: str, oracle: np.ndarray, tracked: np.ndarray, group: np.nda
     return new
 
 
-def _tracked(tracks: str, name: str) -> np.ndarray:
+def _tracks_path(tracks: str, name: str) -> Path:
     path = Path(tracks) / f"{name}.npz"
     if not path.exists():
         raise SystemExit(f"{path} is missing: run `python benchmarks/track_swap.py tracks --out {tracks}` first")
-    return np.load(path)["tracks"].astype(float)
+    return path
+
+
+def _tracked(tracks: str, name: str) -> np.ndarray:
+    return np.load(_tracks_path(tracks, name))["tracks"].astype(float)
 
 
 def build(data: str, tracks: str, variant: str, out: str) -> None:
     src, dst = Path(data), Path(out)
     ds = open_dataset(src)
-    for name in ds.names:  # every episode's tracks, before anything is written
-        _tracked(tracks, name)
+    for name in ds.names:  # every episode's tracks there, before anything is written
+        _tracks_path(tracks, name)
     (dst / "episodes").mkdir(parents=True, exist_ok=True)
     shutil.copy(src / "zarr.json", dst / "zarr.json")
     for name in ds.names:

@@ -13,6 +13,8 @@ per-call overhead on a few dozen small arrays, not arithmetic, is what the kerne
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 
 from .camera import Camera
@@ -235,14 +237,14 @@ class RobotConstants:
         self.sample_bounds = np.cumsum([0] + [len(link.surface_points) for link in robot.links]).astype(np.int64)
 
 
-_CONSTANTS: dict[int, tuple[Robot, RobotConstants]] = {}
+_CONSTANTS: weakref.WeakKeyDictionary[Robot, RobotConstants] = weakref.WeakKeyDictionary()
 
 
 def robot_constants(robot: Robot) -> RobotConstants:
-    held = _CONSTANTS.get(id(robot))
-    if held is None or held[0] is not robot:
-        held = _CONSTANTS[id(robot)] = (robot, RobotConstants(robot))
-    return held[1]
+    """The robot's :class:`RobotConstants`, gathered on first use and kept while the robot lives."""
+    if robot not in _CONSTANTS:
+        _CONSTANTS[robot] = RobotConstants(robot)
+    return _CONSTANTS[robot]
 
 
 def prepare_arrays(robot: Robot, camera: Camera, flow: Flow, X: np.ndarray, poses: np.ndarray,
