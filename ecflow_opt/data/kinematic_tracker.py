@@ -15,7 +15,10 @@ robot explains its own points' motion with a handful of joint angles, so the ref
    within one window. Beside them, anchors: corners of frame 0 (lifted at its known configuration) tracked
    through the whole video for as long as the tracker's forward-backward check holds, so that the chain of
    windows cannot wander off frame 0's configuration.
-3. **Lay on the outline**: a chain of relative fits drifts, and the distal joints are weakly seen by a few
+3. **Refit each frame** to the window's features at that frame with a prior that the hand keeps frame 0's
+   world orientation where the image does not say otherwise (:mod:`.frame_fit`): the hand's roll is seen by
+   few features, and by none while it hides behind the arm.
+4. **Lay on the outline**: a chain of relative fits drifts, and the distal joints are weakly seen by a few
    features. The robot's outline against the scene is seen in every frame: each frame's fit is corrected so
    that the rendered outline of the arm lies on the image's (:mod:`.silhouette`: a colour model of robot and
    scene from frame 0's kinematic mask, less what the video's depth shows hidden where it has depth; outline
@@ -23,7 +26,7 @@ robot explains its own points' motion with a handful of joint angles, so the ref
    window fit's step; the next window starts from there. Only where frame 0's colours tell robot from scene
    along its outline (:meth:`~.silhouette.ColourModel.separation` ≥ :data:`MIN_OUTLINE_SEPARATION`): a grey
    arm over a grey scene has no outline to lay it on.
-4. **Re-project** every point through the fitted kinematics, uv_{i,t} = π(T_j(q_t) p_i), visible where it is
+5. **Re-project** every point through the fitted kinematics, uv_{i,t} = π(T_j(q_t) p_i), visible where it is
    in the image and no nearer part of the robot covers it (the fitted model's own depth order).
 
 The fingers, which the arm model (gripper joints locked) cannot explain, ride on the fitted hand at the opening
@@ -44,6 +47,7 @@ from ..points import NO_LINK, PointFilter, link_coordinates, link_points_to_worl
 from ..robot import Robot
 from ..robot_loading import load_robot
 from ..solve import solve_horizon
+from .frame_fit import ORIENTATION_PRIOR_PX2, fit_frame, hand_axes
 from .masks import kinematic_mask, kinematic_render
 from .silhouette import ColourModel, align_to_outline
 from .trackers import LucasKanadeTracker
@@ -77,6 +81,7 @@ class KinematicRefinedTracker:
         anchors: also fit frame-0 features tracked through the whole video while the base tracker trusts them
             (its forward-backward check): they tie the window chain to frame 0's known configuration.
         outline: correct every frame's fit on the robot's outline in the image (:mod:`.silhouette`).
+        orientation_prior: λ of the hand's orientation prior in each frame's refit (:mod:`.frame_fit`; 0: none).
         fit_options: ``solve_horizon`` options of the fit, over :data:`FIT_OPTIONS`.
         window: frames per fitted window.
         depth_tolerance_m: the self-occlusion test's tolerance.
@@ -86,13 +91,15 @@ class KinematicRefinedTracker:
 
     def __init__(self, robot: str | Robot, base=None, window: int = WINDOW_FRAMES,
                  depth_tolerance_m: float = DEPTH_TOLERANCE_M, anchors: bool = True, outline: bool = True,
-                 **fit_options):
+                 orientation_prior: float = ORIENTATION_PRIOR_PX2, **fit_options):
         if window < 1:
             raise InvalidInputError(f"window must be >= 1 frames, got {window}")
         self.robot, self.base = load_robot(robot), base or LucasKanadeTracker()
         self.window, self.depth_tolerance_m = int(window), float(depth_tolerance_m)
         self.fit_options = {**FIT_OPTIONS, **fit_options}
-        self.anchors, self.outline = anchors, outline
+        if orientation_prior < 0:
+            raise InvalidInputError(f"orientation_prior must be >= 0 (px²), got {orientation_prior}")
+        self.anchors, self.outline, self.orientation_prior = anchors, outline, float(orientation_prior)
         self.last_fit: np.ndarray | None = None  # the fitted joint trajectory (F, n) of the last video
         self.last_openings: np.ndarray | None = None  # and its gripper joint positions (F, k)
         self.last_separation: float | None = None  # frame 0's colour separation at the outline (outline on)
@@ -167,23 +174,18 @@ class KinematicRefinedTracker:
 
     def fit(self, video: Video, q0: np.ndarray, g0, anchors=None) -> np.ndarray:
         """The joint trajectory (F, n) whose projections explain the base tracker's tracks of the robot's own
-        features, chosen afresh at each window's start (see :meth:`features`), each frame then laid on the
-        robot's outline where ``outline`` is on and frame 0's colours show the outline."""
+        features, chosen afresh at each window's start (see :meth:`features`), each frame then refitted to its
+        features with the hand's orientation prior (:mod:`.frame_fit`) and laid on the robot's outline where
+        ``outline`` is on and frame 0's colours show the outline."""
         robot, cam, F = self.robot, video.camera, video.n_frames
-        colours = self.last_separation = None
-        if self.outline:
-            depth0 = None if video.depth is None else video.depth[0]  # what the sensor shows hidden is scene
-            mask0 = kinematic_mask(robot, cam, q0, g0, depth=depth0)[0]
-            colours = ColourModel(video.frames[0], mask0)
-            self.last_separation = colours.separation(video.frames[0], mask0)
-            if self.last_separation < MIN_OUTLINE_SEPARATION:
-                colours = None
-        qs = [q0]
+        self.last_separation = None
+        colours = self._colours(video, q0, g0) if self.outline else None
+        qs, hand0 = [q0], hand_axes(robot, q0)
         for start in range(0, F - 1, self.window):
             end = min(start + self.window, F - 1)
             q_s = qs[-1]
             uv0, link_of, p_link = self.features(video.frames[start], cam, q_s, g0)
-            sol = None
+            sol = raw = None
             if len(uv0) >= MIN_FEATURES:
                 piece = Video(video.frames[start : end + 1], video.fps, name=video.name, camera=cam)
                 raw = self.base.track(piece, uv0)
@@ -199,20 +201,35 @@ class KinematicRefinedTracker:
                 sol = solve_horizon(flow, robot, **self.fit_options)
             solved = sol is not None and (sol.status == "solved" or sol.status.startswith("untrustworthy"))
             window = sol.q if solved else np.tile(q_s, (end - start, 1))  # an unexplainable window holds still
-            qs.extend(window if colours is None else self._outline_fit(video, start, q_s, window, g0, colours))
+            features = (raw, link_of, p_link, hand0) if solved else None
+            qs.extend(self._refine(video, start, q_s, window, g0, features, colours))
         return np.asarray(qs)
 
-    def _outline_fit(self, video: Video, start: int, q_s: np.ndarray, window: np.ndarray, g0,
-                     colours: ColourModel) -> list[np.ndarray]:
-        """The window's fit corrected frame by frame on the robot's outline, each frame starting from the
-        corrected previous one moved by the window fit's step."""
-        links = self._fitted_links()
+    def _colours(self, video: Video, q0: np.ndarray, g0) -> ColourModel | None:
+        """Frame 0's colour model of robot and scene, where it tells them apart along the outline."""
+        depth0 = None if video.depth is None else video.depth[0]  # what the sensor shows hidden is scene
+        mask0 = kinematic_mask(self.robot, video.camera, q0, g0, depth=depth0)[0]
+        colours = ColourModel(video.frames[0], mask0)
+        self.last_separation = colours.separation(video.frames[0], mask0)
+        return colours if self.last_separation >= MIN_OUTLINE_SEPARATION else None
+
+    def _refine(self, video: Video, start: int, q_s: np.ndarray, window: np.ndarray, g0, features,
+                colours: ColourModel | None) -> list[np.ndarray]:
+        """The window's fit corrected frame by frame, each frame starting from the corrected previous one moved
+        by the window fit's step: refitted to the window's features at that frame under the hand's orientation
+        prior (``features``: the window's tracks, their links, link-frame points and the reference hand axes;
+        None where the window held still), then laid on the outline (``colours``, if any)."""
+        robot, cam, links = self.robot, video.camera, self._fitted_links()
         out, prev_fit, prev = [], q_s, q_s
-        for t, q in enumerate(window, start=start + 1):
-            prev = align_to_outline(self.robot, video.camera, prev + (q - prev_fit), g0,
-                                    colours.probability(video.frames[t]), links)
-            prev = np.clip(prev, self.robot.lower, self.robot.upper)  # the outline may not carry a joint past it
-            prev_fit = q
+        for k, q in enumerate(window, start=1):
+            q_c = prev + (q - prev_fit)
+            if features is not None:
+                raw, link_of, p_link, hand0 = features
+                q_c = fit_frame(robot, cam, q_c, raw[:, k, :2], raw[:, k, 2], link_of, p_link, hand0,
+                                self.orientation_prior)
+            if colours is not None:
+                q_c = align_to_outline(robot, cam, q_c, g0, colours.probability(video.frames[start + k]), links)
+            prev_fit, prev = q, np.clip(q_c, robot.lower, robot.upper)  # the outline may not carry a joint past it
             out.append(prev)
         return out
 

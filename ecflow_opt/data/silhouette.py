@@ -20,6 +20,7 @@ from ..errors import InvalidInputError
 from ..kinematics import frame_poses, point_jacobians
 from ..points import link_coordinates, link_points_to_world
 from ..robot import Robot
+from .frame_fit import damped_step
 from .masks import kinematic_render
 
 COLOUR_LEVELS = 16  # quantisation levels per RGB channel of the colour model
@@ -149,6 +150,5 @@ def _gauss_newton(robot: Robot, camera: Camera, q: np.ndarray, link_of, p_link, 
         J = np.einsum("ij,ijk->ik", normal, camera.project_jacobian(X) @ point_jacobians(robot, q, link_of, p_link))
         r = np.einsum("ij,ij->i", uv - target, normal)
         w = 1.0 / (1.0 + (r / CAUCHY_SCALE_PX) ** 2)
-        step = np.linalg.solve(J.T @ (J * w[:, None]) + damping, -(J.T @ (w * r)) - damping @ (q - start))
-        q = np.clip(q + step, robot.lower, robot.upper)
+        q = np.clip(q + damped_step(J, r, w, damping, q - start), robot.lower, robot.upper)
     return q
