@@ -122,7 +122,8 @@ def build(data: str, tracks: str, variant: str, out: str) -> None:
 def errors(data: str, tracks: str) -> dict:
     """Per task and link group: median and p90 error (px) of the tracked displacement uv(k) − uv(0) against
     the oracle's at the 8 frames a nearest-demo replay reads (uniform over the video), where the oracle sees
-    the point."""
+    the point; and under ``all`` issue 19's measure over every point and frame: the error of uv(k) itself where
+    the oracle sees the point, and the agreement of the visibility with the oracle's."""
     ds = open_dataset(data)
     rows: dict = {}
     for name in ds.names:
@@ -132,11 +133,15 @@ def errors(data: str, tracks: str) -> dict:
         moved = tracked[:, frames, :2] - tracked[:, :1, :2]
         err = np.linalg.norm(moved - (oracle[:, frames, :2] - oracle[:, :1, :2]), axis=-1)
         seen = oracle[:, frames, 2] > 0.5
-        group = groups(ep)
+        group, row = groups(ep), rows.setdefault(ep.meta["task"], {})
         for g in ("arm", "wrist", "fingers"):
-            rows.setdefault(ep.meta["task"], {}).setdefault(g, []).extend(err[group == g][seen[group == g]])
+            row.setdefault(g, []).extend(err[group == g][seen[group == g]])
+        seen_all = oracle[:, 1:, 2] > 0.5
+        row.setdefault("all", []).extend(np.linalg.norm(tracked[:, 1:, :2] - oracle[:, 1:, :2], axis=-1)[seen_all])
+        row.setdefault("agreement", []).append(float(((tracked[:, 1:, 2] > 0.5) == seen_all).mean()))
     return {task: {g: {"median_px": float(np.median(v)), "p90_px": float(np.percentile(v, 90)), "n": len(v)}
-                   for g, v in r.items()} for task, r in sorted(rows.items())}
+                   for g, v in r.items() if g != "agreement"} | {"visibility_agreement": float(np.mean(r["agreement"]))}
+            for task, r in sorted(rows.items())}
 
 
 def main() -> None:
@@ -163,10 +168,12 @@ def main() -> None:
         build(args.data, args.tracks, args.variant, args.out)
     else:
         table = errors(args.data, args.tracks)
-        print("| task | arm median / p90 (px) | wrist | fingers |\n|---|---|---|---|")
+        print("| task | arm median / p90 (px) | wrist | fingers | all, every frame | visibility agreement |\n"
+              "|---|---|---|---|---|---|")
         for task, r in table.items():
             print(f"| {task} | " + " | ".join(f"{r[g]['median_px']:.2f} / {r[g]['p90_px']:.2f}"
-                                             for g in ("arm", "wrist", "fingers")) + " |")
+                                             for g in ("arm", "wrist", "fingers", "all"))
+                  + f" | {r['visibility_agreement']:.3f} |")
         if args.json:
             Path(args.json).write_text(json.dumps({"code_version": code_version(), "data": args.data,
                                                     "tracks": args.tracks, "per_task": table}, indent=1))
