@@ -143,3 +143,6 @@ def test_kinematic_refinement_needs_the_robot_camera_and_first_state():
     frames = np.zeros((3, 24, 32, 3), np.uint8)
     with pytest.raises(InvalidInputError, match="frame-0 joint state"):
         KinematicRefinedTracker("sawyer").track(Video(frames, 10.0, name="v"), np.array([[3.0, 4.0]]))
+    for bad in (-1.0, float("nan")):
+        with pytest.raises(InvalidInputError, match="orientation_prior"):
+            KinematicRefinedTracker("sawyer", orientation_prior=bad)

@@ -97,7 +97,7 @@ class KinematicRefinedTracker:
         self.robot, self.base = load_robot(robot), base or LucasKanadeTracker()
         self.window, self.depth_tolerance_m = int(window), float(depth_tolerance_m)
         self.fit_options = {**FIT_OPTIONS, **fit_options}
-        if orientation_prior < 0:
+        if not orientation_prior >= 0:  # NaN too
             raise InvalidInputError(f"orientation_prior must be >= 0 (px²), got {orientation_prior}")
         self.anchors, self.outline, self.orientation_prior = anchors, outline, float(orientation_prior)
         self.last_fit: np.ndarray | None = None  # the fitted joint trajectory (F, n) of the last video
