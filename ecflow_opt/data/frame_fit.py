@@ -50,18 +50,18 @@ def fit_frame(robot: Robot, camera: Camera, q: np.ndarray, uv: np.ndarray, visib
     ``p_link``) explain their pixels ``uv`` (N, 2), the hand held near the orientation ``hand_reference``
     (:func:`hand_axes` of the reference configuration) with weight ``prior`` (0: no prior)."""
     on = np.asarray(visible) > 0.5
-    link_of, p_link, uv = np.asarray(link_of)[on], np.asarray(p_link)[on], np.asarray(uv, dtype=float)[on]
-    start, n = np.asarray(q, dtype=float), robot.n_dof
-    q, hand = start.copy(), np.full(4, robot.eef_link)
-    damping = DAMPING_PX2_PER_RAD2 * np.eye(n)
-    for _ in range(STEPS):
-        X = link_points_to_world(frame_poses(robot, q), link_of, p_link)
-        r = camera.project(X)[0] - uv
-        J = (camera.project_jacobian(X) @ point_jacobians(robot, q, link_of, p_link)).reshape(-1, n)
+    n_seen, n = int(on.sum()), robot.n_dof
+    links = np.concatenate([np.asarray(link_of)[on], np.full(4, robot.eef_link)])  # the hand's axes last
+    points = np.vstack([np.asarray(p_link)[on].reshape(-1, 3), _AXES])
+    uv, start = np.asarray(uv, dtype=float)[on], np.asarray(q, dtype=float)
+    q, damping = start.copy(), DAMPING_PX2_PER_RAD2 * np.eye(n)
+    for _ in range(STEPS):  # one forward kinematics and one Jacobian per step for features and hand alike
+        X, J = link_points_to_world(frame_poses(robot, q), links, points), point_jacobians(robot, q, links, points)
+        r = camera.project(X[:n_seen])[0] - uv
+        J_uv = (camera.project_jacobian(X[:n_seen]) @ J[:n_seen]).reshape(-1, n)
         w = np.repeat(1.0 / (1.0 + np.sum(r**2, axis=1) / FEATURE_ROBUST_PX**2), 2)
-        Jh = point_jacobians(robot, q, hand, _AXES)
-        J_all = np.vstack([J, (Jh[1:] - Jh[0]).reshape(9, n)])
-        r_all = np.concatenate([r.ravel(), hand_axes(robot, q) - hand_reference])
+        J_all = np.vstack([J_uv, (J[n_seen + 1 :] - J[n_seen]).reshape(9, n)])
+        r_all = np.concatenate([r.ravel(), (X[n_seen + 1 :] - X[n_seen]).ravel() - hand_reference])
         w_all = np.concatenate([w, np.full(9, prior)])
         q = np.clip(q + damped_step(J_all, r_all, w_all, damping, q - start), robot.lower, robot.upper)
     return q

@@ -221,10 +221,10 @@ class KinematicRefinedTracker:
         None where the window held still), then laid on the outline (``colours``, if any)."""
         robot, cam, links = self.robot, video.camera, self._fitted_links()
         out, prev_fit, prev = [], q_s, q_s
+        raw, link_of, p_link, hand0 = features if features is not None else (None,) * 4
         for k, q in enumerate(window, start=1):
             q_c = prev + (q - prev_fit)
             if features is not None:
-                raw, link_of, p_link, hand0 = features
                 q_c = fit_frame(robot, cam, q_c, raw[:, k, :2], raw[:, k, 2], link_of, p_link, hand0,
                                 self.orientation_prior)
             if colours is not None:
