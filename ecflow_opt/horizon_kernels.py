@@ -20,6 +20,12 @@ sum_kernel = numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"}
 LOSS_CODES = {"l2": 0, "cauchy": 1, "huber": 2}
 MONOMIALS = ((0, 0), (0, 1), (0, 2), (0, 3), (1, 1), (1, 2), (1, 3), (2, 2), (2, 3), (3, 3))  # x_b x_d, b <= d
 _MONOMIAL_B, _MONOMIAL_D = (np.array(ix) for ix in zip(*MONOMIALS, strict=True))
+# log_at_least_one: ln 2 = LN2_HI + LN2_LO, LN2_HI with its last 21 bits zero (e · LN2_HI exact for |e| < 2^21),
+# the float64 fields, and 2 atanh(z) / (2z) = Σ_k z^(2k) / (2k+1) to k = 9
+LN2_HI, LN2_LO = 6.93147180369123816490e-01, 1.90821492927058770002e-10
+MANTISSA_MASK, EXPONENT_OF_ONE = np.int64((1 << 52) - 1), np.int64(1023 << 52)
+SQRT2, MAX_FLOAT = float(np.sqrt(2.0)), float(np.finfo(float).max)
+ATANH_SERIES = 1.0 / (2.0 * np.arange(10) + 1.0)
 
 
 @kernel
@@ -105,33 +111,72 @@ def _joint_rows(P, PH, M, cols, ncols, G, dG):
 
 
 @kernel
-def _loss(s, loss, c2):
-    """(ρ(s), ρ'(s)) of :func:`ecflow_opt.losses.robust_loss`."""
-    if loss == 1:
-        return c2 * np.log(1.0 + s / c2), 1.0 / (1.0 + s / c2)
-    if loss == 2:
-        root = np.sqrt(1.0 + s / c2)
-        return 2.0 * c2 * (root - 1.0), 1.0 / root
-    return s, 1.0
-
-
-@kernel
-def _points(G, xT, u_t, v_t, w_t, start, stop, loss, c2, sq_t, coef):
-    """One joint's points at one frame: their cost, squared residuals into sq_t, and per point the factors
-    coef (7, M): ∂cost/∂h = (a r_u / z, a r_v / z, −(g_u u + g_v v)), then α (1, −u, −v, u² + v²)."""
-    cost = 0.0
+def _project(G, xT, u_t, v_t, start, stop, sq_t, coef):
+    """One joint's points at one frame, of joint rows G (3x4): squared residuals s into sq_t, and into coef
+    rows 0-4 what the loss pass needs, (r_u / z, r_v / z, u, v, 1 / z). No reduction: the loop vectorises."""
     for i in range(start, stop):
         x0, x1, x2, x3 = xT[0, i], xT[1, i], xT[2, i], xT[3, i]
         iz = 1.0 / max(G[2, 0] * x0 + G[2, 1] * x1 + G[2, 2] * x2 + G[2, 3] * x3, MIN_DEPTH_M)
         u = (G[0, 0] * x0 + G[0, 1] * x1 + G[0, 2] * x2 + G[0, 3] * x3) * iz
         v = (G[1, 0] * x0 + G[1, 1] * x1 + G[1, 2] * x2 + G[1, 3] * x3) * iz
         ru, rv = u - u_t[i], v - v_t[i]
-        s = ru * ru + rv * rv
-        sq_t[i] = s
-        rho, drho = _loss(s, loss, c2)
-        cost += w_t[i] * rho
-        a = 2.0 * w_t[i] * drho
-        g0, g1 = a * ru * iz, a * rv * iz
+        sq_t[i] = ru * ru + rv * rv
+        coef[0, i], coef[1, i], coef[2, i], coef[3, i], coef[4, i] = ru * iz, rv * iz, u, v, iz
+
+
+@kernel
+def log_at_least_one(y, y_bits, m, m_bits, out, lo, hi):
+    """out = ln y on [lo, hi) for finite y ≥ 1, in loops that vectorise (libm's log, one call per element,
+    keeps a loop scalar): y = 2^e m with m ∈ [1, 2) read from y's bits (``y_bits``, ``m_bits``: int64 views
+    of ``y`` and the scratch ``m``), halved into [√½, √2) where over √2 (e + 1), then
+
+        ln y = e ln 2 + 2 atanh(z) = e ln 2 + 2 Σ_k z^(2k+1) / (2k+1),   z = (m − 1) / (m + 1),  |z| ≤ 0.172,
+
+    the series to z¹⁹ (its remainder about 2e-17 relative), ln 2 split in two (``LN2_HI`` exact in e ln 2);
+    within a few ulp of ``np.log`` (tested). Anything else (inf, NaN) goes to ``np.log``."""
+    for i in range(lo, hi):
+        m_bits[i] = (y_bits[i] & MANTISSA_MASK) | EXPONENT_OF_ONE
+    for i in range(lo, hi):
+        big = m[i] > SQRT2
+        mi = m[i] * 0.5 if big else m[i]
+        e = float(((y_bits[i] >> 52) & 0x7FF) - 1023) + (1.0 if big else 0.0)
+        z = (mi - 1.0) / (mi + 1.0)
+        z2 = z * z
+        p = ATANH_SERIES[9]
+        for k in range(8, -1, -1):
+            p = p * z2 + ATANH_SERIES[k]
+        out[i] = e * LN2_HI + (e * LN2_LO + 2.0 * z * p)
+    for i in range(lo, hi):
+        if not y[i] <= MAX_FLOAT:
+            out[i] = np.log(y[i])
+
+
+@sum_kernel
+def _loss_pass(w_t, lo, hi, loss, c2, sq_t, coef, scratch, bits):
+    """The points [lo, hi) of one frame after :func:`_project`: their cost Σ w ρ(s) (returned), and coef
+    (7, M) = ∂cost/∂h = (a r_u / z, a r_v / z, −(g_u u + g_v v)), then α (1, −u, −v, u² + v²), with
+    a = 2 w ρ'(s), α = a / z²; ρ of :func:`ecflow_opt.losses.robust_loss`. ``scratch`` (4, M) and ``bits``
+    (its first two rows as int64) are scratch."""
+    y, rho, drho = scratch[0], scratch[2], scratch[3]
+    if loss == 1:  # Cauchy: c² ln(1 + s/c²), 1 / (1 + s/c²)
+        for i in range(lo, hi):
+            y[i] = 1.0 + sq_t[i] / c2
+        log_at_least_one(y, bits[0], scratch[1], bits[1], rho, lo, hi)
+        for i in range(lo, hi):
+            rho[i] *= c2
+            drho[i] = 1.0 / y[i]
+    elif loss == 2:  # Huber (pseudo): 2c² (√(1 + s/c²) − 1), 1 / √(1 + s/c²)
+        for i in range(lo, hi):
+            root = np.sqrt(1.0 + sq_t[i] / c2)
+            rho[i], drho[i] = 2.0 * c2 * (root - 1.0), 1.0 / root
+    else:
+        for i in range(lo, hi):
+            rho[i], drho[i] = sq_t[i], 1.0
+    cost = 0.0
+    for i in range(lo, hi):
+        cost += w_t[i] * rho[i]
+        a = 2.0 * w_t[i] * drho[i]
+        g0, g1, u, v, iz = a * coef[0, i], a * coef[1, i], coef[2, i], coef[3, i], coef[4, i]
         al = a * iz * iz
         coef[0, i], coef[1, i], coef[2, i] = g0, g1, -(g0 * u + g1 * v)
         coef[3, i], coef[4, i], coef[5, i], coef[6, i] = al, -al * u, -al * v, al * (u * u + v * v)
@@ -209,35 +254,46 @@ def _smoothness(q, q0, lam, grad):
 
 
 @kernel
-def evaluate(q, q0, lam, P, oM, xi, cols, ncols, xT, xxT, uvT, w, segments, loss, c2, grad, hess, sq, coef):
+def evaluate(q, q0, lam, P, oM, xi, cols, ncols, xT, xxT, uvT, w, segments, loss, c2, grad, hess, sq, coef,
+             scratch, bits, dGs):
     """Cost; gradient (T, n), Gauss-Newton blocks (T, n, n) and squared residuals (T, M) into ``grad``,
-    ``hess`` and ``sq``; ``coef`` (7, M) is scratch."""
+    ``hess`` and ``sq``; ``coef`` (7, M), ``scratch``, ``bits`` (:func:`_loss_pass`) and ``dGs`` (S, 12, n)
+    are scratch. The segments (joint, start, stop) tile the points [lo, hi) in order."""
     T, n = q.shape
     grad[:] = 0.0
     hess[:] = 0.0
-    G, dG, Y = np.empty((3, 4)), np.empty((12, n)), np.empty((12, n))
+    G, Y = np.empty((3, 4)), np.empty((12, n))
     gg, C, Cf, PH = np.empty(12), np.empty((4, 10)), np.empty((4, 4, 4)), np.empty((n, 3, 4))
+    S = segments.shape[0]
     cost = 0.0
+    if S == 0:
+        return _smoothness(q, q0, lam, grad)
+    lo, hi = segments[0, 1], segments[S - 1, 2]
     for t in range(T):
         _twist_rows(P, xi[t], PH)
-        for si in range(segments.shape[0]):
+        for si in range(S):
             k, start, stop = segments[si, 0], segments[si, 1], segments[si, 2]
-            _joint_rows(P, PH, oM[t, k], cols[k], ncols[k], G, dG)
-            cost += _points(G, xT, uvT[0, t], uvT[1, t], w[t], start, stop, loss, c2, sq[t], coef)
+            _joint_rows(P, PH, oM[t, k], cols[k], ncols[k], G, dGs[si])
+            _project(G, xT, uvT[0, t], uvT[1, t], start, stop, sq[t], coef)
+        cost += _loss_pass(w[t], lo, hi, loss, c2, sq[t], coef, scratch, bits)
+        for si in range(S):
+            k, start, stop = segments[si, 0], segments[si, 1], segments[si, 2]
             _sums(coef, xT, xxT, start, stop, gg, C)
-            _chain(C, gg, dG, cols[k], ncols[k], grad[t], hess[t], Cf, Y)
+            _chain(C, gg, dGs[si], cols[k], ncols[k], grad[t], hess[t], Cf, Y)
     return cost + _smoothness(q, q0, lam, grad)
 
 
 @kernel
 def evaluate_at(q, fk, consts, buffers):
     """:func:`joint_poses` then :func:`evaluate` at q (T, n): ``fk`` the former's model arguments, ``consts``
-    the latter's per-solve ones (q0 to c2), ``buffers`` (oM, xi, grad, hess, sq, coef); returns the cost."""
+    the latter's per-solve ones (q0 to c2), ``buffers`` (oM, xi, grad, hess, sq, coef, scratch, bits, dGs);
+    returns the cost."""
     parent, placement, axis, prismatic, idx_v = fk
     q0, lam, P, cols, ncols, xT, xxT, uvT, w, segments, loss, c2 = consts
-    oM, xi, grad, hess, sq, coef = buffers
+    oM, xi, grad, hess, sq, coef, scratch, bits, dGs = buffers
     joint_poses(q, parent, placement, axis, prismatic, idx_v, oM, xi)
-    return evaluate(q, q0, lam, P, oM, xi, cols, ncols, xT, xxT, uvT, w, segments, loss, c2, grad, hess, sq, coef)
+    return evaluate(q, q0, lam, P, oM, xi, cols, ncols, xT, xxT, uvT, w, segments, loss, c2, grad, hess, sq, coef,
+                    scratch, bits, dGs)
 
 
 class CompiledHorizonTerms(HorizonTerms):
@@ -265,11 +321,14 @@ class CompiledHorizonTerms(HorizonTerms):
     def _layout(self, pts: HorizonPoints) -> None:
         self._segments = np.array(pts.segments, dtype=np.int64).reshape(-1, 3)
         self._xxT = self._xT[_MONOMIAL_B] * self._xT[_MONOMIAL_D]  # (10, M): the distinct entries of x xᵀ
-        self._s_buf, self._coef = np.empty((self.T, len(pts.x))), np.empty((7, len(pts.x)))
+        M = len(pts.x)
+        self._s_buf, self._coef, self._scratch = np.empty((self.T, M)), np.empty((7, M)), np.empty((4, M))
+        self._dGs = np.empty((len(self._segments), 12, self.n))
         # :func:`evaluate_at`'s arguments for this solve
         self.consts = (self.q0, self.lam, pts.P, self._cols, self._ncols, self._xT, self._xxT, self._uvT, pts.w,
                        self._segments, LOSS_CODES[self.loss], self.c * self.c)
-        self.buffers = (self._oM, self._xi, self._grad_buf, self._hess_buf, self._s_buf, self._coef)
+        self.buffers = (self._oM, self._xi, self._grad_buf, self._hess_buf, self._s_buf, self._coef, self._scratch,
+                        self._scratch[:2].view(np.int64), self._dGs)
 
     def _at(self, q: np.ndarray) -> None:
         key = q.tobytes()

@@ -103,7 +103,7 @@ class HorizonProblem:
 
     def __init__(self, robot: Robot, T: int, options: SolveOptions, terms: HorizonTerms):
         t0 = time.perf_counter()
-        self.robot, self.T, self.terms, self.max_step = robot, T, terms, options.max_step
+        self.robot, self.T, self.terms = robot, T, terms
         # the LM start ignores max_step's constraints: with them IPOPT starts at q_init
         self.start_steps = options.start_steps if options.max_step is None else 0
         self.evaluation_time_s = 0.0  # of the last solve: in the callbacks, seconds
@@ -138,6 +138,9 @@ class HorizonProblem:
             nlp["g"] = ca.vec(Q - ca.horzcat(q0, Q[:, :-1]))
         opts = {**ipopt_options(options), "grad_f": self._callbacks[2], "hess_lag": self._callbacks[3]}
         self.solver = ca.nlpsol("horizon", "ipopt", nlp, opts)
+        self._bounds = {"lbx": np.tile(robot.lower, T), "ubx": np.tile(robot.upper, T)}
+        if options.max_step is not None:
+            self._bounds["lbg"], self._bounds["ubg"] = -options.max_step, options.max_step
         self.build_time_s = time.perf_counter() - t0
 
     def _q(self, x: np.ndarray) -> np.ndarray:
@@ -170,9 +173,7 @@ class HorizonProblem:
         """Solve for ``prep``'s points from ``q_init`` (T, n); returns (q, success, IPOPT status, iterations,
         the kept points' pixel errors at q (T, n_kept))."""
         robot, T = self.robot, self.T
-        args = {"p": prep.q0, "lbx": np.tile(robot.lower, T), "ubx": np.tile(robot.upper, T)}
-        if self.max_step is not None:
-            args["lbg"], args["ubg"] = -self.max_step, self.max_step
+        args = {"p": prep.q0, **self._bounds}
         with self._lock:
             pts = horizon_points(prep)
             self._load(pts, prep)

@@ -174,3 +174,28 @@ def test_numba_levenberg_marquardt_start_equals_the_numpy_loop(robot_name, reque
     assert cached[0] == pytest.approx(fresh.cost(q_jit), rel=1e-12)
     np.testing.assert_allclose(cached[1], fresh.gradient(q_jit), rtol=1e-10, atol=1e-14)
     np.testing.assert_allclose(cached[2], fresh.hessian(q_jit), rtol=1e-10, atol=1e-14)
+
+
+@pytest.mark.slow
+def test_numba_log_is_within_a_few_ulp_of_numpys():
+    """The vectorisable log of the Cauchy loss, on y ≥ 1 from 1 + 1e-16 to 1e300, at powers of two and on
+    either side of √2 times them; inf and NaN as numpy gives them."""
+    pytest.importorskip("numba")
+    from ecflow_opt.horizon_kernels import log_at_least_one
+
+    rng = np.random.default_rng(0)
+    two = 2.0 ** np.arange(0, 200)
+    root2 = np.sqrt(2.0) * two
+    y = np.concatenate([1.0 + 10 ** rng.uniform(-16, 2, 4000), 10 ** rng.uniform(0, 300, 2000), two,
+                        np.nextafter(root2, 0), np.nextafter(root2, np.inf), [np.inf, np.nan]])
+    scratch = np.empty((2, len(y)))
+    bits = scratch.view(np.int64)
+    out = np.empty_like(y)
+    y_bits = y.view(np.int64)
+    log_at_least_one(y, y_bits, scratch[0], bits[0], out, 0, len(y))
+    ref = np.log(y)
+    finite = np.isfinite(ref)
+    ulp = np.abs(out[finite] - ref[finite]) / np.spacing(np.maximum(ref[finite], np.finfo(float).tiny))
+    assert ulp.max() <= 4
+    assert out[-2] == np.inf and np.isnan(out[-1])
+    assert out[len(y) - len(two) * 3 - 2] == 0.0  # ln 1
