@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .errors import InvalidInputError
 from .horizon_terms import MIN_DEPTH_M, HorizonPoints, HorizonTerms
 from .kinematics import joint_kind
 from .optional import require
@@ -21,7 +22,7 @@ LOSS_CODES = {"l2": 0, "cauchy": 1, "huber": 2}
 MONOMIALS = ((0, 0), (0, 1), (0, 2), (0, 3), (1, 1), (1, 2), (1, 3), (2, 2), (2, 3), (3, 3))  # x_b x_d, b <= d
 _MONOMIAL_B, _MONOMIAL_D = (np.array(ix) for ix in zip(*MONOMIALS, strict=True))
 # log_at_least_one: ln 2 = LN2_HI + LN2_LO, LN2_HI with its last 21 bits zero (e · LN2_HI exact for |e| < 2^21),
-# the float64 fields, and 2 atanh(z) / (2z) = Σ_k z^(2k) / (2k+1) to k = 9
+# float64's mantissa mask and the exponent bits of 1.0, and 2 atanh(z) / (2z) = Σ_k z^(2k) / (2k+1) to k = 9
 LN2_HI, LN2_LO = 6.93147180369123816490e-01, 1.90821492927058770002e-10
 MANTISSA_MASK, EXPONENT_OF_ONE = np.int64((1 << 52) - 1), np.int64(1023 << 52)
 SQRT2, MAX_FLOAT = float(np.sqrt(2.0)), float(np.finfo(float).max)
@@ -142,8 +143,8 @@ def log_at_least_one(y, y_bits, m, m_bits, out, lo, hi):
         e = float(((y_bits[i] >> 52) & 0x7FF) - 1023) + (1.0 if big else 0.0)
         z = (mi - 1.0) / (mi + 1.0)
         z2 = z * z
-        p = ATANH_SERIES[9]
-        for k in range(8, -1, -1):
+        p = ATANH_SERIES[-1]
+        for k in range(len(ATANH_SERIES) - 2, -1, -1):
             p = p * z2 + ATANH_SERIES[k]
         out[i] = e * LN2_HI + (e * LN2_LO + 2.0 * z * p)
     for i in range(lo, hi):
@@ -258,7 +259,8 @@ def evaluate(q, q0, lam, P, oM, xi, cols, ncols, xT, xxT, uvT, w, segments, loss
              scratch, bits, dGs):
     """Cost; gradient (T, n), Gauss-Newton blocks (T, n, n) and squared residuals (T, M) into ``grad``,
     ``hess`` and ``sq``; ``coef`` (7, M), ``scratch``, ``bits`` (:func:`_loss_pass`) and ``dGs`` (S, 12, n)
-    are scratch. The segments (joint, start, stop) tile the points [lo, hi) in order."""
+    are scratch. The segments (joint, start, stop) tile one range of points in order (``_layout`` checks it):
+    each frame's loss pass runs over that range."""
     T, n = q.shape
     grad[:] = 0.0
     hess[:] = 0.0
@@ -320,6 +322,8 @@ class CompiledHorizonTerms(HorizonTerms):
 
     def _layout(self, pts: HorizonPoints) -> None:
         self._segments = np.array(pts.segments, dtype=np.int64).reshape(-1, 3)
+        if np.any(self._segments[1:, 1] != self._segments[:-1, 2]):
+            raise InvalidInputError("the horizon's segments must tile its points in order")
         self._xxT = self._xT[_MONOMIAL_B] * self._xT[_MONOMIAL_D]  # (10, M): the distinct entries of x xᵀ
         M = len(pts.x)
         self._s_buf, self._coef, self._scratch = np.empty((self.T, M)), np.empty((7, M)), np.empty((4, M))

@@ -198,4 +198,4 @@ def test_numba_log_is_within_a_few_ulp_of_numpys():
     ulp = np.abs(out[finite] - ref[finite]) / np.spacing(np.maximum(ref[finite], np.finfo(float).tiny))
     assert ulp.max() <= 4
     assert out[-2] == np.inf and np.isnan(out[-1])
-    assert out[len(y) - len(two) * 3 - 2] == 0.0  # ln 1
+    assert np.all(out[y == 1.0] == 0.0)
