@@ -126,15 +126,16 @@ def _project(G, xT, u_t, v_t, start, stop, sq_t, coef):
 
 
 @kernel
-def log_at_least_one(y, y_bits, m, m_bits, out, lo, hi):
+def log_at_least_one(y, m, out, lo, hi):
     """out = ln y on [lo, hi) for finite y ≥ 1, in loops that vectorise (libm's log, one call per element,
-    keeps a loop scalar): y = 2^e m with m ∈ [1, 2) read from y's bits (``y_bits``, ``m_bits``: int64 views
-    of ``y`` and the scratch ``m``), halved into [√½, √2) where over √2 (e + 1), then
+    keeps a loop scalar): y = 2^e m with m ∈ [1, 2) read from y's bits (``m``: scratch as long as ``y``),
+    halved into [√½, √2) where over √2 (e + 1), then
 
         ln y = e ln 2 + 2 atanh(z) = e ln 2 + 2 Σ_k z^(2k+1) / (2k+1),   z = (m − 1) / (m + 1),  |z| ≤ 0.172,
 
     the series to z¹⁹ (its remainder about 2e-17 relative), ln 2 split in two (``LN2_HI`` exact in e ln 2);
     within a few ulp of ``np.log`` (tested). Anything else (inf, NaN) goes to ``np.log``."""
+    y_bits, m_bits = y.view(np.int64), m.view(np.int64)
     for i in range(lo, hi):
         m_bits[i] = (y_bits[i] & MANTISSA_MASK) | EXPONENT_OF_ONE
     for i in range(lo, hi):
@@ -153,16 +154,15 @@ def log_at_least_one(y, y_bits, m, m_bits, out, lo, hi):
 
 
 @sum_kernel
-def _loss_pass(w_t, lo, hi, loss, c2, sq_t, coef, scratch, bits):
+def _loss_pass(w_t, lo, hi, loss, c2, sq_t, coef, scratch):
     """The points [lo, hi) of one frame after :func:`_project`: their cost Σ w ρ(s) (returned), and coef
     (7, M) = ∂cost/∂h = (a r_u / z, a r_v / z, −(g_u u + g_v v)), then α (1, −u, −v, u² + v²), with
-    a = 2 w ρ'(s), α = a / z²; ρ of :func:`ecflow_opt.losses.robust_loss`. ``scratch`` (4, M) and ``bits``
-    (its first two rows as int64) are scratch."""
+    a = 2 w ρ'(s), α = a / z²; ρ of :func:`ecflow_opt.losses.robust_loss`. ``scratch`` (4, M) is scratch."""
     y, rho, drho = scratch[0], scratch[2], scratch[3]
     if loss == 1:  # Cauchy: c² ln(1 + s/c²), 1 / (1 + s/c²)
         for i in range(lo, hi):
             y[i] = 1.0 + sq_t[i] / c2
-        log_at_least_one(y, bits[0], scratch[1], bits[1], rho, lo, hi)
+        log_at_least_one(y, scratch[1], rho, lo, hi)
         for i in range(lo, hi):
             rho[i] *= c2
             drho[i] = 1.0 / y[i]
@@ -256,9 +256,9 @@ def _smoothness(q, q0, lam, grad):
 
 @kernel
 def evaluate(q, q0, lam, P, oM, xi, cols, ncols, xT, xxT, uvT, w, segments, loss, c2, grad, hess, sq, coef,
-             scratch, bits, dGs):
+             scratch, dGs):
     """Cost; gradient (T, n), Gauss-Newton blocks (T, n, n) and squared residuals (T, M) into ``grad``,
-    ``hess`` and ``sq``; ``coef`` (7, M), ``scratch``, ``bits`` (:func:`_loss_pass`) and ``dGs`` (S, 12, n)
+    ``hess`` and ``sq``; ``coef`` (7, M), ``scratch`` (4, M, :func:`_loss_pass`) and ``dGs`` (S, 12, n)
     are scratch. The segments (joint, start, stop) tile one range of points in order (``_layout`` checks it):
     each frame's loss pass runs over that range."""
     T, n = q.shape
@@ -267,9 +267,9 @@ def evaluate(q, q0, lam, P, oM, xi, cols, ncols, xT, xxT, uvT, w, segments, loss
     G, Y = np.empty((3, 4)), np.empty((12, n))
     gg, C, Cf, PH = np.empty(12), np.empty((4, 10)), np.empty((4, 4, 4)), np.empty((n, 3, 4))
     S = segments.shape[0]
-    cost = 0.0
     if S == 0:
         return _smoothness(q, q0, lam, grad)
+    cost = 0.0
     lo, hi = segments[0, 1], segments[S - 1, 2]
     for t in range(T):
         _twist_rows(P, xi[t], PH)
@@ -277,7 +277,7 @@ def evaluate(q, q0, lam, P, oM, xi, cols, ncols, xT, xxT, uvT, w, segments, loss
             k, start, stop = segments[si, 0], segments[si, 1], segments[si, 2]
             _joint_rows(P, PH, oM[t, k], cols[k], ncols[k], G, dGs[si])
             _project(G, xT, uvT[0, t], uvT[1, t], start, stop, sq[t], coef)
-        cost += _loss_pass(w[t], lo, hi, loss, c2, sq[t], coef, scratch, bits)
+        cost += _loss_pass(w[t], lo, hi, loss, c2, sq[t], coef, scratch)
         for si in range(S):
             k, start, stop = segments[si, 0], segments[si, 1], segments[si, 2]
             _sums(coef, xT, xxT, start, stop, gg, C)
@@ -288,14 +288,14 @@ def evaluate(q, q0, lam, P, oM, xi, cols, ncols, xT, xxT, uvT, w, segments, loss
 @kernel
 def evaluate_at(q, fk, consts, buffers):
     """:func:`joint_poses` then :func:`evaluate` at q (T, n): ``fk`` the former's model arguments, ``consts``
-    the latter's per-solve ones (q0 to c2), ``buffers`` (oM, xi, grad, hess, sq, coef, scratch, bits, dGs);
+    the latter's per-solve ones (q0 to c2), ``buffers`` (oM, xi, grad, hess, sq, coef, scratch, dGs);
     returns the cost."""
     parent, placement, axis, prismatic, idx_v = fk
     q0, lam, P, cols, ncols, xT, xxT, uvT, w, segments, loss, c2 = consts
-    oM, xi, grad, hess, sq, coef, scratch, bits, dGs = buffers
+    oM, xi, grad, hess, sq, coef, scratch, dGs = buffers
     joint_poses(q, parent, placement, axis, prismatic, idx_v, oM, xi)
     return evaluate(q, q0, lam, P, oM, xi, cols, ncols, xT, xxT, uvT, w, segments, loss, c2, grad, hess, sq, coef,
-                    scratch, bits, dGs)
+                    scratch, dGs)
 
 
 class CompiledHorizonTerms(HorizonTerms):
@@ -332,7 +332,7 @@ class CompiledHorizonTerms(HorizonTerms):
         self.consts = (self.q0, self.lam, pts.P, self._cols, self._ncols, self._xT, self._xxT, self._uvT, pts.w,
                        self._segments, LOSS_CODES[self.loss], self.c * self.c)
         self.buffers = (self._oM, self._xi, self._grad_buf, self._hess_buf, self._s_buf, self._coef, self._scratch,
-                        self._scratch[:2].view(np.int64), self._dGs)
+                        self._dGs)
 
     def _at(self, q: np.ndarray) -> None:
         key = q.tobytes()

@@ -188,11 +188,8 @@ def test_numba_log_is_within_a_few_ulp_of_numpys():
     root2 = np.sqrt(2.0) * two
     y = np.concatenate([1.0 + 10 ** rng.uniform(-16, 2, 4000), 10 ** rng.uniform(0, 300, 2000), two,
                         np.nextafter(root2, 0), np.nextafter(root2, np.inf), [np.inf, np.nan]])
-    scratch = np.empty((2, len(y)))
-    bits = scratch.view(np.int64)
     out = np.empty_like(y)
-    y_bits = y.view(np.int64)
-    log_at_least_one(y, y_bits, scratch[0], bits[0], out, 0, len(y))
+    log_at_least_one(y, np.empty_like(y), out, 0, len(y))
     ref = np.log(y)
     finite = np.isfinite(ref)
     ulp = np.abs(out[finite] - ref[finite]) / np.spacing(np.maximum(ref[finite], np.finfo(float).tiny))
