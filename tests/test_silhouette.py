@@ -8,7 +8,7 @@ import pytest
 
 from ecflow_opt import Camera, InvalidInputError
 from ecflow_opt.data.masks import kinematic_render
-from ecflow_opt.data.silhouette import ColourModel, align_to_outline
+from ecflow_opt.data.silhouette import ColourModel, align_to_outline, best_opening
 from ecflow_opt.gripper import finger_links
 from ecflow_opt.points import project_link_points
 from ecflow_opt.synthetic import look_at
@@ -16,9 +16,9 @@ from ecflow_opt.synthetic import look_at
 ROBOT_RGB, SCENE_RGB = (200, 30, 30), (120, 120, 110)
 
 
-def picture(robot, cam, q, rng) -> np.ndarray:
+def picture(robot, cam, q, rng, gripper=None) -> np.ndarray:
     """The robot in red over a grey scene, with sensor-like noise."""
-    labels, _ = kinematic_render(robot, cam, q)
+    labels, _ = kinematic_render(robot, cam, q, gripper)
     img = np.where((labels >= 0)[..., None], ROBOT_RGB, SCENE_RGB).astype(float)
     return np.clip(img + rng.normal(0.0, 6.0, img.shape), 0, 255).astype(np.uint8)
 
@@ -83,3 +83,29 @@ def test_align_to_outline_recovers_the_rendered_configuration(sawyer, rng):
     assert err_start > 2.0
     assert np.median(err) < 0.3 * err_start and np.median(err) < 0.6
     assert (labels >= 0).sum() > 500  # the robot is large enough in the picture to be a real test
+
+
+def test_the_fingers_opening_is_read_from_their_rendered_shape(sawyer, rng):
+    """Frames rendered at known openings (truth), the colour model from frame 0 at the open gripper: the opening
+    found on the tracker's grid is the true one, from a coarse search too, and the tracker reads one per frame."""
+    from ecflow_opt.data import KinematicRefinedTracker, Video
+    from ecflow_opt.data.kinematic_tracker import COARSE_OPENINGS
+
+    cam = Camera.from_fov(50, 320, 240, look_at(np.array([1.4, -0.9, 0.9]), np.array([0.0, 0.55, 0.25])))
+    q = np.array([0.1, -0.6, 0.2, 1.5, -0.2, 0.8, 0.3])
+    tracker = KinematicRefinedTracker(sawyer)
+    g0 = sawyer.gripper.reference
+    grid = tracker._opening_grid(g0)
+    assert len(grid) > 40 and np.all(np.diff(np.abs(grid - g0).sum(axis=1)) > 0)  # ordered by closure, each once
+    colours = ColourModel(picture(sawyer, cam, q, rng, g0), kinematic_render(sawyer, cam, q, g0)[0] >= 0)
+    fingers = finger_links(sawyer)
+    truth = [3, 17, 30, len(grid) - 2]
+    for k in truth:  # within 0.5 mm of each joint: at the end of its travel one finger moves 0.5 mm a step
+        p = colours.probability(picture(sawyer, cam, q, rng, grid[k]))
+        for coarse in (1, COARSE_OPENINGS):
+            np.testing.assert_allclose(grid[best_opening(sawyer, cam, q, grid, p, fingers, coarse)], grid[k],
+                                       atol=0.5e-3 + 1e-9)
+    frames = np.stack([picture(sawyer, cam, q, rng, grid[k]) for k in [0, *truth]])
+    video = Video(frames, 10.0, name="closing", camera=cam, q=np.tile(q, (5, 1)))
+    found = tracker._outline_openings(np.tile(q, (5, 1)), g0, video, colours)
+    np.testing.assert_allclose(found, grid[[0, *truth]], atol=0.5e-3 + 1e-9)

@@ -30,8 +30,9 @@ robot explains its own points' motion with a handful of joint angles, so the ref
    in the image and no nearer part of the robot covers it (the fitted model's own depth order).
 
 The fingers, which the arm model (gripper joints locked) cannot explain, ride on the fitted hand at the opening
-that best explains their raw tracks, frame by frame (:meth:`KinematicRefinedTracker._openings`); without a
-gripper state they, like points off the model's silhouette, keep their raw tracks. Only frame 0's joint and
+whose rendered shape best explains the frame's colours (:meth:`KinematicRefinedTracker._outline_openings`), or,
+where frame 0's colours do not show the outline, their raw tracks (:meth:`KinematicRefinedTracker._track_openings`);
+without a gripper state they, like points off the model's silhouette, keep their raw tracks. Only frame 0's joint and
 gripper state is read: later joint states would be the actions the videos do not carry.
 """
 
@@ -49,7 +50,7 @@ from ..robot_loading import load_robot
 from ..solve import solve_horizon
 from .frame_fit import ORIENTATION_PRIOR_PX2, fit_frame, hand_axes
 from .masks import kinematic_mask, kinematic_render
-from .silhouette import ColourModel, align_to_outline
+from .silhouette import ColourModel, align_to_outline, best_opening
 from .trackers import LucasKanadeTracker
 from .video import Video
 
@@ -60,6 +61,7 @@ FEATURE_QUALITY = 0.01  # of the strongest corner's minimum eigenvalue (cv2.good
 FEATURE_SPACING_PX = 3
 FEATURE_MARGIN_PX = 2  # features keep this far inside a link's silhouette (its border slides over the background)
 OPENING_STEP_M = 0.001  # grid step of the fingers' closure
+COARSE_OPENINGS = 4  # the outline's opening search first tries every this many grid steps
 FINGER_ROBUST_PX = 5.0  # a raw finger track further off than this counts as this far
 MIN_OUTLINE_SEPARATION = 0.7  # balanced accuracy of frame 0's colour model at the outline (0.5 = chance)
 """On the training videos (frame 0's kinematic mask less what the depth shows hidden): Meta-World's Sawyer
@@ -120,10 +122,14 @@ class KinematicRefinedTracker:
             a_tracks[:, :, 2] = np.cumprod(a_tracks[:, :, 2] > 0.5, axis=1)
             anchors = (a_tracks, a_link, a_p)
         link_of, p_link = self._lift(raw[:, 0, :2], cam, q0, g0)
-        qs = self.fit(video, q0, g0, anchors)
+        self.last_separation = None
+        colours = self._colours(video, q0, g0) if self.outline else None
+        qs = self._fit(video, q0, g0, anchors, colours)
         on = link_of != NO_LINK
-        has_gripper = g0 is not None and robot.gripper is not None
-        gs = self._openings(qs, g0, raw, link_of, p_link, cam) if has_gripper else None
+        gs = None
+        if g0 is not None and robot.gripper is not None:
+            gs = (self._track_openings(qs, g0, raw, link_of, p_link, cam) if colours is None
+                  else self._outline_openings(qs, g0, video, colours))
         self.last_fit, self.last_openings = qs, gs
         out = raw.copy()
         if gs is None:  # no gripper state: the fingers keep their raw tracks
@@ -146,17 +152,13 @@ class KinematicRefinedTracker:
             X[on] = cam.unproject(uv0[on], z[on])
         return link_of, link_coordinates(self.robot, q0, X, link_of, g0)  # the fingers at frame 0's opening
 
-    def _openings(self, qs: np.ndarray, g0: np.ndarray, raw: np.ndarray, link_of: np.ndarray, p_link: np.ndarray,
-                  cam) -> np.ndarray:
-        """The gripper's joint positions per frame (F, k): the fingers close together, g = g_0 + σ c / 2 (σ_k
-        toward joint k's closed end), and each frame's closure c is the one whose fingers, on the fitted hand,
-        best explain the raw finger tracks, min_c Σ_i min(‖π(X_i(q_t, g(c))) − uv_i‖², ρ²), searched on a grid."""
-        robot, grip = self.robot, self.robot.gripper
-        fingers = np.isin(link_of, list(finger_links(robot)))
-        sigma = closing_directions(robot)
-        travel = 2.0 * float(np.max(grip.upper - grip.lower))
-        candidates = [np.clip(g0 + sigma * c / 2.0, grip.lower, grip.upper)
-                      for c in np.arange(-travel, travel + 1e-12, OPENING_STEP_M)]
+    def _track_openings(self, qs: np.ndarray, g0: np.ndarray, raw: np.ndarray, link_of: np.ndarray,
+                        p_link: np.ndarray, cam) -> np.ndarray:
+        """The gripper's joint positions per frame (F, k) where the outline is not seen: each frame's closure is
+        the one whose fingers, on the fitted hand, best explain the raw finger tracks,
+        min_c Σ_i min(‖π(X_i(q_t, g(c))) − uv_i‖², ρ²), on :meth:`_opening_grid`."""
+        fingers = np.isin(link_of, list(finger_links(self.robot)))
+        candidates = self._opening_grid(g0)
         gs = np.tile(np.asarray(g0, dtype=float), (len(qs), 1))
         for t in range(1, len(qs)):
             seen = fingers & (raw[:, t, 2] > 0.5)
@@ -169,6 +171,29 @@ class KinematicRefinedTracker:
             gs[t] = candidates[int(np.argmin(cost))]
         return gs
 
+    def _opening_grid(self, g0: np.ndarray) -> np.ndarray:
+        """The gripper joint positions (K, k) of closures c on an :data:`OPENING_STEP_M` grid over the gripper's
+        travel, g = g_0 + σ c / 2 (σ_k toward joint k's closed end) within the joint limits, each once."""
+        grip = self.robot.gripper
+        travel = 2.0 * float(np.max(grip.upper - grip.lower))
+        c = np.arange(-travel, travel + 1e-12, OPENING_STEP_M)
+        g = np.clip(np.asarray(g0, dtype=float) + closing_directions(self.robot) * c[:, None] / 2.0, grip.lower,
+                    grip.upper)
+        return g[np.r_[True, np.any(np.abs(np.diff(g, axis=0)) > 1e-9, axis=1)]]
+
+    def _outline_openings(self, qs: np.ndarray, g0: np.ndarray, video: Video, colours: ColourModel) -> np.ndarray:
+        """The gripper's joint positions per frame (F, k): on the fitted arm, the opening whose rendered fingers
+        best explain the frame's colours (:func:`~.silhouette.best_opening`), searched on a grid of every
+        :data:`COARSE_OPENINGS`-th closure over the whole travel, then at every closure around the best.
+        The fingers' closing motion is a few pixels against the hand's tens, which their raw tracks do not
+        resolve (docs/perception.md); their whole shape against the scene does."""
+        grid, fingers = self._opening_grid(g0), finger_links(self.robot)
+        gs = np.tile(np.asarray(g0, dtype=float), (len(qs), 1))
+        for t in range(1, len(qs)):
+            gs[t] = grid[best_opening(self.robot, video.camera, qs[t], grid, colours.probability(video.frames[t]),
+                                      fingers, COARSE_OPENINGS)]
+        return gs
+
     def _project(self, q: np.ndarray, g, link_of: np.ndarray, p_link: np.ndarray, cam) -> np.ndarray:
         return cam.project(link_points_to_world(link_poses(self.robot, q, g), link_of, p_link))[0]
 
@@ -177,9 +202,11 @@ class KinematicRefinedTracker:
         features, chosen afresh at each window's start (see :meth:`features`), each frame then refitted to its
         features with the hand's orientation prior (:mod:`.frame_fit`) and laid on the robot's outline where
         ``outline`` is on and frame 0's colours show the outline."""
-        robot, cam, F = self.robot, video.camera, video.n_frames
         self.last_separation = None
-        colours = self._colours(video, q0, g0) if self.outline else None
+        return self._fit(video, q0, g0, anchors, self._colours(video, q0, g0) if self.outline else None)
+
+    def _fit(self, video: Video, q0: np.ndarray, g0, anchors, colours: ColourModel | None) -> np.ndarray:
+        robot, cam, F = self.robot, video.camera, video.n_frames
         qs, hand0 = [q0], hand_axes(robot, q0)
         for start in range(0, F - 1, self.window):
             end = min(start + self.window, F - 1)

@@ -95,14 +95,16 @@ def kinematic_mask(robot: str | Robot, camera: Camera, q: np.ndarray, gripper: n
 
 
 def kinematic_render(robot: str | Robot, camera: Camera, q: np.ndarray, gripper: np.ndarray | None = None,
-                     near: float = 0.01, depth: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+                     near: float = 0.01, depth: bool = False, links=None) -> tuple[np.ndarray, np.ndarray | None]:
     """The robot's link labels (H, W) (-1 off the robot) and, with ``depth``, its depth image (H, W), metres
-    (+inf off the robot): see :func:`kinematic_mask` and :func:`rasterize`."""
+    (+inf off the robot): see :func:`kinematic_mask` and :func:`rasterize`. ``links``: the link indices drawn
+    (default all)."""
     robot = load_robot(robot)
     poses = link_poses(robot, q, gripper)
+    drawn = np.ones(len(robot.links), dtype=bool) if links is None else np.isin(np.arange(len(robot.links)), links)
     tris, tri_z, label = [np.zeros((0, 3, 2))], [np.zeros((0, 3))], [np.zeros(0, dtype=int)]
     for j, (link, T) in enumerate(zip(robot.links, poses, strict=True)):
-        if len(link.faces) == 0:
+        if len(link.faces) == 0 or not drawn[j]:
             continue
         uv, z = camera.project(link.vertices @ T[:3, :3].T + T[:3, 3])
         t_uv, t_z = uv[link.faces], z[link.faces]

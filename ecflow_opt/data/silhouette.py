@@ -8,7 +8,8 @@ matched to the nearest robot-to-scene transition of that probability along each 
 (:func:`outline_matches`), and the configuration is corrected by Gauss-Newton on the point-to-line distances
 (:func:`align_to_outline`): min_q Σ_i ρ(n_iᵀ(π(X_i(q)) − y_i)) + λ‖q − q_start‖², re-rendering and re-matching a
 few times (iterative closest point). Outline pixels are lifted onto their links from the render's depth at the
-current estimate, so the fit moves the arm's surface, not the image.
+current estimate, so the fit moves the arm's surface, not the image. The fingers' few pixels of closing motion
+are judged by the whole of their rendered shape instead (:func:`best_opening`).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ GAUSS_NEWTON_STEPS = 6  # per round
 CAUCHY_SCALE_PX = 1.0  # robust loss scale of the point-to-line residuals
 DAMPING_PX2_PER_RAD2 = 10.0  # λ: a step is damped towards the round's start (Levenberg-Marquardt)
 SEPARATION_BAND_PX = 4  # the band each side of a mask's border in which a colour model's separation is measured
+PROBABILITY_FLOOR = 1e-3  # P(robot) is kept within [ε, 1 − ε] in a log-likelihood ratio
 
 
 class ColourModel:
@@ -152,3 +154,26 @@ def _gauss_newton(robot: Robot, camera: Camera, q: np.ndarray, link_of, p_link, 
         w = 1.0 / (1.0 + (r / CAUCHY_SCALE_PX) ** 2)
         q = np.clip(q + damped_step(J, r, w, damping, q - start), robot.lower, robot.upper)
     return q
+
+
+def best_opening(robot: Robot, camera: Camera, q: np.ndarray, openings: np.ndarray, probability: np.ndarray,
+                 fingers, coarse: int = 1) -> int:
+    """The index of the gripper opening (a row of ``openings`` (K, k), ordered by closure) whose fingers on the
+    arm at ``q`` best explain the image's colours (``probability``, from :meth:`ColourModel.probability`): the
+    most likely labelling of the image, robot where the render at (q, g) has the robot and scene elsewhere.
+    Up to a constant shared by all openings its log-likelihood is
+    s(g) = Σ_{u ∈ F(g) − A} ln(P(u) / (1 − P(u))), with F(g) the pixels of the ``fingers`` (link indices) and
+    A those of every other link, which g does not move. Searched on every ``coarse``-th opening, then on
+    every opening around the best."""
+    fingers = list(fingers)
+    others = np.setdiff1d(np.arange(len(robot.links)), fingers)
+    arm = kinematic_render(robot, camera, q, openings[0], links=others)[0] >= 0
+    p = np.clip(probability, PROBABILITY_FLOOR, 1.0 - PROBABILITY_FLOOR).astype(float)
+    logit = np.where(arm, 0.0, np.log(p) - np.log1p(-p))
+
+    def best(ks: np.ndarray) -> int:
+        return int(ks[np.argmax([logit[kinematic_render(robot, camera, q, openings[k], links=fingers)[0] >= 0].sum()
+                                 for k in ks])])
+
+    k = best(np.arange(0, len(openings), coarse))
+    return best(np.arange(max(k - coarse + 1, 0), min(k + coarse, len(openings))))
