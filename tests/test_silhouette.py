@@ -1,5 +1,6 @@
-"""The robot's outline: the colour model from a labelled frame, and the arm laid on its outline in an image
-rendered at a known configuration (truth), from a perturbed start."""
+"""The robot's outline: the colour model from a labelled frame, the arm laid on its outline in an image
+rendered at a known configuration (truth), from a perturbed start, and the fingers' opening read from their
+rendered shape."""
 
 from __future__ import annotations
 
@@ -99,6 +100,9 @@ def test_the_fingers_opening_is_read_from_their_rendered_shape(sawyer, rng):
     assert len(grid) > 40 and np.all(np.diff(np.abs(grid - g0).sum(axis=1)) > 0)  # ordered by closure, each once
     colours = ColourModel(picture(sawyer, cam, q, rng, g0), kinematic_render(sawyer, cam, q, g0)[0] >= 0)
     fingers = finger_links(sawyer)
+    whole, alone = kinematic_render(sawyer, cam, q, g0)[0], kinematic_render(sawyer, cam, q, g0, links=list(fingers))[0]
+    assert np.isin(alone, [-1, *fingers]).all() and (alone >= 0).sum() > 50  # a subset of links is drawn alone
+    assert np.all(alone[np.isin(whole, list(fingers))] >= 0)
     truth = [3, 17, 30, len(grid) - 2]
     for k in truth:  # within 0.5 mm of each joint: at the end of its travel one finger moves 0.5 mm a step
         p = colours.probability(picture(sawyer, cam, q, rng, grid[k]))
