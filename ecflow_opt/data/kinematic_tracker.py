@@ -122,8 +122,7 @@ class KinematicRefinedTracker:
             a_tracks[:, :, 2] = np.cumprod(a_tracks[:, :, 2] > 0.5, axis=1)
             anchors = (a_tracks, a_link, a_p)
         link_of, p_link = self._lift(raw[:, 0, :2], cam, q0, g0)
-        self.last_separation = None
-        colours = self._colours(video, q0, g0) if self.outline else None
+        colours = self._colours(video, q0, g0)
         qs = self._fit(video, q0, g0, anchors, colours)
         on = link_of != NO_LINK
         gs = None
@@ -202,8 +201,7 @@ class KinematicRefinedTracker:
         features, chosen afresh at each window's start (see :meth:`features`), each frame then refitted to its
         features with the hand's orientation prior (:mod:`.frame_fit`) and laid on the robot's outline where
         ``outline`` is on and frame 0's colours show the outline."""
-        self.last_separation = None
-        return self._fit(video, q0, g0, anchors, self._colours(video, q0, g0) if self.outline else None)
+        return self._fit(video, q0, g0, anchors, self._colours(video, q0, g0))
 
     def _fit(self, video: Video, q0: np.ndarray, g0, anchors, colours: ColourModel | None) -> np.ndarray:
         robot, cam, F = self.robot, video.camera, video.n_frames
@@ -233,7 +231,11 @@ class KinematicRefinedTracker:
         return np.asarray(qs)
 
     def _colours(self, video: Video, q0: np.ndarray, g0) -> ColourModel | None:
-        """Frame 0's colour model of robot and scene, where it tells them apart along the outline."""
+        """Frame 0's colour model of robot and scene, where ``outline`` is on and it tells them apart along the
+        outline (its separation in ``last_separation``, None with ``outline`` off)."""
+        self.last_separation = None
+        if not self.outline:
+            return None
         depth0 = None if video.depth is None else video.depth[0]  # what the sensor shows hidden is scene
         mask0 = kinematic_mask(self.robot, video.camera, q0, g0, depth=depth0)[0]
         colours = ColourModel(video.frames[0], mask0)
