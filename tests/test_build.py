@@ -87,7 +87,8 @@ def test_collect_robosuite_with_the_realistic_tracker(tmp_path, capsys):
     from ecflow_opt.cli import main
 
     rc = main(["data", "collect-robosuite", "--tasks", "Lift", "--episodes", "1", "--points", "64",
-               "--small-size", "40x30", "--out", str(tmp_path / "rs"), "--keep-videos", str(tmp_path / "videos")])
+               "--small-size", "40x30", "--out", str(tmp_path / "rs"), "--keep-videos", str(tmp_path / "videos"),
+               "--every-ticks", "100"])
     assert rc == 0 and "1 episodes in" in capsys.readouterr().out
     ep = open_dataset(tmp_path / "rs", verify=True).load("Lift_seed100")
     assert ep.meta["success"] and ep.instruction == "lift the red cube"
@@ -110,3 +111,13 @@ def test_config_errors():
         BuildConfig(mask="magic")
     with pytest.raises(InvalidInputError, match="sam2_checkpoint"):
         BuildConfig(mask="sam2")
+
+
+def test_collect_robosuite_refuses_a_bad_frame_period(tmp_path):
+    pytest.importorskip("robosuite")
+    from ecflow_opt.sim.robosuite_demos import collect_robosuite
+
+    for every in (0, 2.5):
+        with pytest.raises(InvalidInputError, match="every_ticks"):
+            collect_robosuite(["Lift"], [100], tmp_path / "rs", progress=False, every_ticks=every)
+    assert not (tmp_path / "rs").exists()

@@ -69,6 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
                                                   "a dataset (the kinematic robot: the simulator's Panda)")
     rs.add_argument("--tasks", default="Lift,Door,Stack,PickPlaceCan", help="comma-separated robosuite tasks")
     _collect_options(rs, camera="agentview", workers=1)
+    rs.add_argument("--every-ticks", type=int, help="a frame every this many ticks of the 1 kHz simulation "
+                                                    "(default: the recorder's, 20: 50 fps)")
     _common(rs, tracker="lk+kinematic", mask="kinematic")
     b = sub.add_parser("build", help="build a dataset from a folder of videos (.npz, .mp4, ..., image folders)")
     b.add_argument("videos", help="folder of videos")
@@ -109,7 +111,8 @@ def main(argv: list[str] | None = None) -> int:
             ds = collect_robosuite(args.tasks.split(","), seeds, args.out, _config(args), workers=args.workers,
                                    videos_dir=args.keep_videos, command=command, executor=args.executor,
                                    ray_address=args.ray_address, camera=args.camera, width=args.width,
-                                   height=args.height)
+                                   height=args.height,
+                                   **({} if args.every_ticks is None else {"every_ticks": args.every_ticks}))
         elif args.command == "build":
             ds = build_dataset(list_videos(args.videos), args.out, _config(args), instruction=args.instruction,
                                fps=args.fps, command=command, workers=args.workers, executor=args.executor,

@@ -16,6 +16,7 @@ from pathlib import Path
 from ..data.build import BuildConfig, EpisodeBuilder
 from ..data.store import FlowDataset
 from ..data.video import Video, save_video
+from ..errors import InvalidInputError
 from .collect import Workers, run_collection
 from .demos import DemoRecorder
 from .joint_control import JointController
@@ -24,7 +25,9 @@ from .robosuite_experts import EXPERTS, run_legs
 from .robosuite_scene import RobosuiteScene
 from .robosuite_tasks import robosuite_task
 
-DEMO_EVERY_TICKS = 100  # 10 frames per second
+DEMO_EVERY_TICKS = 20
+"""50 frames per second: Lucas-Kanade loses the hand in a 10 fps Lift video (the ``lk+kinematic`` tracks of the
+five training videos 21 px off the simulator's on moving points, median; 4.5 px at 50 fps; docs/robosuite.md)."""
 DEMO_EXTRA_TICKS = 300  # held still after the expert's last leg
 
 
@@ -70,6 +73,9 @@ def collect_robosuite(tasks: Sequence[str], seeds: Sequence[int], out: str | Pat
     """Record the expert on every (task, seed) and build the episodes into dataset ``out`` (resumes; see
     :func:`ecflow_opt.sim.collect.collect_metaworld`). A config's kinematic robot is the simulator's Panda."""
     camera = record_options.pop("camera", "agentview")
+    every = record_options.get("every_ticks", DEMO_EVERY_TICKS)
+    if int(every) != every or every < 1:
+        raise InvalidInputError(f"every_ticks must be a positive whole number of ticks, got {every!r}")
     names = [(robosuite_task(t).name, int(s), camera) for t in tasks for s in seeds]
     return run_collection(_collect_one, names, out, config, Workers(workers, executor, ray_address), videos_dir,
                           progress, command, record_options)
