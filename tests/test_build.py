@@ -117,7 +117,7 @@ def test_collect_robosuite_refuses_a_bad_frame_period(tmp_path):
     pytest.importorskip("robosuite")
     from ecflow_opt.sim.robosuite_demos import collect_robosuite
 
-    for every in (0, 2.5):
+    for every in (0, 2.5, "20"):
         with pytest.raises(InvalidInputError, match="every_ticks"):
             collect_robosuite(["Lift"], [100], tmp_path / "rs", progress=False, every_ticks=every)
     assert not (tmp_path / "rs").exists()

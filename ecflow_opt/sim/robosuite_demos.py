@@ -9,6 +9,7 @@ a flow dataset; the kinematic mask and the ``lk+kinematic`` tracker use the Pand
 from __future__ import annotations
 
 import dataclasses
+import numbers
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -74,7 +75,7 @@ def collect_robosuite(tasks: Sequence[str], seeds: Sequence[int], out: str | Pat
     :func:`ecflow_opt.sim.collect.collect_metaworld`). A config's kinematic robot is the simulator's Panda."""
     camera = record_options.pop("camera", "agentview")
     every = record_options.get("every_ticks", DEMO_EVERY_TICKS)
-    if int(every) != every or every < 1:
+    if not isinstance(every, numbers.Integral) or every < 1:
         raise InvalidInputError(f"every_ticks must be a positive whole number of ticks, got {every!r}")
     names = [(robosuite_task(t).name, int(s), camera) for t in tasks for s in seeds]
     return run_collection(_collect_one, names, out, config, Workers(workers, executor, ray_address), videos_dir,
