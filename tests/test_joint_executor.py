@@ -29,6 +29,23 @@ def test_the_approach_runs_back_along_the_plan():
     np.testing.assert_allclose(approach_direction(path[-1:], point), [0.0, 0.0, 1.0])  # none far enough: up
 
 
+def test_a_grasp_is_never_approached_from_below():
+    point = np.array([0.0, -0.27, 0.94])
+    under = np.array([[0.002, -0.272, 0.84], [0.0, -0.27, 0.93]])  # a hand rising 10 cm to the point: from above
+    np.testing.assert_allclose(approach_direction(under, point), [0.0, 0.0, 1.0])
+    slant = np.array([[0.1, -0.27, 0.90], [0.0, -0.27, 0.935]])  # mostly level, a little from below: levelled
+    np.testing.assert_allclose(approach_direction(slant, point), [1.0, 0.0, 0.0])
+
+
+def test_a_guarded_approach_speed_outside_0_1_is_refused():
+    from ecflow_opt.errors import InvalidInputError
+    from ecflow_opt.sim.joint_executor import JointExecutorConfig
+
+    for bad in (0.0, 1.5):
+        with pytest.raises(InvalidInputError, match="approach_scale"):
+            JointExecutorConfig(approach_scale=bad)
+
+
 def test_a_plan_refused_for_late_residuals_keeps_the_frames_before_them():
     """A flow that is the arm's rigid motion for 4 frames and scatters after: the horizon's solve is refused for
     its residual, :func:`trusted_frames` keeps frames 1..4 (those before the first frame over the bound), and the

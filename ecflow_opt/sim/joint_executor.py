@@ -35,6 +35,11 @@ from .predicted_flow import best_reproduced
 from .robosuite_experts import CLOSED_M, GRASP_HOLD_TICKS, OPEN_M, PLAN_SCALE, TCP_FRAME, Leg, run_legs
 
 GRASP_RISE_M = 0.05  # the pick experts rise 8-15 cm before they move over; a lever turns up 2-3 cm
+APPROACH_SCALE = 0.1
+"""The grasp's last approach_height_m at this fraction of the limits, a third of the plans' (a guarded move)."""
+LEVEL_COS = 0.5
+"""A way in from below is levelled where at least this much of it is level, else taken from above (a hand
+rising 10 cm to a can's grasp point under it came up through the bin: PickPlaceCan, the oracle's replan)."""
 
 
 @dataclass(frozen=True)
@@ -47,6 +52,10 @@ class JointExecutorConfig:
         close_ratio: closed below this fraction of the open finger separation (the Panda closed on Lift's
             4 cm cube: 0.70-0.72 of its 8 cm; 0.7 missed 1 of 10 grasps on validation seeds 25-34, 0.8 none).
         approach_height_m: grasp phase: how far short of the grasp point the approach starts (m).
+        approach_scale: grasp phase: fraction of the limits for the last ``approach_height_m`` to the grasp, a
+            guarded move (what the hand strikes there it strikes slowly: at the plan's 30 % a cube struck on
+            Stack's way down pushed the wrist 0.032 rad off its command before the reflex's stop took hold,
+            0.007 rad at 10 % with no reflex).
         from_above_cos: grasp phase: a way in whose direction has at least this upward component comes from
             above, and the grasp is placed on the object the depth image shows there (the sparse frames
             blend the last 10 cm straight down with the travel before: 0.67 on PickPlaceCan validation seed
@@ -60,14 +69,17 @@ class JointExecutorConfig:
     plan_scale: float = PLAN_SCALE
     close_ratio: float = 0.8
     approach_height_m: float = 0.10
+    approach_scale: float = APPROACH_SCALE
     from_above_cos: float = 0.5
     settle_ticks: int = 100
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise InvalidInputError(f"mode must be one of {MODES}, got {self.mode!r}")
-        if self.max_plans < 1 or self.max_seconds <= 0 or not 0 < self.plan_scale <= 1:
-            raise InvalidInputError("max_plans >= 1, max_seconds > 0 and plan_scale in (0, 1] are required")
+        if self.max_plans < 1 or self.max_seconds <= 0 or not 0 < self.plan_scale <= 1 \
+                or not 0 < self.approach_scale <= 1:
+            raise InvalidInputError("max_plans >= 1, max_seconds > 0 and plan_scale, approach_scale in (0, 1] "
+                                    "are required")
 
 
 def trusted_frames(sol) -> int | None:
@@ -90,14 +102,21 @@ def grasp_point(tcps: np.ndarray, last_open: int, first_closed: int, rise_m: flo
     return point
 
 
-def approach_direction(path: np.ndarray, point: np.ndarray, min_m: float = 0.02) -> np.ndarray:
+def approach_direction(path: np.ndarray, point: np.ndarray, min_m: float = 0.02,
+                       level_cos: float = LEVEL_COS) -> np.ndarray:
     """Unit direction from the grasp ``point`` back along the plan's own ``path`` of tool centre points up to
-    it: towards the last of them at least ``min_m`` away (straight up when none is)."""
+    it: towards the last of them at least ``min_m`` away (straight up when none is). Never from below: what
+    lies under a grasp holds the object up, so a way in from below is levelled, d ← (d_x, d_y, 0) / ‖·‖, or,
+    where less than ``level_cos`` of it is level, comes straight from above."""
     away = path - point
     far = np.flatnonzero(np.linalg.norm(away, axis=1) >= min_m)
     if len(far) == 0:
         return np.array([0.0, 0.0, 1.0])
-    return away[far[-1]] / np.linalg.norm(away[far[-1]])
+    d = away[far[-1]] / np.linalg.norm(away[far[-1]])
+    if d[2] >= 0.0:
+        return d
+    level = np.linalg.norm(d[:2])
+    return np.array([d[0] / level, d[1] / level, 0.0]) if level >= level_cos else np.array([0.0, 0.0, 1.0])
 
 
 class JointExecutor:
@@ -160,10 +179,10 @@ class JointExecutor:
             way_in = approach_direction(tcps[: last_open + 1], point)
             point, way_in = self._on_object(point, way_in)
             start = point + cfg.approach_height_m * way_in
-            legs = [Leg(start, OPEN_M, rotation=hand), Leg(point, OPEN_M, rotation=hand),
-                    Leg(point, CLOSED_M, GRASP_HOLD_TICKS, rotation=hand)]
-            ok = run_legs(c, legs, cfg.plan_scale)
-            c.hold(cfg.settle_ticks, CLOSED_M)
+            reach = [Leg(start, OPEN_M, rotation=hand)]
+            grasp = [Leg(point, OPEN_M, rotation=hand), Leg(point, CLOSED_M, GRASP_HOLD_TICKS, rotation=hand)]
+            ok = run_legs(c, reach, cfg.plan_scale) and run_legs(c, grasp, cfg.approach_scale)
+            c.hold(cfg.settle_ticks, CLOSED_M if ok else self._opening())  # no closing on a stopped approach
             return ok  # holding something changes what comes next: plan again from here
         path = np.vstack([c.q_c, waypoints[1:]]) if len(waypoints) > 1 else np.stack([c.q_c, c.q_c])
         traj = time_parameterize(np.clip(path, self.robot.lower, self.robot.upper), self.robot, cfg.plan_scale,
