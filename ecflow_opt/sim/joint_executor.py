@@ -7,8 +7,9 @@ whether the gripper is closed at each of them
 (:func:`ecflow_opt.gripper.closed_waypoints`), TOPP-RA the trajectory and the
 :class:`~ecflow_opt.sim.joint_control.JointController` the torques. Where the gripper must close while it is
 open, a grasp phase runs instead: the tool centre point to ``approach_height_m`` short of the grasp point
-(:func:`grasp_point`) along the plan's own way in (:func:`approach_direction`), to it, close and hold, the hand
-as the plan holds it there (legs as the experts run them); the next plan starts from the grasp. From above,
+(:func:`grasp_point`) along the plan's own way in (:func:`approach_direction`, never from below), to it as a
+guarded move (``approach_scale``), close and hold, the hand as the plan holds it there (legs as the experts
+run them; an approach the reflex stopped does not close); the next plan starts from the grasp. From above,
 the grasp is placed on the axis of the object the depth sensor shows there, halfway up
 (:func:`ecflow_opt.grasp.grasp_on_object`), and approached straight down. The episode
 replans after each plan, up to ``max_plans``.
@@ -36,10 +37,11 @@ from .robosuite_experts import CLOSED_M, GRASP_HOLD_TICKS, OPEN_M, PLAN_SCALE, T
 
 GRASP_RISE_M = 0.05  # the pick experts rise 8-15 cm before they move over; a lever turns up 2-3 cm
 APPROACH_SCALE = 0.1
-"""The grasp's last approach_height_m at this fraction of the limits, a third of the plans' (a guarded move)."""
+"""The grasp's last ``approach_height_m`` at this fraction of the limits, a third of ``PLAN_SCALE``: a guarded
+move, so that what the hand strikes there it strikes slowly."""
 LEVEL_COS = 0.5
 """A way in from below is levelled where at least this much of it is level, else taken from above (a hand
-rising 10 cm to a can's grasp point under it came up through the bin: PickPlaceCan, the oracle's replan)."""
+rising to a grasp point over it came up through what holds the object: docs/robosuite.md)."""
 
 
 @dataclass(frozen=True)
@@ -53,9 +55,8 @@ class JointExecutorConfig:
             4 cm cube: 0.70-0.72 of its 8 cm; 0.7 missed 1 of 10 grasps on validation seeds 25-34, 0.8 none).
         approach_height_m: grasp phase: how far short of the grasp point the approach starts (m).
         approach_scale: grasp phase: fraction of the limits for the last ``approach_height_m`` to the grasp, a
-            guarded move (what the hand strikes there it strikes slowly: at the plan's 30 % a cube struck on
-            Stack's way down pushed the wrist 0.032 rad off its command before the reflex's stop took hold,
-            0.007 rad at 10 % with no reflex).
+            guarded move (a cube struck at the plans' 30 % pushed the wrist 0.032 rad off its command before
+            the reflex's stop took hold).
         from_above_cos: grasp phase: a way in whose direction has at least this upward component comes from
             above, and the grasp is placed on the object the depth image shows there (the sparse frames
             blend the last 10 cm straight down with the travel before: 0.67 on PickPlaceCan validation seed
