@@ -25,6 +25,7 @@ import numpy as np
 from ..errors import InvalidInputError
 from ..parallel import add_executor_arguments, check_executor
 from ..provenance import code_version
+from ..sim.joint_executor import AFTER_GRASP
 from ..sim.mujoco_scene import PERCEPTIONS
 from ..sim.robosuite_env import ROBOSUITE_TASKS
 from .flow_sources import add_flow_arguments, check_flow_arguments, checkpoint_sha256, flow_source
@@ -54,7 +55,7 @@ def run_episode(job: tuple[str, int, dict, object]) -> dict:
         opened.append(getattr(source, "twin", None))
         record["checkpoint_sha256"] = checkpoint_sha256(settings)
         config = JointExecutorConfig(mode=settings["mode"], max_plans=settings["max_plans"],
-                                     max_seconds=settings["max_seconds"])
+                                     max_seconds=settings["max_seconds"], after_grasp=settings["after_grasp"])
         record.update(JointExecutor(scene, source, config).run())
     return record
 
@@ -86,6 +87,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--perception", choices=PERCEPTIONS, default="ideal")
     p.add_argument("--max-seconds", dest="max_seconds", type=float, default=20.0, help="simulated time limit, s")
     p.add_argument("--max-plans", dest="max_plans", type=int, default=3)
+    p.add_argument("--after-grasp", dest="after_grasp", choices=AFTER_GRASP, default="replan",
+                   help="after a grasp, plan afresh (replan) or first run the rest of the plan (follow)")
     add_executor_arguments(p)
     p.add_argument("--out", type=Path, default=Path("results_robosuite.jsonl"))
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of the table")

@@ -9,7 +9,8 @@ whether the gripper is closed at each of them
 open, a grasp phase runs instead: the tool centre point to ``approach_height_m`` short of the grasp point
 (:func:`grasp_point`) along the plan's own way in (:func:`approach_direction`, never from below), to it as a
 guarded move (``approach_scale``), close and hold, the hand as the plan holds it there (legs as the experts
-run them; an approach the reflex stopped does not close); the next plan starts from the grasp. From above,
+run them; an approach the reflex stopped does not close); then, with ``after_grasp="follow"``, the plan's own
+frames after the grasp, closed as the flow says, or (``"replan"``) the next plan from the grasp. From above,
 the grasp is placed on the axis of the object the depth sensor shows there, halfway up
 (:func:`ecflow_opt.grasp.grasp_on_object`), and approached straight down. The episode
 replans after each plan, up to ``max_plans``.
@@ -39,6 +40,8 @@ GRASP_RISE_M = 0.05  # the pick experts rise 8-15 cm before they move over; a le
 APPROACH_SCALE = 0.1
 """The grasp's last ``approach_height_m`` at this fraction of the limits, a third of ``PLAN_SCALE``: a guarded
 move, so that what the hand strikes there it strikes slowly."""
+AFTER_GRASP = ("replan", "follow")
+"""After a grasp: plan afresh from the grasp, or go on with the plan's own frames after it first."""
 LEVEL_COS = 0.5
 """A way in from below is levelled where at least this much of it is level, else taken from above (a hand
 rising to a grasp point over it came up through what holds the object: docs/robosuite.md)."""
@@ -62,6 +65,10 @@ class JointExecutorConfig:
             blend the last 10 cm straight down with the travel before: 0.67 on PickPlaceCan validation seed
             48; a lever's way in is level).
         settle_ticks: ticks held still after each plan before the next flow is asked for.
+        after_grasp: one of :data:`AFTER_GRASP`: ``"replan"`` asks for a new flow from the grasp;
+            ``"follow"`` first runs the rest of the plan that led to it, its frames after the first closed
+            one, since a flow predicted from the task's start has seen the whole task while one asked for
+            mid-task starts from a state a model saw far less often in training.
     """
 
     mode: str = "full"
@@ -73,10 +80,13 @@ class JointExecutorConfig:
     approach_scale: float = APPROACH_SCALE
     from_above_cos: float = 0.5
     settle_ticks: int = 100
+    after_grasp: str = "replan"
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise InvalidInputError(f"mode must be one of {MODES}, got {self.mode!r}")
+        if self.after_grasp not in AFTER_GRASP:
+            raise InvalidInputError(f"after_grasp must be one of {AFTER_GRASP}, got {self.after_grasp!r}")
         if self.max_plans < 1 or self.max_seconds <= 0 or not 0 < self.plan_scale <= 1 \
                 or not 0 < self.approach_scale <= 1:
             raise InvalidInputError("max_plans >= 1, max_seconds > 0 and plan_scale, approach_scale in (0, 1] "
@@ -184,7 +194,15 @@ class JointExecutor:
             grasp = [Leg(point, OPEN_M, rotation=hand), Leg(point, CLOSED_M, GRASP_HOLD_TICKS, rotation=hand)]
             ok = run_legs(c, reach, cfg.plan_scale) and run_legs(c, grasp, cfg.approach_scale)
             c.hold(cfg.settle_ticks, CLOSED_M if ok else self._opening())  # no closing on a stopped approach
-            return ok  # holding something changes what comes next: plan again from here
+            if not ok or cfg.after_grasp == "replan" or w == len(waypoints) - 1:
+                return ok  # holding something changes what comes next: plan again from here
+            return self._follow(waypoints[w:], closed[w:])
+        return self._follow(waypoints, closed)
+
+    def _follow(self, waypoints: np.ndarray, closed: np.ndarray) -> bool:
+        """The arm from where it stands through ``waypoints[1:]`` (TOPP-RA), the gripper closed at those the
+        flow reads closed; False when a command was refused."""
+        c, cfg = self.controller, self.config
         path = np.vstack([c.q_c, waypoints[1:]]) if len(waypoints) > 1 else np.stack([c.q_c, c.q_c])
         traj = time_parameterize(np.clip(path, self.robot.lower, self.robot.upper), self.robot, cfg.plan_scale,
                                  cfg.plan_scale)
