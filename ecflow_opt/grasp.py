@@ -8,7 +8,8 @@ the highest of them near the vertical through the grasp (within ``COLUMN_M``), i
 a bin's floor) the low heights of a ring around the axis no more than ``MAX_HEIGHT_M`` below the top (what
 lies deeper, a floor seen past the support's edge, holds nothing up). The fingers close on the axis, halfway
 up but no deeper than ``FINGER_DEPTH_M`` below the top: z_grasp = max((z_top + z_support) / 2,
-z_top − FINGER_DEPTH_M).
+z_top − FINGER_DEPTH_M). Where nothing stands under the estimate, an object within ``search_m`` of it may be
+taken instead: the one whose raised points (MIN_HEIGHT_M over the area's low heights) come nearest.
 """
 
 from __future__ import annotations
@@ -46,14 +47,40 @@ def _top(points: np.ndarray, xy: np.ndarray) -> tuple[float, np.ndarray] | None:
     return top, face.mean(axis=0)
 
 
-def grasp_on_object(points: np.ndarray, estimate: np.ndarray) -> np.ndarray | None:
+def grasp_on_object(points: np.ndarray, estimate: np.ndarray, search_m: float = 0.0) -> np.ndarray | None:
     """The grasp (x, y, z), m, world, on the object standing under the grasp ``estimate`` (3,) in the world
     ``points`` (N, 3): on the axis of its top face, halfway up (at most ``FINGER_DEPTH_M`` deep); None when too
     few points show it or it rises less than ``MIN_HEIGHT_M`` above its support. Points more than
-    ``ABOVE_ESTIMATE_M`` above the estimate are not the object (a fingertip's edge beyond the robot's mask)."""
+    ``ABOVE_ESTIMATE_M`` above the estimate are not the object (a fingertip's edge beyond the robot's mask).
+    With ``search_m`` > 0, where nothing stands under the estimate the nearest object within ``search_m`` of
+    it (horizontally, m) is taken (:func:`nearest_raised`), among the points no more than ``MAX_HEIGHT_M`` below
+    the estimate (a floor seen past a table's edge is no support)."""
     estimate = np.asarray(estimate, dtype=float)
     points = points[points[:, 2] < estimate[2] + ABOVE_ESTIMATE_M]
-    found = _top(points, estimate[:2])
+    grasp = _grasp_under(points, estimate[:2])
+    if grasp is None and search_m > 0:
+        near = nearest_raised(points[points[:, 2] > estimate[2] - MAX_HEIGHT_M], estimate[:2], search_m)
+        grasp = None if near is None else _grasp_under(points, near)
+    return grasp
+
+
+def nearest_raised(points: np.ndarray, xy: np.ndarray, radius_m: float) -> np.ndarray | None:
+    """The (x, y) of the point nearest ``xy`` within ``radius_m`` that rises ``MIN_HEIGHT_M`` above the low
+    heights (``SUPPORT_PERCENTILE``) of the points within ``radius_m`` + the support ring's outer radius; None
+    where there is none."""
+    r = np.linalg.norm(points[:, :2] - xy, axis=1)
+    area = points[r < radius_m + SUPPORT_RING_M[1], 2]
+    if len(area) < MIN_POINTS:
+        return None
+    raised = (r < radius_m) & (points[:, 2] > np.percentile(area, SUPPORT_PERCENTILE) + MIN_HEIGHT_M)
+    if raised.sum() < MIN_POINTS:
+        return None
+    return points[np.flatnonzero(raised)[np.argmin(r[raised])], :2]
+
+
+def _grasp_under(points: np.ndarray, xy: np.ndarray) -> np.ndarray | None:
+    """The grasp on the object standing under ``xy``, or None (see :func:`grasp_on_object`)."""
+    found = _top(points, xy)
     if found is None:
         return None
     found = _top(points, found[1]) or found  # once more about the face's centre

@@ -70,3 +70,20 @@ def test_no_object_no_grasp_and_masked_pixels_are_left_out():
     assert grasp_on_object(points, above) is not None
     assert grasp_on_object(lift_image(depth, camera, np.zeros(depth.shape, bool))[1], above) is None
     assert grasp_on_object(points, above - [0.0, 0.0, 0.12]) is None  # all above the estimate
+
+
+@pytest.mark.parametrize("offset", [(0.05, 0.0), (-0.03, 0.04), (0.0, -0.055)])
+def test_a_search_finds_the_box_beside_the_estimate(offset):
+    """An estimate 5-5.5 cm beside a 4 cm cube (as a learned flow gives it) finds nothing under it, and with a
+    6 cm search the grasp lands within 6 mm of the cube's axis, halfway up; the search stops at its radius."""
+    half = np.array([0.02, 0.02, 0.02])
+    mid = np.array([0.05, -0.05, TABLE_Z + half[2]])
+    camera = _camera()
+    depth = _depth(camera, mid - half, mid + half)
+    points = lift_image(depth, camera, np.ones(depth.shape, bool))[1]
+    estimate = np.array([*(mid[:2] + np.asarray(offset)), mid[2] + 0.05])
+    assert grasp_on_object(points, estimate) is None
+    grasp = grasp_on_object(points, estimate, search_m=0.06)
+    assert grasp is not None
+    assert np.linalg.norm(grasp[:2] - mid[:2]) < 0.006 and abs(grasp[2] - mid[2]) < 0.002
+    assert grasp_on_object(points, estimate, search_m=0.02) is None

@@ -55,7 +55,8 @@ def run_episode(job: tuple[str, int, dict, object]) -> dict:
         opened.append(getattr(source, "twin", None))
         record["checkpoint_sha256"] = checkpoint_sha256(settings)
         config = JointExecutorConfig(mode=settings["mode"], max_plans=settings["max_plans"],
-                                     max_seconds=settings["max_seconds"], after_grasp=settings["after_grasp"])
+                                     max_seconds=settings["max_seconds"], after_grasp=settings["after_grasp"],
+                                     grasp_search_m=settings["grasp_search_m"])
         record.update(JointExecutor(scene, source, config).run())
     return record
 
@@ -89,6 +90,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-plans", dest="max_plans", type=int, default=3)
     p.add_argument("--after-grasp", dest="after_grasp", choices=AFTER_GRASP, default="replan",
                    help="after a grasp, plan afresh (replan) or first run the rest of the plan (follow)")
+    p.add_argument("--grasp-search-m", dest="grasp_search_m", type=float, default=0.0,
+                   help="grasp from above: the nearest object the depth shows within this distance (m) where "
+                        "none stands under the grasp point (default 0: none)")
     add_executor_arguments(p)
     p.add_argument("--out", type=Path, default=Path("results_robosuite.jsonl"))
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of the table")

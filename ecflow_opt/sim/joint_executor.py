@@ -65,6 +65,9 @@ class JointExecutorConfig:
             blend the last 10 cm straight down with the travel before: 0.67 on PickPlaceCan validation seed
             48; a lever's way in is level).
         settle_ticks: ticks held still after each plan before the next flow is asked for.
+        grasp_search_m: grasp phase, from above: where the depth shows nothing under the grasp point, the
+            nearest object within this distance of it is grasped (m; 0: none;
+            :func:`~ecflow_opt.grasp.grasp_on_object`).
         after_grasp: one of :data:`AFTER_GRASP`: ``"replan"`` asks for a new flow from the grasp;
             ``"follow"`` first runs the rest of the plan that led to it, its frames after the first closed
             one, since a flow predicted from the task's start has seen the whole task while one asked for
@@ -81,6 +84,7 @@ class JointExecutorConfig:
     from_above_cos: float = 0.5
     settle_ticks: int = 100
     after_grasp: str = "replan"
+    grasp_search_m: float = 0.0
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -88,9 +92,9 @@ class JointExecutorConfig:
         if self.after_grasp not in AFTER_GRASP:
             raise InvalidInputError(f"after_grasp must be one of {AFTER_GRASP}, got {self.after_grasp!r}")
         if self.max_plans < 1 or self.max_seconds <= 0 or not 0 < self.plan_scale <= 1 \
-                or not 0 < self.approach_scale <= 1:
-            raise InvalidInputError("max_plans >= 1, max_seconds > 0 and plan_scale, approach_scale in (0, 1] "
-                                    "are required")
+                or not 0 < self.approach_scale <= 1 or not self.grasp_search_m >= 0:
+            raise InvalidInputError("max_plans >= 1, max_seconds > 0, plan_scale, approach_scale in (0, 1] and "
+                                    "grasp_search_m >= 0 are required")
 
 
 def trusted_frames(sol) -> int | None:
@@ -156,7 +160,8 @@ class JointExecutor:
         if way_in[2] < self.config.from_above_cos:
             return point, way_in
         obs = self.scene.observe(rgb=False)
-        found = grasp_on_object(lift_image(obs.depth, obs.camera, ~obs.robot_mask)[1], point)
+        found = grasp_on_object(lift_image(obs.depth, obs.camera, ~obs.robot_mask)[1], point,
+                                self.config.grasp_search_m)
         return (point, way_in) if found is None else (found, np.array([0.0, 0.0, 1.0]))
 
     def plan_and_run(self) -> bool:
