@@ -43,6 +43,9 @@ def _common(p: argparse.ArgumentParser, tracker: str, mask: str) -> None:
     p.add_argument("--checkpoint", help="for --tracker cotracker: a local CoTracker checkpoint")
     p.add_argument("--sam2-checkpoint", help="for --mask sam2: a local SAM 2 checkpoint")
     p.add_argument("--sam2-config", help="for --mask sam2: the SAM 2 model config name")
+    p.add_argument("--depth-sensor", choices=("none", "d435"), default="none",
+                   help="simulated videos: replace their true depth by what a D400-class sensor model reports "
+                        "before masking and tracking (default none: the video's depth as it is)")
 
 
 def _collect_options(p: argparse.ArgumentParser, camera: str, workers: int, camera_help: str | None = None) -> None:
@@ -71,6 +74,8 @@ def build_parser() -> argparse.ArgumentParser:
     _collect_options(rs, camera="agentview", workers=1)
     rs.add_argument("--every-ticks", type=int, help="a frame every this many ticks of the 1 kHz simulation "
                                                     "(default: the recorder's, 20: 50 fps)")
+    rs.add_argument("--from-videos", help="build from the recordings kept in this folder (--keep-videos of an "
+                                          "earlier collection) instead of recording again")
     _common(rs, tracker="lk+kinematic", mask="kinematic")
     b = sub.add_parser("build", help="build a dataset from a folder of videos (.npz, .mp4, ..., image folders)")
     b.add_argument("videos", help="folder of videos")
@@ -87,7 +92,16 @@ def build_parser() -> argparse.ArgumentParser:
 def _config(args) -> BuildConfig:
     return BuildConfig(tracker=args.tracker, mask=args.mask, n_points=args.points, spread=args.spread, seed=args.seed,
                        small_size=args.small_size, robot=args.robot, mask_dir=args.mask_dir,
-                       checkpoint=args.checkpoint, sam2_checkpoint=args.sam2_checkpoint, sam2_config=args.sam2_config)
+                       checkpoint=args.checkpoint, sam2_checkpoint=args.sam2_checkpoint, sam2_config=args.sam2_config,
+                       depth_sensor=_depth_sensor(args.depth_sensor))
+
+
+def _depth_sensor(name: str):
+    if name == "none":
+        return None
+    from ..sim.depth_noise import DepthSensor
+
+    return DepthSensor()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -112,7 +126,8 @@ def main(argv: list[str] | None = None) -> int:
                                    videos_dir=args.keep_videos, command=command, executor=args.executor,
                                    ray_address=args.ray_address, camera=args.camera, width=args.width,
                                    height=args.height,
-                                   **({} if args.every_ticks is None else {"every_ticks": args.every_ticks}))
+                                   **({} if args.every_ticks is None else {"every_ticks": args.every_ticks}),
+                                   **({} if args.from_videos is None else {"from_videos": args.from_videos}))
         elif args.command == "build":
             ds = build_dataset(list_videos(args.videos), args.out, _config(args), instruction=args.instruction,
                                fps=args.fps, command=command, workers=args.workers, executor=args.executor,

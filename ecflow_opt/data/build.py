@@ -6,6 +6,7 @@ the dataset are skipped). Recording Meta-World's experts into a dataset is :func
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,6 +39,9 @@ class BuildConfig:
         robot: robot (name, URDF or :class:`~ecflow_opt.robot.Robot`) for kinematic masks and the ``lk+kinematic``
             tracker. mask_dir: folder of ``<name>.png`` masks.
         checkpoint: CoTracker checkpoint. sam2_checkpoint, sam2_config: SAM 2 weights and config.
+        depth_sensor: for simulated videos, a sensor model (``measure(depth, rgb, seed)``, e.g.
+            :class:`ecflow_opt.sim.depth_noise.DepthSensor`) whose reported depth replaces the video's true
+            depth, frame t seeded with t, before the mask and the tracker see it; None keeps the video's depth.
     """
 
     tracker: str = "lk"
@@ -51,6 +55,7 @@ class BuildConfig:
     checkpoint: str | None = None
     sam2_checkpoint: str | None = None
     sam2_config: str | None = None
+    depth_sensor: object | None = None
 
     def __post_init__(self) -> None:
         if self.tracker not in TRACKERS:
@@ -75,6 +80,10 @@ class EpisodeBuilder:
 
     def __call__(self, video: Video) -> Episode:
         cfg = self.config
+        if cfg.depth_sensor is not None and video.depth is not None:
+            seen = [cfg.depth_sensor.measure(d, f, seed=t) for t, (d, f) in enumerate(zip(video.depth, video.frames,
+                                                                                            strict=True))]
+            video = dataclasses.replace(video, depth=np.stack(seen))
         mask, labels = frame0_mask(video, cfg.mask, robot=cfg.robot, mask_dir=cfg.mask_dir, sam2=self.sam2)
         if video.depth is not None:  # points need a depth where one is known (the simulator's background is inf)
             mask = mask & np.isfinite(video.depth[0]) & (video.depth[0] > 0)

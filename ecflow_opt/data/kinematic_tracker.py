@@ -30,8 +30,9 @@ robot explains its own points' motion with a handful of joint angles, so the ref
    in the image and no nearer part of the robot covers it (the fitted model's own depth order).
 
 The fingers, which the arm model (gripper joints locked) cannot explain, ride on the fitted hand at the opening
-whose rendered shape best explains the frame's colours (:meth:`KinematicRefinedTracker._outline_openings`), or,
-where frame 0's colours do not show the outline, their raw tracks (:meth:`KinematicRefinedTracker._track_openings`);
+the video's depth shows (:mod:`.finger_depth`), or without depth at the one whose rendered shape best explains the
+frame's colours (:meth:`KinematicRefinedTracker._outline_openings`), or, where frame 0's colours do not show the
+outline either, their raw tracks (:meth:`KinematicRefinedTracker._track_openings`);
 without a gripper state they, like points off the model's silhouette, keep their raw tracks. Only frame 0's joint and
 gripper state is read: later joint states would be the actions the videos do not carry.
 """
@@ -42,12 +43,13 @@ import numpy as np
 
 from ..errors import InvalidInputError
 from ..flow import Flow
-from ..gripper import closing_directions, finger_links
+from ..gripper import closing_directions, finger_links, finger_separation
 from ..kinematics import frame_poses, link_poses
 from ..points import NO_LINK, PointFilter, link_coordinates, link_points_to_world, project_link_points
 from ..robot import Robot
 from ..robot_loading import load_robot
 from ..solve import solve_horizon
+from .finger_depth import FINGER_SPEED_M_S, bounded_speed_path, depth_scores
 from .frame_fit import ORIENTATION_PRIOR_PX2, fit_frame, hand_axes
 from .masks import kinematic_mask, kinematic_render
 from .silhouette import ColourModel, align_to_outline, best_opening
@@ -62,6 +64,7 @@ FEATURE_SPACING_PX = 3
 FEATURE_MARGIN_PX = 2  # features keep this far inside a link's silhouette (its border slides over the background)
 OPENING_STEP_M = 0.001  # grid step of the fingers' closure
 COARSE_OPENINGS = 4  # the outline's opening search first tries every this many grid steps
+DEPTH_OPENING_STRIDE = 2  # the depth's opening search tries every this many grid steps (2 mm)
 FINGER_ROBUST_PX = 5.0  # a raw finger track further off than this counts as this far
 MIN_OUTLINE_SEPARATION = 0.7  # balanced accuracy of frame 0's colour model at the outline (0.5 = chance)
 """On the training videos (frame 0's kinematic mask less what the depth shows hidden): Meta-World's Sawyer
@@ -127,8 +130,12 @@ class KinematicRefinedTracker:
         on = link_of != NO_LINK
         gs = None
         if g0 is not None and robot.gripper is not None:
-            gs = (self._track_openings(qs, g0, raw, link_of, p_link, cam) if colours is None
-                  else self._outline_openings(qs, g0, video, colours))
+            if video.depth is not None:
+                gs = self._depth_openings(qs, g0, video)
+            elif colours is None:
+                gs = self._track_openings(qs, g0, raw, link_of, p_link, cam)
+            else:
+                gs = self._outline_openings(qs, g0, video, colours)
         self.last_fit, self.last_openings = qs, gs
         out = raw.copy()
         if gs is None:  # no gripper state: the fingers keep their raw tracks
@@ -168,6 +175,21 @@ class KinematicRefinedTracker:
                                               - raw[seen, t, :2]) ** 2, axis=1), FINGER_ROBUST_PX**2))
                     for g in candidates]
             gs[t] = candidates[int(np.argmin(cost))]
+        return gs
+
+    def _depth_openings(self, qs: np.ndarray, g0: np.ndarray, video: Video) -> np.ndarray:
+        """The gripper's joint positions per frame (F, k) that the video's depth shows on the fitted arm, the
+        fingers' speed bounded (:mod:`.finger_depth`; Lift seed 102: the outline's estimate closed 0.6 s after
+        the fingers did, the depth's within a frame)."""
+        grid = self._opening_grid(g0)[::DEPTH_OPENING_STRIDE]
+        fingers = finger_links(self.robot)
+        separations = np.array([finger_separation(self.robot, g) for g in grid])
+        scores = np.zeros((len(qs), len(grid)))
+        for t in range(1, len(qs)):
+            scores[t] = depth_scores(self.robot, video.camera, qs[t], grid, video.depth[t], fingers)
+        start = int(np.argmin(np.abs(separations - finger_separation(self.robot, g0))))
+        gs = grid[bounded_speed_path(scores, separations, FINGER_SPEED_M_S / video.fps, start)]
+        gs[0] = g0
         return gs
 
     def _opening_grid(self, g0: np.ndarray) -> np.ndarray:

@@ -16,10 +16,10 @@ from pathlib import Path
 
 from ..data.build import BuildConfig, EpisodeBuilder
 from ..data.store import FlowDataset
-from ..data.video import Video, save_video
+from ..data.video import Video, read_video, save_video
 from ..errors import InvalidInputError
 from .collect import Workers, run_collection
-from .demos import DemoRecorder
+from .demos import DemoRecorder, demo_name
 from .joint_control import JointController
 from .robosuite_env import ROBOSUITE_TASKS
 from .robosuite_experts import EXPERTS, run_legs
@@ -57,11 +57,15 @@ def _collect_one(job: tuple) -> tuple[str, float, int]:
     task, seed, camera, out, config, record_options, videos_dir = job
     t0 = time.perf_counter()
     opts = dict(record_options)
+    kept = opts.pop("from_videos", None)
     with RobosuiteScene(task, seed, camera, opts.pop("width", 320),
                         opts.pop("height", 240)) as scene:
-        video, robot = _record(scene, opts.pop("every_ticks", DEMO_EVERY_TICKS), opts.pop("extra_ticks",
-                                                                                         DEMO_EXTRA_TICKS))
-    if videos_dir is not None:
+        if kept is None:
+            video, robot = _record(scene, opts.pop("every_ticks", DEMO_EVERY_TICKS), opts.pop("extra_ticks",
+                                                                                             DEMO_EXTRA_TICKS))
+        else:  # rebuilt from a kept recording: the same task's Panda (its base is placed per task)
+            video, robot = read_video(Path(kept) / f"{demo_name(task, seed, camera)}.npz"), scene.robot
+    if videos_dir is not None and kept is None:
         save_video(video, Path(videos_dir) / f"{video.name}.npz")
     FlowDataset(out, config.small_size).add(EpisodeBuilder(dataclasses.replace(config, robot=robot))(video))
     return video.name, time.perf_counter() - t0, video.n_frames
@@ -72,7 +76,9 @@ def collect_robosuite(tasks: Sequence[str], seeds: Sequence[int], out: str | Pat
                       command: str | None = None, executor: str = "local", ray_address: str | None = None,
                       **record_options) -> FlowDataset:
     """Record the expert on every (task, seed) and build the episodes into dataset ``out`` (resumes; see
-    :func:`ecflow_opt.sim.collect.collect_metaworld`). A config's kinematic robot is the simulator's Panda."""
+    :func:`ecflow_opt.sim.collect.collect_metaworld`). A config's kinematic robot is the simulator's Panda.
+    ``from_videos=DIR`` (a record option) builds from the recordings kept there (``videos_dir`` of an earlier
+    collection) instead of recording again."""
     camera = record_options.pop("camera", "agentview")
     every = record_options.get("every_ticks", DEMO_EVERY_TICKS)
     if not isinstance(every, numbers.Integral) or every < 1:
