@@ -102,6 +102,19 @@ def test_collect_robosuite_with_the_realistic_tracker(tmp_path, capsys):
     # depth shows hidden (the Panda's mount behind Lift's table; without it 45 % of them were on the table)
     u0, v0 = np.rint(ep.tracks[:, 0, :2]).astype(int).T
     assert video.robot_mask[0, v0, u0].mean() > 0.9
+    # rebuilt from the kept recording, its depth through the sensor model: the same frames, not recorded again,
+    # and the mask keeps only pixels the sensor reports (it drops some of the robot's edges and dark parts)
+    rc = main(["data", "collect-robosuite", "--tasks", "Lift", "--episodes", "1", "--points", "64",
+               "--small-size", "40x30", "--out", str(tmp_path / "rs2"), "--from-videos", str(tmp_path / "videos"),
+               "--depth-sensor", "d435"])
+    assert rc == 0
+    again = open_dataset(tmp_path / "rs2", verify=True).load("Lift_seed100")
+    from ecflow_opt.sim.depth_noise import DepthSensor
+
+    assert np.array_equal(np.asarray(again.frames), np.asarray(ep.frames))
+    reported = DepthSensor().measure(video.depth[0], video.frames[0], seed=0) > 0
+    mask, before = np.asarray(again.mask0), np.asarray(ep.mask0)
+    assert not np.any(mask & ~reported) and mask.sum() < before.sum()
 
 
 def test_config_errors():

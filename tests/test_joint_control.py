@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from ecflow_opt.errors import InvalidInputError
 from ecflow_opt.sim.joint_control import jerk_limited, limit_violations
 from ecflow_opt.timing import time_parameterize
 
@@ -144,6 +145,26 @@ def test_an_oracle_lift_episode_succeeds_at_the_joint_level():
         record = JointExecutor(scene, OracleFlow(scene, seed=3)).run()
     assert record["success"] and record["refused_commands"] == 0, record["status"]
     assert max(record["tracking_rms_rad"]) <= 0.005 and max(record["tracking_max_rad"]) <= 0.02
+
+
+@pytest.mark.slow
+def test_after_a_grasp_the_plan_that_led_to_it_goes_on():
+    """With ``after_grasp="follow"`` the first plan's own frames after the grasp lift the cube: the oracle's
+    Lift episode succeeds in one plan, where replanning after the grasp takes two."""
+    pytest.importorskip("robosuite")
+    from ecflow_opt.sim.joint_executor import JointExecutor, JointExecutorConfig
+    from ecflow_opt.sim.oracle import OracleFlow
+    from ecflow_opt.sim.robosuite_scene import RobosuiteScene
+
+    plans = {}
+    for after in ("follow", "replan"):
+        with RobosuiteScene("Lift", seed=3) as scene:
+            record = JointExecutor(scene, OracleFlow(scene, seed=3), JointExecutorConfig(after_grasp=after)).run()
+        assert record["success"] and record["refused_commands"] == 0, (after, record["status"])
+        plans[after] = record["plans"]
+    assert plans == {"follow": 1, "replan": 2}
+    with pytest.raises(InvalidInputError, match="after_grasp"):
+        JointExecutorConfig(after_grasp="wait")
 
 
 def test_a_measured_state_outside_the_limits_is_caught(franka):
