@@ -12,18 +12,10 @@ from ecflow_opt.errors import InvalidInputError
 from ecflow_opt.gripper import finger_links, finger_separation
 from ecflow_opt.kinematics import link_poses
 from ecflow_opt.robot_loading import load_robot
+from ecflow_opt.synthetic import look_at
 
 Q_READY = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
 BACKGROUND_M = 1.5  # a wall behind the hand
-
-
-def _look_at(eye: np.ndarray, target: np.ndarray) -> Camera:
-    z = (target - eye) / np.linalg.norm(target - eye)
-    x = np.cross(z, [0.0, 0.0, 1.0])
-    x /= np.linalg.norm(x)
-    T = np.eye(4)
-    T[:3, :3], T[:3, 3] = np.column_stack([x, np.cross(z, x), z]), eye
-    return Camera.from_fov(45.0, 320, 240, T)
 
 
 @pytest.mark.parametrize("half_opening", [0.04, 0.028, 0.012])
@@ -34,7 +26,7 @@ def test_the_depth_of_the_fingers_shows_their_opening(half_opening):
     fingers = finger_links(robot)
     hand = link_poses(robot, Q_READY)[robot.links.index(next(lk for lk in robot.links if lk.name == "panda_hand"))]
     centre = hand[:3, 3] - 0.06 * hand[:3, 2] * -1  # between the fingers
-    camera = _look_at(centre + np.array([0.35, 0.05, 0.05]), centre)
+    camera = Camera.from_fov(45.0, 320, 240, look_at(centre + np.array([0.35, 0.05, 0.05]), centre))
     truth = np.array([half_opening, half_opening])
     z = kinematic_render(robot, camera, Q_READY, truth, depth=True)[1]
     depth = np.where(np.isfinite(z), z, BACKGROUND_M)
