@@ -30,7 +30,9 @@ from .provenance import code_version
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
 RELEASED_CHECKPOINT = MODELS / "metaworld_realistic" / "model.pt"
-ROBOSUITE_CHECKPOINT = MODELS / "robosuite" / "model.pt"
+ROBOSUITE_CHECKPOINT = MODELS / "robosuite_50fps" / "model.pt"
+LEARNED_AFTER_GRASP, LEARNED_GRASP_SEARCH_M = "follow", 0.06
+"""How the executor runs a learned flow in the robosuite demo: as the learned test row ran (docs/robosuite.md)."""
 DEMO_FLOWS = ("model", "oracle")
 
 
@@ -104,7 +106,8 @@ def run_robosuite_demo(task: str = "Lift", seed: int = 0, out: str | Path = "dem
                        progress: bool = True, perception: str = "ideal", flow: str = "oracle",
                        checkpoint: str | None = None) -> dict:
     """One robosuite episode at the joint level, saved like the Meta-World demo: the flow of ``checkpoint``
-    (default the robosuite release, ``models/robosuite/model.pt``) or the oracle's."""
+    (default the robosuite release, ``models/robosuite_50fps/model.pt``, run with the executor settings of its
+    test row) or the oracle's."""
     from tqdm import tqdm
 
     from .sim.joint_executor import JointExecutor, JointExecutorConfig
@@ -113,7 +116,8 @@ def run_robosuite_demo(task: str = "Lift", seed: int = 0, out: str | Path = "dem
 
     if flow not in DEMO_FLOWS:
         raise InvalidInputError(f"flow must be one of {DEMO_FLOWS}, got {flow!r}")
-    config = JointExecutorConfig()
+    config = (JointExecutorConfig() if flow == "oracle" else
+              JointExecutorConfig(after_grasp=LEARNED_AFTER_GRASP, grasp_search_m=LEARNED_GRASP_SEARCH_M))
     with RobosuiteScene(task, seed, perception=perception) as scene:
         source, predictor = demo_flow_source(scene, flow, checkpoint, seed, ROBOSUITE_CHECKPOINT)
         executor = JointExecutor(scene, source, config)
