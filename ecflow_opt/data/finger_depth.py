@@ -1,7 +1,7 @@
 """The gripper's opening in every frame of a video, from its depth images and the fitted arm.
 
-The fingers' closing motion is a few pixels, which neither their raw tracks nor, against a white table under a
-white arm, their colours resolve (docs/robosuite.md). A depth sensor sees it. At the opening g, the fingers'
+The fingers' closing motion is a few pixels, which neither their raw tracks nor their colours resolve on
+robosuite's Panda (docs/robosuite.md). A depth sensor sees it. At the opening g, the fingers'
 pixels that no nearer link covers should show the fingers' own depth r(u; q, g). Per frame and candidate
 opening the evidence is
 
