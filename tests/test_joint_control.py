@@ -57,6 +57,27 @@ def test_limit_violations_name_each_limit(franka):
     assert limit_violations(franka, q, z, step, z, DT) == ["jerk"]
 
 
+@pytest.mark.parametrize("joint", range(7))
+def test_a_stop_braking_towards_a_limit_keeps_it(franka, joint):
+    """Joint ``joint`` moves at 30 % of its speed towards its upper limit, 3 cm short of it, while another
+    joint moves near full speed (long to brake): the stop keeps every limit and ends at rest. Synchronised to
+    the slow brake, the first joint's stop would run past the limit (the cascade in docs/robosuite.md)."""
+    from ecflow_opt.sim.joint_control import _stop_move
+
+    q = 0.5 * (franka.lower + franka.upper)
+    v, a = np.zeros(franka.n_dof), np.zeros(franka.n_dof)
+    other = (joint + 1) % franka.n_dof
+    v[other] = -0.9 * franka.velocity_limit[other]
+    v[joint] = 0.3 * franka.velocity_limit[joint]
+    q[joint] = franka.upper[joint] - 0.03
+    states = _stop_move(franka, DT, q, v, a)
+    a_prev = a
+    for k, state in enumerate(states):
+        assert not limit_violations(franka, *state, a_prev, DT), k
+        a_prev = state[2]
+    assert np.allclose(states[-1][1], 0.0) and np.allclose(states[-1][2], 0.0)
+
+
 @pytest.fixture(scope="module")
 def lift():
     pytest.importorskip("robosuite")
@@ -128,6 +149,23 @@ def test_a_plan_into_the_table_trips_the_reflex_and_the_arm_yields(lift):
         assert np.allclose(control.v_c, 0.0, atol=1e-6)
         assert np.abs(control.q_c - lift.joint_state()[0]).max() < REFLEX_ERROR_RAD  # rested where the arm is
         assert frame_poses(robot, lift.joint_state()[0], [TCP_FRAME])[0][2, 3] > table_z - 0.03
+    finally:
+        lift.set_state(state)
+
+
+def test_a_hold_after_a_stop_cut_short_brings_the_command_to_rest_first(lift):
+    """The last command still moving (as when a stop's command was refused): the hold first stops it
+    jerk-limited, then holds, and refuses nothing (a step to rest would break the jerk limit every tick)."""
+    from ecflow_opt.sim.joint_control import JointController
+
+    state = lift.get_state()
+    control = JointController(lift)
+    try:
+        control.v_c = 0.2 * lift.robot.velocity_limit * np.array([1, -1, 1, -1, 1, -1, 1])
+        control.a_c = 0.5 * lift.robot.acceleration_limit * np.array([-1, 1, -1, 1, -1, 1, -1])
+        control.hold(100, 0.08)
+        assert control.tracking.refused_commands == 0 and control.tracking.ticks > 100
+        assert np.allclose(control.v_c, 0.0) and np.allclose(control.a_c, 0.0)
     finally:
         lift.set_state(state)
 

@@ -29,6 +29,8 @@ from ..timing import JointTrajectory
 
 LIMIT_TOLERANCE = 1e-6
 """Relative slack on the limit checks (floating-point rounding of commands computed exactly at a limit)."""
+REST_TOLERANCE = 1e-9
+"""A command whose |q̇| (rad/s) and |q̈| (rad/s²) are all below this is at rest."""
 NATURAL_FREQUENCY_HZ = 10.0
 DAMPING_RATIO = 1.0
 REFLEX_ERROR_RAD = 0.015
@@ -73,11 +75,16 @@ def jerk_limited(trajectory: JointTrajectory, robot: Robot, dt: float) -> tuple[
 def _stop_move(robot: Robot, dt: float, q: np.ndarray, v: np.ndarray, a: np.ndarray,
                at: np.ndarray | None = None):
     """Ruckig's time-optimal jerk-limited stop (q̇ = q̈ = 0) from a command state, sampled at ``dt``: wherever it
-    comes to rest, or at the position ``at``."""
+    comes to rest, or at the position ``at``.
+
+    Coming to rest anywhere, each joint brakes on its own time-optimally (no synchronisation): braking as hard as
+    the limits allow is also the shortest way to rest, where a stop synchronised to the slowest joint stretches
+    the others' braking and can carry a joint braking towards its limit past it."""
     n = robot.n_dof
     inp = ruckig.InputParameter(n)
     if at is None:
         inp.control_interface = ruckig.ControlInterface.Velocity
+        inp.synchronization = ruckig.Synchronization.No
     else:
         inp.target_position = np.clip(at, robot.lower, robot.upper).tolist()
     inp.current_position, inp.current_velocity, inp.current_acceleration = q.tolist(), v.tolist(), a.tolist()
@@ -177,19 +184,31 @@ class JointController:
         return True
 
     def hold(self, ticks: int, opening: float) -> None:
-        """Hold the last commanded position (at rest) for ``ticks`` ticks, the fingers driven to ``opening``."""
+        """Hold the last commanded position at rest for ``ticks`` ticks, the fingers driven to ``opening``. A last
+        command still moving (a stop cut short by a refusal) is first brought to rest, jerk-limited: a step
+        to rest would break the jerk limit on every tick; if that stop is refused too, nothing is held."""
+        if not self._come_to_rest(opening):
+            return
         zero = np.zeros(self.robot.n_dof)
         for _ in range(int(ticks)):
             self.send(self.q_c, zero, zero, opening)
 
+    def _come_to_rest(self, opening: float, at: np.ndarray | None = None) -> bool:
+        """Send Ruckig's jerk-limited stop from the last command (:func:`_stop_move`); False at its first refused
+        command (what follows it was computed from a command that was not sent). At rest already: True."""
+        moving = np.max(np.abs(self.v_c)) > REST_TOLERANCE or np.max(np.abs(self.a_c)) > REST_TOLERANCE
+        if at is None and not moving:
+            return True
+        for state in _stop_move(self.robot, self.dt, self.q_c, self.v_c, self.a_c, at):
+            if not self.send(*state, opening):
+                return False
+        return True
+
     def _stop(self, opening: float, yield_: bool) -> None:
         """Ruckig's jerk-limited stop from the last command; pressed against something (``yield_``), the command
         then moves, jerk-limited, back to where the arm is, so that it stops pressing."""
-        for state in _stop_move(self.robot, self.dt, self.q_c, self.v_c, self.a_c):
-            self.send(*state, opening)
-        if yield_:
-            for state in _stop_move(self.robot, self.dt, self.q_c, self.v_c, self.a_c, self.scene.joint_state()[0]):
-                self.send(*state, opening)
+        if self._come_to_rest(opening) and yield_:
+            self._come_to_rest(opening, self.scene.joint_state()[0])
 
     def follow(self, trajectory: JointTrajectory, opening) -> bool:
         """Execute ``trajectory`` (from the last command, at rest) as jerk-limited commands (:func:`jerk_limited`),
