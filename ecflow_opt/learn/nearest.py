@@ -11,6 +11,8 @@ where the objects are through the choice of demo.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ..camera import Camera
@@ -29,6 +31,25 @@ def same_camera(demos: list, camera: Camera | None) -> list:
     return [d for d, r in zip(demos, dist, strict=True) if r <= min(dist) + SAME_CAMERA_M]
 
 
+@dataclass
+class _Demo:
+    """What the yardstick keeps of a training episode: its first image (model copy) and its tracks at the T+1
+    frames it replays (not the whole episode: a 50 fps robosuite demo's model copies alone are 14 MB)."""
+
+    name: str
+    instruction: str
+    camera: Camera | None
+    first_small: np.ndarray
+    size: tuple[int, int]
+    tracks: np.ndarray
+
+    @classmethod
+    def of(cls, episode, horizon: int) -> _Demo:
+        frames = np.round(np.linspace(0, episode.n_frames - 1, horizon + 1)).astype(int)
+        return cls(episode.name, episode.instruction, episode.camera, np.asarray(episode.frames_small[0]),
+                   tuple(episode.size), np.asarray(episode.tracks[:, frames], dtype=float))
+
+
 class NearestDemoFlow:
     """Replay the flow of the most similar training demo of the same instruction.
 
@@ -43,7 +64,7 @@ class NearestDemoFlow:
 
         ds = dataset if isinstance(dataset, FlowDataset) else open_dataset(dataset)
         self.horizon = int(horizon)
-        self.demos = [ds.load(n, frames=False) for n in (episodes or ds.names)]
+        self.demos = [_Demo.of(ds.load(n, frames=False), self.horizon) for n in (episodes or ds.names)]
         if not self.demos:
             raise InvalidInputError(f"{ds.path}: no demos to copy from")
         self.last_demo: str | None = None
@@ -57,15 +78,14 @@ class NearestDemoFlow:
         if not same:
             raise InvalidInputError(f"no training demo has the instruction {text!r}")
         same = same_camera(same, camera)
-        h, w = same[0].frames_small.shape[1:3]
+        h, w = same[0].first_small.shape[:2]
         small = cv2.resize(np.asarray(rgb), (w, h), interpolation=cv2.INTER_AREA).astype(float)
-        demo = min(same, key=lambda d: float(np.mean((d.frames_small[0].astype(float) - small) ** 2)))
+        demo = min(same, key=lambda d: float(np.mean((d.first_small.astype(float) - small) ** 2)))
         self.last_demo = demo.name
         W, H = np.asarray(rgb).shape[1], np.asarray(rgb).shape[0]
         q = np.asarray(query_points, dtype=float)
         scale = np.array([W, H], dtype=float) / np.array(demo.size, dtype=float)  # demo pixels to rgb pixels
-        frames = np.round(np.linspace(0, demo.n_frames - 1, self.horizon + 1)).astype(int)
-        tracks = demo.tracks[:, frames].astype(float)
+        tracks = demo.tracks
         start = tracks[:, 0, :2] * scale
         nearest = np.argmin(((q[:, None] - start[None]) ** 2).sum(-1), axis=1)
         uv = q[:, None] + (tracks[nearest, :, :2] - tracks[nearest, :1, :2]) * scale
