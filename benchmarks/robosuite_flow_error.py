@@ -1,0 +1,133 @@
+"""How far predicted robosuite flows land from the expert's, in pixels, per task and source.
+
+For each task and seed, the first observation's oracle flow (the scripted expert's motion from the seeded start,
+simulator truth: the yardstick) fixes N query points; every source then predicts the same points' tracks from the
+same image (realistic perception: the RGB image and the calibrated camera). Compared with the oracle's over frames
+1..T where both see a point:
+  - ``hand_px``: the mean pixel error of the points on the hand (bodies named ``gripper*``), mean over frames;
+  - ``hand_last_px``: the same at frame T (where the task ends);
+  - ``moving_px``: the mean error of the points the oracle moves more than ``MOVING_PX``;
+  - ``hand_cm``: ``hand_px`` at the hand's frame-0 depth (z · px / f), centimetres.
+A source is ``name=model:CHECKPOINT`` or ``name=nearest:DATASET``. Choices made from these figures belong on
+validation seeds (25-49).
+
+    python benchmarks/robosuite_flow_error.py --seeds 25-34 \
+        release=model:models/robosuite_50fps/model.pt nearest5=nearest:data/robosuite_50fps --json F
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections import defaultdict
+from multiprocessing import Pool
+
+import numpy as np
+
+from ecflow_opt.eval.selection import parse_robosuite_tasks, parse_seeds
+from ecflow_opt.provenance import code_version
+
+MOVING_PX = 5.0  # a point the oracle moves less than this over the horizon counts as static
+HORIZON = 8
+POINTS = 400
+_SOURCES: dict[str, object] = {}  # per worker: each predictor loads once
+
+
+def _predictor(spec: str):
+    if spec not in _SOURCES:
+        kind, path = spec.split(":", 1)
+        if kind == "model":
+            import torch
+
+            from ecflow_opt.learn.predictor import FlowPredictor
+
+            torch.set_num_threads(1)
+            _SOURCES[spec] = FlowPredictor.from_checkpoint(path)
+        elif kind == "nearest":
+            from ecflow_opt.learn.nearest import NearestDemoFlow
+
+            _SOURCES[spec] = NearestDemoFlow(path, HORIZON)
+        else:
+            raise SystemExit(f"a source is model:PATH or nearest:DATASET, got {spec!r}")
+    return _SOURCES[spec]
+
+
+def errors(truth_uv: np.ndarray, truth_vis: np.ndarray, uv: np.ndarray, vis: np.ndarray, hand: np.ndarray,
+           z_hand: float, fx: float) -> dict[str, float]:
+    """The figures of one predicted flow (N, T+1, 2) against the oracle's, frames 1..T (see the module)."""
+    both = (truth_vis[:, 1:] > 0.5) & (vis[:, 1:] > 0.5)
+    err = np.linalg.norm(uv[:, 1:] - truth_uv[:, 1:], axis=-1)
+    moving = np.linalg.norm(truth_uv - truth_uv[:, :1], axis=-1).max(axis=1) > MOVING_PX
+
+    def mean_over_frames(points: np.ndarray, frames=slice(None)) -> float:
+        seen = both[:, frames] & points[:, None]
+        per_frame = [err[:, f][seen[:, i]].mean() for i, f in enumerate(range(err.shape[1])[frames])
+                     if seen[:, i].any()]
+        return float(np.mean(per_frame)) if per_frame else float("nan")
+
+    hand_px = mean_over_frames(hand)
+    return {"hand_px": hand_px, "hand_last_px": mean_over_frames(hand, slice(-1, None)),
+            "moving_px": mean_over_frames(moving), "hand_cm": 100.0 * hand_px * z_hand / fx}
+
+
+def one(job: tuple[str, int, dict[str, str]]) -> tuple[str, int, dict[str, dict[str, float]]]:
+    """Worker: the oracle flow of (task, seed)'s first observation and every source's prediction of it."""
+    import mujoco
+
+    from ecflow_opt.sim.oracle import OracleFlow
+    from ecflow_opt.sim.robosuite_scene import RobosuiteScene
+
+    task, seed, sources = job
+    with RobosuiteScene(task, seed, perception="realistic") as scene:
+        oracle = OracleFlow(scene, horizon=HORIZON, n_points=POINTS, seed=seed)
+        try:
+            truth = oracle(scene)
+        finally:
+            oracle.twin.close()
+        ideal = scene.observe(rgb=False, perception="ideal")
+        obs = scene.observe(rgb=True)
+        q0 = truth.uv[:, 0]
+        u, v = np.round(q0).astype(int).T
+        names = [mujoco.mj_id2name(scene.model, mujoco.mjtObj.mjOBJ_BODY, int(b)) or "" for b in ideal.body[v, u]]
+        hand = np.array(["gripper" in n for n in names])
+        z_hand = float(np.median(ideal.depth[v[hand], u[hand]])) if hand.any() else float("nan")
+        out = {}
+        for name, spec in sources.items():
+            flow = _predictor(spec).predict(obs.rgb, scene.task.instruction, q0, camera=obs.camera, q0=obs.q,
+                                            depth=obs.depth, seed=seed)
+            out[name] = errors(truth.uv, truth.visible, flow.uv, flow.visible, hand, z_hand, obs.camera.K[0, 0])
+    return task, seed, out
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("sources", nargs="+", help="name=model:CHECKPOINT or name=nearest:DATASET")
+    p.add_argument("--tasks", default="Lift,Door,Stack,PickPlaceCan")
+    p.add_argument("--seeds", default="25-34")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--json")
+    args = p.parse_args()
+    sources = dict(s.split("=", 1) for s in args.sources)
+    jobs = [(t, s, sources) for t in parse_robosuite_tasks(args.tasks) for s in parse_seeds(args.seeds)]
+    rows: dict[str, dict[str, dict[str, list]]] = defaultdict(lambda: defaultdict(lambda: defaultdict(list)))
+    with Pool(args.workers, maxtasksperchild=1) as pool:  # a fresh process per episode (robosuite's memory)
+        for task, seed, out in pool.imap_unordered(one, jobs):
+            for name, figures in out.items():
+                for key, value in figures.items():
+                    rows[task][name][key].append(value)
+            print(task, seed, {n: round(float(f["hand_cm"]), 1) for n, f in out.items()}, flush=True)
+    keys = ("hand_px", "hand_last_px", "moving_px", "hand_cm")
+    print("\n| task | source | " + " | ".join(keys) + " |\n|---|---|" + "---|" * len(keys))
+    for task, per in rows.items():
+        for name, fig in per.items():
+            print(f"| {task} | {name} | " + " | ".join(f"{np.nanmedian(fig[k]):.1f}" for k in keys) + " |")
+    for name in sources:
+        print(f"{name}: median over all episodes, hand {np.nanmedian([x for r in rows.values() for x in r[name]['hand_cm']]):.1f} cm")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({"seeds": args.seeds, "sources": sources, "code_version": code_version(),
+                       "values": {t: {n: dict(v) for n, v in r.items()} for t, r in rows.items()}}, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
