@@ -122,7 +122,8 @@ def main() -> None:
         for name, fig in per.items():
             print(f"| {task} | {name} | " + " | ".join(f"{np.nanmedian(fig[k]):.1f}" for k in keys) + " |")
     for name in sources:
-        print(f"{name}: median over all episodes, hand {np.nanmedian([x for r in rows.values() for x in r[name]['hand_cm']]):.1f} cm")
+        every = [x for r in rows.values() for x in r[name]["hand_cm"]]
+        print(f"{name}: median over all episodes, hand {np.nanmedian(every):.1f} cm")
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"seeds": args.seeds, "sources": sources, "code_version": code_version(),
