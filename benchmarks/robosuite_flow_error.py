@@ -7,7 +7,10 @@ same image (realistic perception: the RGB image and the calibrated camera). Comp
   - ``hand_px``: the mean pixel error of the points on the hand (bodies named ``gripper*``), mean over frames;
   - ``hand_last_px``: the same at frame T (where the task ends);
   - ``moving_px``: the mean error of the points the oracle moves more than ``MOVING_PX``;
-  - ``hand_cm``: ``hand_px`` at the hand's frame-0 depth (z · px / f), centimetres.
+  - ``hand_cm``: ``hand_px`` at the hand's frame-0 depth (z · px / f), centimetres;
+  - ``tcp3d_cm``: each flow solved as the executor solves its first plan (``solve_horizon``, full mode, the
+    fingers left out), the distance between its tool centre point and the oracle plan's at waypoints 1..T, mean
+    (the image-plane figures cannot see an error along the camera's ray); NaN where a solve fails.
 A source is ``name=model:CHECKPOINT`` or ``name=nearest:DATASET``. Choices made from these figures belong on
 validation seeds (25-49).
 
@@ -70,6 +73,18 @@ def errors(truth_uv: np.ndarray, truth_vis: np.ndarray, uv: np.ndarray, vis: np.
             "moving_px": mean_over_frames(moving), "hand_cm": 100.0 * hand_px * z_hand / fx}
 
 
+def tcp_path(flow, robot) -> np.ndarray | None:
+    """The tool centre point's positions (T+1, 3) of the flow's first-plan solve, or None where it fails."""
+    from ecflow_opt.gripper import finger_links
+    from ecflow_opt.kinematics import frame_poses
+    from ecflow_opt.sim.robosuite_experts import TCP_FRAME
+    from ecflow_opt.solve import solve_horizon
+
+    fingers = tuple(robot.links[j].name for j in finger_links(robot))
+    sol = solve_horizon(flow, robot, mode="full", exclude_links=fingers)
+    return frame_poses(robot, sol.waypoints, [TCP_FRAME])[:, 0, :3, 3] if sol.ok else None
+
+
 def one(job: tuple[str, int, dict[str, str]]) -> tuple[str, int, dict[str, dict[str, float]]]:
     """Worker: the oracle flow of (task, seed)'s first observation and every source's prediction of it."""
     import mujoco
@@ -91,11 +106,15 @@ def one(job: tuple[str, int, dict[str, str]]) -> tuple[str, int, dict[str, dict[
         names = [mujoco.mj_id2name(scene.model, mujoco.mjtObj.mjOBJ_BODY, int(b)) or "" for b in ideal.body[v, u]]
         hand = np.array(["gripper" in n for n in names])
         z_hand = float(np.median(ideal.depth[v[hand], u[hand]])) if hand.any() else float("nan")
+        truth_tcp = tcp_path(truth, scene.robot)
         out = {}
         for name, spec in sources.items():
             flow = _predictor(spec).predict(obs.rgb, scene.task.instruction, q0, camera=obs.camera, q0=obs.q,
-                                            depth=obs.depth, seed=seed)
+                                            depth=obs.depth, seed=seed).replace(gripper0=truth.gripper0)
             out[name] = errors(truth.uv, truth.visible, flow.uv, flow.visible, hand, z_hand, obs.camera.K[0, 0])
+            tcp = tcp_path(flow, scene.robot)
+            out[name]["tcp3d_cm"] = (float("nan") if tcp is None or truth_tcp is None
+                                     else 100.0 * float(np.linalg.norm(tcp[1:] - truth_tcp[1:], axis=1).mean()))
     return task, seed, out
 
 
@@ -115,15 +134,18 @@ def main() -> None:
             for name, figures in out.items():
                 for key, value in figures.items():
                     rows[task][name][key].append(value)
-            print(task, seed, {n: round(float(f["hand_cm"]), 1) for n, f in out.items()}, flush=True)
-    keys = ("hand_px", "hand_last_px", "moving_px", "hand_cm")
+            print(task, seed, {n: (round(float(f["hand_cm"]), 1), round(f["tcp3d_cm"], 1)) for n, f in out.items()},
+                  flush=True)
+    keys = ("hand_px", "hand_last_px", "moving_px", "hand_cm", "tcp3d_cm")
     print("\n| task | source | " + " | ".join(keys) + " |\n|---|---|" + "---|" * len(keys))
     for task, per in rows.items():
         for name, fig in per.items():
             print(f"| {task} | {name} | " + " | ".join(f"{np.nanmedian(fig[k]):.1f}" for k in keys) + " |")
     for name in sources:
         every = [x for r in rows.values() for x in r[name]["hand_cm"]]
-        print(f"{name}: median over all episodes, hand {np.nanmedian(every):.1f} cm")
+        tcp = [x for r in rows.values() for x in r[name]["tcp3d_cm"]]
+        print(f"{name}: median over all episodes, hand {np.nanmedian(every):.1f} cm, tool centre point in 3D "
+              f"{np.nanmedian(tcp):.1f} cm")
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"seeds": args.seeds, "sources": sources, "code_version": code_version(),
