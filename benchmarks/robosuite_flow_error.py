@@ -62,25 +62,22 @@ def errors(truth_uv: np.ndarray, truth_vis: np.ndarray, uv: np.ndarray, vis: np.
     err = np.linalg.norm(uv[:, 1:] - truth_uv[:, 1:], axis=-1)
     moving = np.linalg.norm(truth_uv - truth_uv[:, :1], axis=-1).max(axis=1) > MOVING_PX
 
-    def mean_over_frames(points: np.ndarray, frames=slice(None)) -> float:
-        seen = both[:, frames] & points[:, None]
-        per_frame = [err[:, f][seen[:, i]].mean() for i, f in enumerate(range(err.shape[1])[frames])
-                     if seen[:, i].any()]
+    def mean_over_frames(points: np.ndarray, frames) -> float:
+        per_frame = [err[both[:, f] & points, f].mean() for f in frames if (both[:, f] & points).any()]
         return float(np.mean(per_frame)) if per_frame else float("nan")
 
-    hand_px = mean_over_frames(hand)
-    return {"hand_px": hand_px, "hand_last_px": mean_over_frames(hand, slice(-1, None)),
-            "moving_px": mean_over_frames(moving), "hand_cm": 100.0 * hand_px * z_hand / fx}
+    last = err.shape[1] - 1
+    hand_px = mean_over_frames(hand, range(last + 1))
+    return {"hand_px": hand_px, "hand_last_px": mean_over_frames(hand, [last]),
+            "moving_px": mean_over_frames(moving, range(last + 1)), "hand_cm": 100.0 * hand_px * z_hand / fx}
 
 
-def tcp_path(flow, robot) -> np.ndarray | None:
+def tcp_path(flow, robot, fingers: tuple[str, ...]) -> np.ndarray | None:
     """The tool centre point's positions (T+1, 3) of the flow's first-plan solve, or None where it fails."""
-    from ecflow_opt.gripper import finger_links
     from ecflow_opt.kinematics import frame_poses
     from ecflow_opt.sim.robosuite_experts import TCP_FRAME
     from ecflow_opt.solve import solve_horizon
 
-    fingers = tuple(robot.links[j].name for j in finger_links(robot))
     sol = solve_horizon(flow, robot, mode="full", exclude_links=fingers)
     return frame_poses(robot, sol.waypoints, [TCP_FRAME])[:, 0, :3, 3] if sol.ok else None
 
@@ -89,6 +86,7 @@ def one(job: tuple[str, int, dict[str, str]]) -> tuple[str, int, dict[str, dict[
     """Worker: the oracle flow of (task, seed)'s first observation and every source's prediction of it."""
     import mujoco
 
+    from ecflow_opt.gripper import finger_names
     from ecflow_opt.sim.oracle import OracleFlow
     from ecflow_opt.sim.robosuite_scene import RobosuiteScene
 
@@ -106,13 +104,14 @@ def one(job: tuple[str, int, dict[str, str]]) -> tuple[str, int, dict[str, dict[
         names = [mujoco.mj_id2name(scene.model, mujoco.mjtObj.mjOBJ_BODY, int(b)) or "" for b in ideal.body[v, u]]
         hand = np.array(["gripper" in n for n in names])
         z_hand = float(np.median(ideal.depth[v[hand], u[hand]])) if hand.any() else float("nan")
-        truth_tcp = tcp_path(truth, scene.robot)
+        fingers = finger_names(scene.robot)
+        truth_tcp = tcp_path(truth, scene.robot, fingers)
         out = {}
         for name, spec in sources.items():
             flow = _predictor(spec).predict(obs.rgb, scene.task.instruction, q0, camera=obs.camera, q0=obs.q,
                                             depth=obs.depth, seed=seed).replace(gripper0=truth.gripper0)
             out[name] = errors(truth.uv, truth.visible, flow.uv, flow.visible, hand, z_hand, obs.camera.K[0, 0])
-            tcp = tcp_path(flow, scene.robot)
+            tcp = tcp_path(flow, scene.robot, fingers)
             out[name]["tcp3d_cm"] = (float("nan") if tcp is None or truth_tcp is None
                                      else 100.0 * float(np.linalg.norm(tcp[1:] - truth_tcp[1:], axis=1).mean()))
     return task, seed, out

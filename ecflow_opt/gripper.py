@@ -39,6 +39,11 @@ def finger_links(robot: Robot) -> dict[int, int]:
     return out
 
 
+def finger_names(robot: Robot) -> tuple[str, ...]:
+    """The names of the links a gripper joint moves (what a solve leaves out: ``exclude_links``)."""
+    return tuple(robot.links[j].name for j in finger_links(robot))
+
+
 def closing_directions(robot: Robot) -> np.ndarray:
     """σ_k (k,): each gripper joint's direction from its reference toward its closed end (the farther limit)."""
     grip = robot.gripper

@@ -85,7 +85,7 @@ class NearestDemoFlow:
         W, H = np.asarray(rgb).shape[1], np.asarray(rgb).shape[0]
         q = np.asarray(query_points, dtype=float)
         scale = np.array([W, H], dtype=float) / np.array(demo.size, dtype=float)  # demo pixels to rgb pixels
-        tracks = demo.tracks
+        tracks = demo.tracks  # (n, T+1, 3) at the replayed frames
         start = tracks[:, 0, :2] * scale
         nearest = np.argmin(((q[:, None] - start[None]) ** 2).sum(-1), axis=1)
         uv = q[:, None] + (tracks[nearest, :, :2] - tracks[nearest, :1, :2]) * scale

@@ -28,7 +28,7 @@ import numpy as np
 
 from ..errors import ECFlowError, InvalidInputError
 from ..flow import Flow
-from ..gripper import closed_waypoints, finger_links, finger_separation
+from ..gripper import closed_waypoints, finger_names, finger_separation
 from ..solve import MODES, Solution, solve_horizon
 from ..solve_options import MODE_IGNORES
 from ..tabletop import object_points
@@ -160,7 +160,7 @@ class Executor:
         self.config = config or ExecutorConfig()
         self.robot = scene.robot
         self.on_step = on_step
-        self.fingers = tuple(self.robot.links[j].name for j in finger_links(self.robot))
+        self.fingers = finger_names(self.robot)
         self.open_separation = finger_separation(self.robot)
         self.first_flow: Flow | None = None
         self.last_flow: Flow | None = None

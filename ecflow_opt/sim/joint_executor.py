@@ -27,7 +27,7 @@ import numpy as np
 from ..errors import ECFlowError, InvalidInputError
 from ..flow import Flow
 from ..grasp import grasp_on_object
-from ..gripper import closed_waypoints, finger_links
+from ..gripper import closed_waypoints, finger_names
 from ..kinematics import frame_poses
 from ..solve import MODES, solve_horizon
 from ..tabletop import lift_image
@@ -141,7 +141,7 @@ class JointExecutor:
         self.scene, self.flow_source = scene, flow_source
         self.config = config or JointExecutorConfig()
         self.robot = scene.robot
-        self.fingers = tuple(self.robot.links[j].name for j in finger_links(self.robot))
+        self.fingers = finger_names(self.robot)
         self.controller = JointController(scene)
         self.solve_s = self.flow_s = 0.0
         self.solve_status: list[str] = []
