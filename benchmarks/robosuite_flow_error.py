@@ -147,7 +147,9 @@ def main() -> None:
               f"{np.nanmedian(tcp):.1f} cm")
     if args.json:
         with open(args.json, "w") as f:
+            hashes = {n: _predictor(spec).sha256 for n, spec in sources.items() if spec.startswith("model:")}
             json.dump({"seeds": args.seeds, "sources": sources, "code_version": code_version(),
+                       "checkpoint_sha256": hashes,
                        "values": {t: {n: dict(v) for n, v in r.items()} for t, r in rows.items()}}, f, indent=1)
 
 
