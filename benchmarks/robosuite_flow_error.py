@@ -10,7 +10,10 @@ same image (realistic perception: the RGB image and the calibrated camera). Comp
   - ``hand_cm``: ``hand_px`` at the hand's frame-0 depth (z · px / f), centimetres;
   - ``tcp3d_cm``: each flow solved as the executor solves its first plan (``solve_horizon``, full mode, the
     fingers left out), the distance between its tool centre point and the oracle plan's at waypoints 1..T, mean
-    (the image-plane figures cannot see an error along the camera's ray); NaN where a solve fails.
+    (the image-plane figures cannot see an error along the camera's ray); NaN where a solve fails;
+  - ``tcp3d_free_cm``: the same with the free-space term (``solve_horizon(..., free_space=)``: the visible
+    points held in front of the surfaces the depth image shows, :mod:`ecflow_opt.free_space`), and
+    ``oracle_free_cm``, the oracle plan's own shift under that term (what it costs a true flow).
 A source is ``name=model:CHECKPOINT`` or ``name=nearest:DATASET``. Choices made from these figures belong on
 validation seeds (25-49).
 
@@ -72,20 +75,28 @@ def errors(truth_uv: np.ndarray, truth_vis: np.ndarray, uv: np.ndarray, vis: np.
             "moving_px": mean_over_frames(moving, range(last + 1)), "hand_cm": 100.0 * hand_px * z_hand / fx}
 
 
-def tcp_path(flow, robot, fingers: tuple[str, ...]) -> np.ndarray | None:
-    """The tool centre point's positions (T+1, 3) of the flow's first-plan solve, or None where it fails."""
+def tcp_path(flow, robot, fingers: tuple[str, ...], surface: np.ndarray | None = None) -> np.ndarray | None:
+    """The tool centre point's positions (T+1, 3) of the flow's first-plan solve (with the free-space term
+    where a ``surface`` is given), or None where it fails."""
     from ecflow_opt.kinematics import frame_poses
     from ecflow_opt.sim.robosuite_experts import TCP_FRAME
     from ecflow_opt.solve import solve_horizon
 
-    sol = solve_horizon(flow, robot, mode="full", exclude_links=fingers)
+    sol = solve_horizon(flow, robot, mode="full", exclude_links=fingers, free_space=surface)
     return frame_poses(robot, sol.waypoints, [TCP_FRAME])[:, 0, :3, 3] if sol.ok else None
+
+
+def path_error_cm(path: np.ndarray | None, truth: np.ndarray | None) -> float:
+    """The mean distance (cm) of two tool-centre-point paths over waypoints 1..T; NaN where either is None."""
+    return float("nan") if path is None or truth is None else 100.0 * float(
+        np.linalg.norm(path[1:] - truth[1:], axis=1).mean())
 
 
 def one(job: tuple[str, int, dict[str, str]]) -> tuple[str, int, dict[str, dict[str, float]]]:
     """Worker: the oracle flow of (task, seed)'s first observation and every source's prediction of it."""
     import mujoco
 
+    from ecflow_opt.free_space import surface_depth
     from ecflow_opt.gripper import finger_names
     from ecflow_opt.sim.oracle import OracleFlow
     from ecflow_opt.sim.robosuite_scene import RobosuiteScene
@@ -106,14 +117,16 @@ def one(job: tuple[str, int, dict[str, str]]) -> tuple[str, int, dict[str, dict[
         z_hand = float(np.median(ideal.depth[v[hand], u[hand]])) if hand.any() else float("nan")
         fingers = finger_names(scene.robot)
         truth_tcp = tcp_path(truth, scene.robot, fingers)
+        surface = surface_depth(obs.depth, obs.robot_mask)
+        oracle_free_cm = path_error_cm(tcp_path(truth, scene.robot, fingers, surface), truth_tcp)
         out = {}
         for name, spec in sources.items():
             flow = _predictor(spec).predict(obs.rgb, scene.task.instruction, q0, camera=obs.camera, q0=obs.q,
                                             depth=obs.depth, seed=seed).replace(gripper0=truth.gripper0)
             out[name] = errors(truth.uv, truth.visible, flow.uv, flow.visible, hand, z_hand, obs.camera.K[0, 0])
-            tcp = tcp_path(flow, scene.robot, fingers)
-            out[name]["tcp3d_cm"] = (float("nan") if tcp is None or truth_tcp is None
-                                     else 100.0 * float(np.linalg.norm(tcp[1:] - truth_tcp[1:], axis=1).mean()))
+            out[name]["tcp3d_cm"] = path_error_cm(tcp_path(flow, scene.robot, fingers), truth_tcp)
+            out[name]["tcp3d_free_cm"] = path_error_cm(tcp_path(flow, scene.robot, fingers, surface), truth_tcp)
+            out[name]["oracle_free_cm"] = oracle_free_cm
     return task, seed, out
 
 
@@ -133,9 +146,9 @@ def main() -> None:
             for name, figures in out.items():
                 for key, value in figures.items():
                     rows[task][name][key].append(value)
-            print(task, seed, {n: (round(float(f["hand_cm"]), 1), round(f["tcp3d_cm"], 1)) for n, f in out.items()},
-                  flush=True)
-    keys = ("hand_px", "hand_last_px", "moving_px", "hand_cm", "tcp3d_cm")
+            print(task, seed, {n: (round(float(f["hand_cm"]), 1), round(f["tcp3d_cm"], 1),
+                                   round(f["tcp3d_free_cm"], 1)) for n, f in out.items()}, flush=True)
+    keys = ("hand_px", "hand_last_px", "moving_px", "hand_cm", "tcp3d_cm", "tcp3d_free_cm", "oracle_free_cm")
     print("\n| task | source | " + " | ".join(keys) + " |\n|---|---|" + "---|" * len(keys))
     for task, per in rows.items():
         for name, fig in per.items():
@@ -143,8 +156,9 @@ def main() -> None:
     for name in sources:
         every = [x for r in rows.values() for x in r[name]["hand_cm"]]
         tcp = [x for r in rows.values() for x in r[name]["tcp3d_cm"]]
+        free = [x for r in rows.values() for x in r[name]["tcp3d_free_cm"]]
         print(f"{name}: median over all episodes, hand {np.nanmedian(every):.1f} cm, tool centre point in 3D "
-              f"{np.nanmedian(tcp):.1f} cm")
+              f"{np.nanmedian(tcp):.1f} cm, with free space {np.nanmedian(free):.1f} cm")
     if args.json:
         with open(args.json, "w") as f:
             hashes = {n: _predictor(spec).sha256 for n, spec in sources.items() if spec.startswith("model:")}

@@ -154,10 +154,11 @@ def log_at_least_one(y, m, out, lo, hi):
 
 
 @sum_kernel
-def _loss_pass(w_t, lo, hi, loss, c2, sq_t, coef, scratch):
-    """The points [lo, hi) of one frame after :func:`_project`: their cost Σ w ρ(s) (returned), and coef
-    (7, M) = ∂cost/∂h = (a r_u / z, a r_v / z, −(g_u u + g_v v)), then α (1, −u, −v, u² + v²), with
-    a = 2 w ρ'(s), α = a / z²; ρ of :func:`ecflow_opt.losses.robust_loss`. ``scratch`` (4, M) is scratch."""
+def _loss_pass(w_t, zmax_t, k_t, lo, hi, loss, c2, sq_t, coef, scratch):
+    """The points [lo, hi) of one frame after :func:`_project`: their cost Σ w ρ(s) + k e² (returned), and
+    coef (7, M) = ∂cost/∂h = (a r_u / z, a r_v / z, −(g_u u + g_v v) + 2 k e), then α (1, −u, −v, u² + v²)
+    + (0, 0, 0, 2 k [e > 0]), with a = 2 w ρ'(s), α = a / z², e = max(0, z − zmax) the free-space hinge's
+    excess; ρ of :func:`ecflow_opt.losses.robust_loss`. ``scratch`` (4, M) is scratch."""
     y, rho, drho = scratch[0], scratch[2], scratch[3]
     if loss == 1:  # Cauchy: c² ln(1 + s/c²), 1 / (1 + s/c²)
         for i in range(lo, hi):
@@ -179,8 +180,12 @@ def _loss_pass(w_t, lo, hi, loss, c2, sq_t, coef, scratch):
         a = 2.0 * w_t[i] * drho[i]
         g0, g1, u, v, iz = a * coef[0, i], a * coef[1, i], coef[2, i], coef[3, i], coef[4, i]
         al = a * iz * iz
-        coef[0, i], coef[1, i], coef[2, i] = g0, g1, -(g0 * u + g1 * v)
-        coef[3, i], coef[4, i], coef[5, i], coef[6, i] = al, -al * u, -al * v, al * (u * u + v * v)
+        e = max(1.0 / iz - zmax_t[i], 0.0)
+        ke = k_t[i] * e
+        cost += ke * e
+        coef[0, i], coef[1, i], coef[2, i] = g0, g1, -(g0 * u + g1 * v) + 2.0 * ke
+        coef[3, i], coef[4, i], coef[5, i] = al, -al * u, -al * v
+        coef[6, i] = al * (u * u + v * v) + (2.0 * k_t[i] if e > 0.0 else 0.0)
     return cost
 
 
@@ -255,8 +260,8 @@ def _smoothness(q, q0, lam, grad):
 
 
 @kernel
-def evaluate(q, q0, lam, P, oM, xi, cols, ncols, xT, xxT, uvT, w, segments, loss, c2, grad, hess, sq, coef,
-             scratch, dGs):
+def evaluate(q, q0, lam, P, oM, xi, cols, ncols, xT, xxT, uvT, w, zmax, kz, segments, loss, c2, grad, hess,
+             sq, coef, scratch, dGs):
     """Cost; gradient (T, n), Gauss-Newton blocks (T, n, n) and squared residuals (T, M) into ``grad``,
     ``hess`` and ``sq``; ``coef`` (7, M), ``scratch`` (4, M, :func:`_loss_pass`) and ``dGs`` (S, 12, n)
     are scratch. The segments (joint, start, stop) tile one range of points in order (``_layout`` checks it):
@@ -277,7 +282,7 @@ def evaluate(q, q0, lam, P, oM, xi, cols, ncols, xT, xxT, uvT, w, segments, loss
             k, start, stop = segments[si, 0], segments[si, 1], segments[si, 2]
             _joint_rows(P, PH, oM[t, k], cols[k], ncols[k], G, dGs[si])
             _project(G, xT, uvT[0, t], uvT[1, t], start, stop, sq[t], coef)
-        cost += _loss_pass(w[t], lo, hi, loss, c2, sq[t], coef, scratch)
+        cost += _loss_pass(w[t], zmax[t], kz[t], lo, hi, loss, c2, sq[t], coef, scratch)
         for si in range(S):
             k, start, stop = segments[si, 0], segments[si, 1], segments[si, 2]
             _sums(coef, xT, xxT, start, stop, gg, C)
@@ -291,11 +296,11 @@ def evaluate_at(q, fk, consts, buffers):
     the latter's per-solve ones (q0 to c2), ``buffers`` (oM, xi, grad, hess, sq, coef, scratch, dGs);
     returns the cost."""
     parent, placement, axis, prismatic, idx_v = fk
-    q0, lam, P, cols, ncols, xT, xxT, uvT, w, segments, loss, c2 = consts
+    q0, lam, P, cols, ncols, xT, xxT, uvT, w, zmax, kz, segments, loss, c2 = consts
     oM, xi, grad, hess, sq, coef, scratch, dGs = buffers
     joint_poses(q, parent, placement, axis, prismatic, idx_v, oM, xi)
-    return evaluate(q, q0, lam, P, oM, xi, cols, ncols, xT, xxT, uvT, w, segments, loss, c2, grad, hess, sq, coef,
-                    scratch, dGs)
+    return evaluate(q, q0, lam, P, oM, xi, cols, ncols, xT, xxT, uvT, w, zmax, kz, segments, loss, c2, grad, hess,
+                    sq, coef, scratch, dGs)
 
 
 class CompiledHorizonTerms(HorizonTerms):
@@ -330,7 +335,7 @@ class CompiledHorizonTerms(HorizonTerms):
         self._dGs = np.empty((len(self._segments), 12, self.n))
         # :func:`evaluate_at`'s arguments for this solve
         self.consts = (self.q0, self.lam, pts.P, self._cols, self._ncols, self._xT, self._xxT, self._uvT, pts.w,
-                       self._segments, LOSS_CODES[self.loss], self.c * self.c)
+                       pts.zmax, pts.k, self._segments, LOSS_CODES[self.loss], self.c * self.c)
         self.buffers = (self._oM, self._xi, self._grad_buf, self._hess_buf, self._s_buf, self._coef, self._scratch,
                         self._dGs)
 

@@ -22,6 +22,7 @@ import casadi as ca
 import numpy as np
 
 from .errors import InvalidInputError, MissingDependencyError
+from .free_space import free_space_limits
 from .horizon_start import levenberg_marquardt_start
 from .horizon_terms import WEIGHT_FLOOR, HorizonPoints, HorizonTerms
 from .prepared import PreparedPoints
@@ -192,10 +193,19 @@ class HorizonProblem:
 
 
 def horizon_points(prep: PreparedPoints) -> HorizonPoints:
-    """The kept points sorted by joint, in their joint's frame, with targets, normalised weights and P; in one
-    kernel with ``jit`` once the kernels are loaded (:func:`ecflow_opt.prepare_kernels.horizon_points`)."""
-    if prep.options.jit and _JIT["prepare"] is not None:
-        return _JIT["prepare"].horizon_points(prep)
+    """The kept points sorted by joint, in their joint's frame, with targets, normalised weights, P and the
+    free-space hinge's bounds where ``prep`` has a surface; the first four in one kernel with ``jit`` once the
+    kernels are loaded (:func:`ecflow_opt.prepare_kernels.horizon_points`)."""
+    pts = _JIT["prepare"].horizon_points(prep) if prep.options.jit and _JIT["prepare"] is not None \
+        else _sorted_points(prep)
+    if prep.free_space is not None:
+        pts.zmax, pts.k = free_space_limits(prep.free_space, prep.camera, pts.uv, pts.w,
+                                            prep.options.free_space_margin_m, prep.options.free_space_weight)
+    return pts
+
+
+def _sorted_points(prep: PreparedPoints) -> HorizonPoints:
+    """:func:`horizon_points` in numpy, without the free-space bounds."""
     robot = prep.robot
     idx = np.flatnonzero(prep.kept)
     joint = robot.link_joints[prep.link_of[idx]]
@@ -282,6 +292,8 @@ def solve_full(prep: PreparedPoints, q_init: np.ndarray | None) -> Solution:
         if q_init.shape != (T, n) or not np.all(np.isfinite(q_init)):
             raise InvalidInputError(f"q_init must be a finite [{T}, {n}] array, got {list(q_init.shape)}")
     if prep.options.backend == "symbolic":
+        if prep.free_space is not None:
+            raise InvalidInputError("free_space is a term of the structured backend: use backend='structured'")
         counts = np.bincount(prep.robot.link_joints[prep.link_of[prep.kept]], minlength=prep.robot.model.njoints)
         problem, built = symbolic_problem(prep.robot, T, counts, prep.options)
     else:

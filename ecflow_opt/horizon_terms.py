@@ -7,6 +7,9 @@ z = h_z, (u, v) = h_xy / z, a = 2 w ρ'(s) and J_π = ∂r/∂h:
     ∂cost/∂h = a J_πᵀ r = (a r_u / z, a r_v / z, −a (r_u u + r_v v) / z)
     Gauss-Newton in h:  a J_πᵀ J_π = α [[1, 0, −u], [0, 1, −v], [−u, −v, u² + v²]],  α = a / z²
 
+The free-space hinge k max(0, z − zmax)² (:mod:`ecflow_opt.free_space`) adds 2 k e to ∂cost/∂h_z and 2 k to
+its h_z h_z entry where its excess e = z − zmax > 0.
+
 Both are summed per (frame, joint) in the space of G (∂/∂G = ∂/∂h ⊗ xᵀ, the Hessian (a J_πᵀJ_π) ⊗ x xᵀ),
 one small matrix product per joint, then chained once through ∂G_{t,k}/∂q_t (12 x n): per evaluation the work
 on points is a few dozen flops each, the chain rule scales with joints. The points of each joint are
@@ -90,7 +93,8 @@ def _hat(xi: np.ndarray) -> np.ndarray:
 class HorizonPoints:
     """One solve's points, sorted by joint: x (M, 4) joint-frame coordinates, uv (T, M, 2) targets,
     w (T, M) normalised weights, segments (joint, start, stop) of the joints that have points, the camera
-    P (3x4), and order: the sorted points' positions among the kept points."""
+    P (3x4), order: the sorted points' positions among the kept points, and the free-space hinge's bounds
+    zmax (T, M), m, and weights k (T, M) (:mod:`ecflow_opt.free_space`; none by default: +inf and 0)."""
 
     x: np.ndarray
     uv: np.ndarray
@@ -98,6 +102,12 @@ class HorizonPoints:
     segments: list[tuple[int, int, int]]
     P: np.ndarray
     order: np.ndarray
+    zmax: np.ndarray | None = None
+    k: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.zmax is None:
+            self.zmax, self.k = np.full(self.w.shape, np.inf), np.zeros(self.w.shape)
 
 
 class HorizonTerms:
@@ -151,11 +161,12 @@ class HorizonTerms:
         self._ru, self._rv = self._u - self._uvT[0], self._v - self._uvT[1]
         s = self._ru * self._ru + self._rv * self._rv
         self._s = s
+        self._excess = np.maximum(z - pts.zmax, 0.0)  # the free-space hinge's
         dQ = q.copy()
         dQ[0] -= self.q0
         dQ[1:] -= q[:-1]
         self._dQ = dQ
-        data = np.dot(pts.w.ravel(), robust_loss(s, self.loss, self.c).ravel())
+        data = np.dot(pts.w.ravel(), robust_loss(s, self.loss, self.c).ravel()) + np.sum(pts.k * self._excess ** 2)
         self._cost = float(data + self.lam * np.sum(dQ * dQ))
 
     def _joint_rows(self, q: np.ndarray, joints: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -203,7 +214,7 @@ class HorizonTerms:
             az = self._a / self._z
             gh = np.empty((self.T, 3, len(pts.x)))  # ∂cost/∂h
             gh[:, 0], gh[:, 1] = az * self._ru, az * self._rv
-            gh[:, 2] = -(gh[:, 0] * self._u + gh[:, 1] * self._v)
+            gh[:, 2] = -(gh[:, 0] * self._u + gh[:, 1] * self._v) + 2.0 * pts.k * self._excess
             T, S = self.T, len(pts.segments)
             GG = (gh.reshape(3 * T, -1) @ self._x_by_segment).reshape(T, 3, S, 4).transpose(0, 2, 1, 3)  # Σ gh xᵀ
             grad = (GG.reshape(T, 1, S * 12) @ self._J.reshape(T, S * 12, self.n))[:, 0]
@@ -222,7 +233,7 @@ class HorizonTerms:
             u, v = self._u, self._v
             A = np.empty((T, 4, len(pts.x)))
             A[:, 0], A[:, 1], A[:, 2] = alpha, -alpha * u, -alpha * v
-            A[:, 3] = alpha * (u * u + v * v)
+            A[:, 3] = alpha * (u * u + v * v) + 2.0 * pts.k * (self._excess > 0.0)
             C = np.zeros((T, len(pts.segments), 65))  # per joint with points: Σ coef_e x xᵀ (4 x 16), then a 0
             for s, (_, a, b) in enumerate(pts.segments):
                 C[:, s, :64] = (A[:, :, a:b] @ self._xx[a:b]).reshape(T, 64)

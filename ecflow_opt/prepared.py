@@ -33,6 +33,8 @@ class PreparedPoints:
         removed: points removed per filter criterion. weights: (N, T) w_{i,t} for frames 1..T.
         frame_counts: (2, T) the kept points seen, and those outside the image, at frames 1..T.
         weights and frame_counts are computed when not given (the ``jit`` preparation gives them).
+        free_space: (H, W) the scene's surfaces seen at frame 0, m, NaN where unknown, or None
+            (:mod:`ecflow_opt.free_space`; ``full`` mode).
         seen: (N, T+1) whether each point counts as visible (``point_filter.visibility_threshold``).
     """
 
@@ -48,6 +50,7 @@ class PreparedPoints:
     removed: dict
     weights: np.ndarray | None = None
     frame_counts: np.ndarray | None = None
+    free_space: np.ndarray | None = None
     seen: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:

@@ -20,6 +20,7 @@ from .camera import Camera
 from .eef_mode import PNP_MIN_POINTS, solve_eef
 from .errors import InvalidInputError
 from .flow import Flow
+from .free_space import check_surface
 from .horizon_problem import jit_preparation, solve_full
 from .kinematics import frame_poses, link_poses
 from .per_step_mode import solve_per_step
@@ -45,6 +46,7 @@ def solve_horizon(
     points_3d: np.ndarray | None = None,
     mode: str = "full",
     q_init: np.ndarray | None = None,
+    free_space: np.ndarray | None = None,
     options: SolveOptions | None = None,
     **option_overrides,
 ) -> Solution:
@@ -58,6 +60,9 @@ def solve_horizon(
             ``points_3d`` (N, 3) world coordinates take precedence over ``depth`` (H, W) metres.
         mode: ``"full"``, ``"eef"`` or ``"per_step"``.
         q_init: warm start (T, n) for ``full`` mode, e.g. a previous solution; default q0 repeated.
+        free_space: ``full`` mode: the scene's surfaces seen at frame 0 (H, W), camera-frame depth in metres,
+            NaN where unknown (the robot's own pixels: :func:`ecflow_opt.free_space.surface_depth`); a visible
+            point is then held in front of them (:mod:`ecflow_opt.free_space`).
         options: :class:`SolveOptions`; keyword arguments override single fields. An option the mode does
             not read, set away from its default, is refused.
 
@@ -75,9 +80,13 @@ def solve_horizon(
     check_options_for_mode(options, mode)
     if q_init is not None and mode != "full":
         raise InvalidInputError(f"q_init warm-starts mode 'full' only; mode {mode!r} starts from q0")
+    if free_space is not None and mode != "full":
+        raise InvalidInputError(f"free_space is a term of mode 'full' only, not of mode {mode!r}")
     robot = load_robot(robot)
     camera, q0, depth, points_3d = _observation(flow, robot, camera, q0, depth, points_3d)
     prep = _prepare(flow, robot, camera, q0, depth, points_3d, mode, options)
+    if free_space is not None:
+        prep.free_space = check_surface(free_space, camera)
     failure, frame = prep.precheck(min_points=PNP_MIN_POINTS if mode == "eef" else options.min_points)
     if failure:
         return prep.failed(failure, mode, frame)

@@ -57,6 +57,9 @@ class SolveOptions:
         start_steps: the structured backend's start: at most this many projected Levenberg-Marquardt steps
             from ``q_init`` on the same cost before IPOPT (:mod:`ecflow_opt.horizon_start`), without
             ``max_step``; 0 starts IPOPT at ``q_init``. The symbolic backend starts at ``q_init``.
+        free_space_margin_m: with ``free_space``, how far behind the surface the depth sensor saw a visible
+            point may stand, m (:mod:`ecflow_opt.free_space`).
+        free_space_weight: W, the free-space hinge's weight against the reprojection term's.
     """
 
     loss: str = "cauchy"
@@ -77,6 +80,8 @@ class SolveOptions:
     backend: str = "structured"
     jit: bool = False
     start_steps: int = 8
+    free_space_margin_m: float = 0.02
+    free_space_weight: float = 1.0
 
     def __post_init__(self) -> None:
         if self.loss not in LOSSES:
@@ -99,6 +104,8 @@ class SolveOptions:
             raise InvalidInputError("jit=True compiles the Gauss-Newton Hessian: use hessian='gauss-newton'")
         if int(self.start_steps) != self.start_steps or self.start_steps < 0:
             raise InvalidInputError(f"start_steps must be a non-negative integer, got {self.start_steps!r}")
+        if not (self.free_space_margin_m >= 0 and self.free_space_weight >= 0):
+            raise InvalidInputError("free_space_margin_m and free_space_weight must be >= 0")
         if self.assignment not in ASSIGNMENT_RULES:
             raise InvalidInputError(f"assignment must be one of {ASSIGNMENT_RULES}, got {self.assignment!r}")
 
@@ -106,7 +113,8 @@ class SolveOptions:
 _DEFAULTS = SolveOptions()
 
 # what each mode does not read: setting one of these away from its default for that mode is refused
-_FULL_ONLY = ("smoothness", "max_step", "max_iter", "tol", "hessian", "backend", "jit", "start_steps")
+_FULL_ONLY = ("smoothness", "max_step", "max_iter", "tol", "hessian", "backend", "jit", "start_steps",
+              "free_space_margin_m", "free_space_weight")
 MODE_IGNORES: dict[str, tuple[str, ...]] = {
     "full": ("max_pose_uncertainty_m",),
     "eef": ("loss", "min_points", "link_balance", *_FULL_ONLY),

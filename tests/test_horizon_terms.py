@@ -18,19 +18,27 @@ from ecflow_opt.synthetic import synthetic_scene
 FD_STEP = 1e-6
 
 
-def _terms(robot, seed: int, loss: str = "cauchy", cls=HorizonTerms):
+def _terms(robot, seed: int, loss: str = "cauchy", cls=HorizonTerms, free_space: bool = False):
+    """Terms on a noisy synthetic flow; with ``free_space``, a wall at the median depth of its frame-0 points
+    (the hinge active on about half of them)."""
     scene = synthetic_scene(robot, noise_px=0.5, occluded=0.2, outliers=0.1, seed=seed)
     camera, q0, depth, points_3d = _observation(scene.flow, robot, None, None, None, None)
     prep = _prepare(scene.flow, robot, camera, q0, depth, points_3d, "full", SolveOptions(loss=loss))
+    if free_space:
+        wall = np.median(camera.world_to_camera(scene.flow.points_3d)[:, 2])
+        prep.free_space = np.full((camera.height, camera.width), wall)
     terms = cls(robot, prep.T, loss, 2.0)
     terms.load(horizon_points(prep), q0, 1e-3)
     q = np.tile(q0, (prep.T, 1)) + 0.05 * np.random.default_rng(seed).standard_normal((prep.T, robot.n_dof))
     return terms, q
 
 
-@pytest.mark.parametrize("loss", ["cauchy", "huber", "l2"])
-def test_gradient_matches_finite_differences(franka, loss):
-    terms, q = _terms(franka, seed=1, loss=loss)
+@pytest.mark.parametrize(("loss", "free_space"), [("cauchy", False), ("huber", False), ("l2", False),
+                                                  ("cauchy", True)])
+def test_gradient_matches_finite_differences(franka, loss, free_space):
+    terms, q = _terms(franka, seed=1, loss=loss, free_space=free_space)
+    terms.cost(q)
+    assert not free_space or 0 < np.sum(terms._excess > 0) < terms._excess.size
     grad = terms.gradient(q).copy()
     fd = np.zeros_like(q)
     for idx in np.ndindex(q.shape):
@@ -41,22 +49,25 @@ def test_gradient_matches_finite_differences(franka, loss):
 
 
 def test_hessian_is_gauss_newton_of_the_residuals(franka):
-    """Σ_i 2 w ρ'(s) J_iᵀ J_i per frame, J_i the residual's Jacobian by central differences."""
-    terms, q = _terms(franka, seed=2)
+    """Σ_i 2 w ρ'(s) J_iᵀ J_i + 2 k [e > 0] ∇z_i ∇z_iᵀ per frame, J_i the residual's and ∇z_i the depth's
+    Jacobian by central differences (a free-space wall active on about half the points)."""
+    terms, q = _terms(franka, seed=2, free_space=True)
     hess = terms.hessian(q).copy()
     terms.cost(q)
     pts = terms._pts
     a = 2 * pts.w * robust_loss_slope(terms._s, "cauchy", 2.0)
+    b = 2 * pts.k * (terms._excess > 0)
     for t in (0, 5):
-        J = np.zeros((len(pts.x), 2, q.shape[1]))
+        J = np.zeros((len(pts.x), 3, q.shape[1]))
         for j in range(q.shape[1]):
             step = np.zeros_like(q)
             step[t, j] = FD_STEP
             terms.cost(q + step)
-            plus = np.stack([terms._ru[t], terms._rv[t]], axis=-1)
+            plus = np.stack([terms._ru[t], terms._rv[t], terms._z[t]], axis=-1)
             terms.cost(q - step)
-            J[:, :, j] = (plus - np.stack([terms._ru[t], terms._rv[t]], axis=-1)) / (2 * FD_STEP)
-        expected = np.einsum("m,mij,mik->jk", a[t], J, J)
+            J[:, :, j] = (plus - np.stack([terms._ru[t], terms._rv[t], terms._z[t]], axis=-1)) / (2 * FD_STEP)
+        expected = np.einsum("m,mij,mik->jk", a[t], J[:, :2], J[:, :2]) + np.einsum("m,mj,mk->jk", b[t], J[:, 2],
+                                                                                     J[:, 2])
         np.testing.assert_allclose(hess[t], expected, rtol=1e-5, atol=1e-8 * np.abs(expected).max())
 
 
@@ -99,9 +110,9 @@ def test_numba_kernels_equal_the_numpy_terms(franka):
     pytest.importorskip("numba")
     from ecflow_opt.horizon_kernels import CompiledHorizonTerms
 
-    for loss in ("cauchy", "huber", "l2"):
-        plain, q = _terms(franka, seed=4, loss=loss)
-        jit, _ = _terms(franka, seed=4, loss=loss, cls=CompiledHorizonTerms)
+    for loss, free_space in (("cauchy", False), ("huber", False), ("l2", False), ("cauchy", True)):
+        plain, q = _terms(franka, seed=4, loss=loss, free_space=free_space)
+        jit, _ = _terms(franka, seed=4, loss=loss, cls=CompiledHorizonTerms, free_space=free_space)
         assert jit.cost(q) == pytest.approx(plain.cost(q), rel=1e-12)
         np.testing.assert_allclose(jit.gradient(q), plain.gradient(q), rtol=1e-10, atol=1e-14)
         np.testing.assert_allclose(jit.hessian(q), plain.hessian(q), rtol=1e-10, atol=1e-14)

@@ -56,7 +56,7 @@ def run_episode(job: tuple[str, int, dict, object]) -> dict:
         record["checkpoint_sha256"] = checkpoint_sha256(settings)
         config = JointExecutorConfig(mode=settings["mode"], max_plans=settings["max_plans"],
                                      max_seconds=settings["max_seconds"], after_grasp=settings["after_grasp"],
-                                     grasp_search_m=settings["grasp_search_m"])
+                                     grasp_search_m=settings["grasp_search_m"], free_space=settings["free_space"])
         record.update(JointExecutor(scene, source, config).run())
     return record
 
@@ -93,6 +93,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--grasp-search-m", dest="grasp_search_m", type=float, default=0.0,
                    help="grasp from above: the nearest object the depth shows within this distance (m) where "
                         "none stands under the grasp point (default 0: none)")
+    p.add_argument("--free-space", dest="free_space", action="store_true",
+                   help="hold each plan's visible points in front of the surfaces the depth image shows "
+                        "(ecflow_opt.free_space)")
     add_executor_arguments(p)
     p.add_argument("--out", type=Path, default=Path("results_robosuite.jsonl"))
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of the table")

@@ -26,6 +26,7 @@ import numpy as np
 
 from ..errors import ECFlowError, InvalidInputError
 from ..flow import Flow
+from ..free_space import surface_depth
 from ..grasp import grasp_on_object
 from ..gripper import closed_waypoints, finger_names
 from ..kinematics import frame_poses
@@ -72,6 +73,9 @@ class JointExecutorConfig:
             ``"follow"`` first runs the rest of the plan that led to it, its frames after the first closed
             one, since a flow predicted from the task's start has seen the whole task while one asked for
             mid-task starts from a state a model saw far less often in training.
+        free_space: each plan's visible points held in front of the surfaces the depth sensor shows at its
+            start, the robot's own pixels left out (:mod:`ecflow_opt.free_space`): the image cannot see an
+            error along the camera's ray.
     """
 
     mode: str = "full"
@@ -85,6 +89,7 @@ class JointExecutorConfig:
     settle_ticks: int = 100
     after_grasp: str = "replan"
     grasp_search_m: float = 0.0
+    free_space: bool = False
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -164,19 +169,29 @@ class JointExecutor:
                                 self.config.grasp_search_m)
         return (point, way_in) if found is None else (found, np.array([0.0, 0.0, 1.0]))
 
+    def _solver(self) -> Callable[[Flow], object]:
+        """``solve_horizon`` as this plan runs it: the fingers left out, and with ``free_space`` the surfaces
+        the depth sensor shows now."""
+        cfg = self.config
+        surface = None
+        if cfg.free_space:
+            obs = self.scene.observe(rgb=False)
+            surface = surface_depth(obs.depth, obs.robot_mask)
+        return lambda f: solve_horizon(f, self.robot, mode=cfg.mode, exclude_links=self.fingers, free_space=surface)
+
     def plan_and_run(self) -> bool:
         """One plan, executed; False when its solve failed or a command was refused."""
         scene, cfg, c = self.scene, self.config, self.controller
         t0 = time.perf_counter()
         flows = self.flow_source(scene)
         t1 = time.perf_counter()
-        flow, sol = best_reproduced(flows, lambda f: solve_horizon(f, self.robot, mode=cfg.mode,
-                                                                   exclude_links=self.fingers))
+        solve = self._solver()
+        flow, sol = best_reproduced(flows, solve)
         self.first_flow = self.first_flow or flow
         keep = None if sol.ok else trusted_frames(sol)
         if keep is not None:  # plan the frames that can be trusted
             flow = flow.truncated(keep)
-            sol = solve_horizon(flow, self.robot, mode=cfg.mode, exclude_links=self.fingers)
+            sol = solve(flow)
         self.flow_s, self.solve_s = self.flow_s + t1 - t0, self.solve_s + time.perf_counter() - t1
         self.solve_status.append(sol.status)
         if not sol.ok:
