@@ -10,11 +10,19 @@ lies deeper, a floor seen past the support's edge, holds nothing up). The finger
 up but no deeper than ``FINGER_DEPTH_M`` below the top: z_grasp = max((z_top + z_support) / 2,
 z_top − FINGER_DEPTH_M). Where nothing stands under the estimate, an object within ``search_m`` of it may be
 taken instead: the one whose raised points (MIN_HEIGHT_M over the area's low heights) come nearest.
+
+The estimate itself comes from a plan fitted to the image, which places the hand well across the camera's
+ray but poorly along it (robosuite, docs/robosuite.md). A hand that grasps touches what it grasps, and what
+lies on its ray is what the camera saw there: :func:`along_ray` moves the estimate along the ray to the
+surface the depth image shows at its pixel, X' = T_wc (d K⁻¹ [u, v, 1]ᵀ) with d the median known depth within
+``RAY_WINDOW_PX`` of the estimate's pixel (u, v).
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from .camera import Camera
 
 COLUMN_M = 0.02
 """Radius about the vertical through the grasp in which the object's top is looked for, m."""
@@ -34,6 +42,24 @@ taken for its top (validation seed 27)."""
 MIN_HEIGHT_M, MAX_HEIGHT_M = 0.01, 0.25
 """An object lower than MIN_HEIGHT_M above its support is no object (no grasp height is given); one taller
 than MAX_HEIGHT_M is not grasped from above by a hand with 8 cm fingers' reach."""
+
+
+RAY_WINDOW_PX = 2
+"""The depth along an estimate's ray: the median of the known depths within this many pixels of its pixel."""
+
+
+def along_ray(surface: np.ndarray, camera: Camera, point: np.ndarray, window_px: int = RAY_WINDOW_PX
+              ) -> np.ndarray | None:
+    """Where the camera's ray through ``point`` (3,), world, meets the ``surface`` (H, W) the depth image
+    shows (camera-frame depth, m, NaN where unknown: :func:`ecflow_opt.free_space.surface_depth`); None where
+    the point leaves the image or no depth is known about its pixel."""
+    uv = camera.project(np.asarray(point, dtype=float)[None])[0][0]
+    if not np.all(np.isfinite(uv)) or not camera.in_image(uv):
+        return None
+    u, v = np.rint(uv).astype(int)
+    patch = surface[max(v - window_px, 0): v + window_px + 1, max(u - window_px, 0): u + window_px + 1]
+    known = patch[np.isfinite(patch) & (patch > 0)]
+    return camera.unproject(uv, float(np.median(known))) if len(known) else None
 
 
 def _top(points: np.ndarray, xy: np.ndarray) -> tuple[float, np.ndarray] | None:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from ecflow_opt.camera import Camera
-from ecflow_opt.grasp import FINGER_DEPTH_M, grasp_on_object
+from ecflow_opt.grasp import FINGER_DEPTH_M, along_ray, grasp_on_object
 from ecflow_opt.tabletop import lift_image
 
 TABLE_Z, TABLE_HALF_M = 0.8, 0.3  # a table top 0.6 m square at 0.8 m, the floor at 0 beyond its edge
@@ -87,3 +87,29 @@ def test_a_search_finds_the_box_beside_the_estimate(offset):
     assert grasp is not None
     assert np.linalg.norm(grasp[:2] - mid[:2]) < 0.006 and abs(grasp[2] - mid[2]) < 0.002
     assert grasp_on_object(points, estimate, search_m=0.02) is None
+
+
+@pytest.mark.parametrize("along_m", [-0.25, -0.1, 0.15, 0.3])
+def test_an_estimate_off_along_the_ray_is_brought_to_the_box(along_m):
+    """An estimate 10-30 cm off the cube along the camera's ray (what a plan fitted to the image gets wrong)
+    finds no cube under it; moved along the ray to the surface the depth shows, the grasp lands within 6 mm of
+    the cube's axis, halfway up."""
+    half = np.array([0.02, 0.02, 0.02])
+    mid = np.array([0.05, -0.05, TABLE_Z + half[2]])
+    camera = _camera()
+    depth = _depth(camera, mid - half, mid + half)
+    points = lift_image(depth, camera, np.ones(depth.shape, bool))[1]
+    ray = mid - camera.T_world_camera[:3, 3]
+    estimate = mid + along_m * ray / np.linalg.norm(ray)
+    assert grasp_on_object(points, estimate) is None
+    on_surface = along_ray(depth, camera, estimate)
+    assert np.linalg.norm(on_surface - mid) < 0.035  # on the cube's face
+    grasp = grasp_on_object(points, on_surface)
+    assert np.linalg.norm(grasp[:2] - mid[:2]) < 0.006 and abs(grasp[2] - mid[2]) < 0.002
+
+
+def test_no_ray_where_nothing_is_known():
+    camera = _camera()
+    unknown = np.full((camera.height, camera.width), np.nan)
+    assert along_ray(unknown, camera, np.array([0.0, 0.0, TABLE_Z])) is None
+    assert along_ray(np.ones_like(unknown), camera, np.array([0.0, 5.0, TABLE_Z])) is None  # out of the image

@@ -56,7 +56,8 @@ def run_episode(job: tuple[str, int, dict, object]) -> dict:
         record["checkpoint_sha256"] = checkpoint_sha256(settings)
         config = JointExecutorConfig(mode=settings["mode"], max_plans=settings["max_plans"],
                                      max_seconds=settings["max_seconds"], after_grasp=settings["after_grasp"],
-                                     grasp_search_m=settings["grasp_search_m"], free_space=settings["free_space"])
+                                     grasp_search_m=settings["grasp_search_m"], free_space=settings["free_space"],
+                                     grasp_ray=settings["grasp_ray"])
         record.update(JointExecutor(scene, source, config).run())
     return record
 
@@ -96,6 +97,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--free-space", dest="free_space", action="store_true",
                    help="hold each plan's visible points in front of the surfaces the depth image shows "
                         "(ecflow_opt.free_space)")
+    p.add_argument("--grasp-ray", dest="grasp_ray", action="store_true",
+                   help="grasp from above: move the grasp estimate along the camera's ray to the surface the "
+                        "depth image shows there first")
     add_executor_arguments(p)
     p.add_argument("--out", type=Path, default=Path("results_robosuite.jsonl"))
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of the table")

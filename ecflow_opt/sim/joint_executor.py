@@ -27,7 +27,7 @@ import numpy as np
 from ..errors import ECFlowError, InvalidInputError
 from ..flow import Flow
 from ..free_space import surface_depth
-from ..grasp import grasp_on_object
+from ..grasp import along_ray, grasp_on_object
 from ..gripper import closed_waypoints, finger_names
 from ..kinematics import frame_poses
 from ..solve import MODES, solve_horizon
@@ -76,6 +76,9 @@ class JointExecutorConfig:
         free_space: each plan's visible points held in front of the surfaces the depth sensor shows at its
             start, the robot's own pixels left out (:mod:`ecflow_opt.free_space`): the image cannot see an
             error along the camera's ray.
+        grasp_ray: grasp phase, from above: the grasp estimate first moved along the camera's ray to the
+            surface the depth sensor shows at its pixel (:func:`~ecflow_opt.grasp.along_ray`), then placed on
+            the object there.
     """
 
     mode: str = "full"
@@ -90,6 +93,7 @@ class JointExecutorConfig:
     after_grasp: str = "replan"
     grasp_search_m: float = 0.0
     free_space: bool = False
+    grasp_ray: bool = False
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -160,13 +164,18 @@ class JointExecutor:
 
     def _on_object(self, point: np.ndarray, way_in: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Where the hand coming in along ``way_in`` comes from above: the grasp moved onto the axis of the
-        object under ``point``, halfway up, as the depth sensor shows it now (the robot's own pixels left out),
-        and approached straight down. As they are otherwise, or where the depth shows no object there."""
-        if way_in[2] < self.config.from_above_cos:
+        object under ``point`` (with ``grasp_ray``, under where its ray meets what the camera sees), halfway
+        up, as the depth sensor shows it now (the robot's own pixels left out), and approached straight down.
+        As they are otherwise, or where the depth shows no object there."""
+        cfg = self.config
+        if way_in[2] < cfg.from_above_cos:
             return point, way_in
         obs = self.scene.observe(rgb=False)
-        found = grasp_on_object(lift_image(obs.depth, obs.camera, ~obs.robot_mask)[1], point,
-                                self.config.grasp_search_m)
+        estimate = point
+        if cfg.grasp_ray:
+            on_ray = along_ray(surface_depth(obs.depth, obs.robot_mask), obs.camera, point)
+            estimate = point if on_ray is None else on_ray
+        found = grasp_on_object(lift_image(obs.depth, obs.camera, ~obs.robot_mask)[1], estimate, cfg.grasp_search_m)
         return (point, way_in) if found is None else (found, np.array([0.0, 0.0, 1.0]))
 
     def _solver(self) -> Callable[[Flow], object]:
