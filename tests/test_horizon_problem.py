@@ -51,8 +51,8 @@ def test_the_levenberg_marquardt_start_leaves_ipopt_the_same_answer_in_fewer_ite
         assert started.stats["iterations"] < plain.stats["iterations"]
         gap = np.linalg.norm(started.eef_poses[:, :3, 3] - plain.eef_poses[:, :3, 3], axis=1)
         assert gap.max() < 5e-5
-    problem = next(p for key, p in horizon_problem._PROBLEMS.items()
-                   if key[1] == robot.name and key[-1] == 8 and not key[-2])  # the numpy terms, 8 start steps
+    problem = next(p for key, p in horizon_problem._PROBLEMS.items()  # the numpy terms, 8 start steps
+                   if key[1] == robot.name and key[2] == scene.flow.horizon and key[-1] == 8 and not key[-2])
     q0 = np.tile(scene.flow.q0, (scene.flow.horizon, 1))
     cost0 = problem.terms.cost(q0)
     q = levenberg_marquardt_start(problem.terms, q0, robot.lower, robot.upper, 8)

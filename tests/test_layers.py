@@ -15,7 +15,7 @@ LAYERS = [
     ["optional", "validate", "provenance", "parallel"],
     ["camera", "display", "robot", "robot_builder", "mjcf", "robot_loading"],
     ["kinematics", "flow", "compiled", "ik"],
-    ["points", "losses", "synthetic", "plots", "tabletop", "dynamics"],
+    ["points", "losses", "synthetic", "plots", "tabletop", "dynamics", "free_space"],
     ["solve_options", "solution", "prepared", "horizon_terms", "horizon_kernels", "horizon_start_kernels",
      "prepare_kernels", "horizon_start", "symbolic_problem", "horizon_problem", "eef_mode", "per_step_mode", "solve"],
     ["timing", "gripper", "grasp"],

@@ -139,3 +139,23 @@ def test_a_kinematic_render_loses_the_pixels_the_depth_shows_hidden():
     # within the margin (sensor noise) nothing is dropped
     assert np.all(drop_occluded(labels, z_robot, np.full((4, 6), 1.0 - 0.5 * OCCLUDER_MARGIN_M)) == labels)
     assert labels[1, 4] == 2  # the input is left as it was
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_compiled_rasteriser_renders_what_numpy_renders(franka, seed):
+    """The numba rasteriser against the numpy one on the Franka's meshes: the same robot pixels, links and
+    depths but for a pixel centre on a triangle's edge now and then (their projections round differently)."""
+    pytest.importorskip("numba")
+    from ecflow_opt.data.masks import kinematic_render
+
+    rng = np.random.default_rng(seed)
+    q = franka.random_configuration(rng, margin=0.1)
+    cam = Camera.from_fov(60, 320, 240, look_at(np.array([1.6, 0.4, 0.9]), np.array([0.0, 0.0, 0.45])))
+    ref_labels, ref_z = kinematic_render(franka, cam, q, depth=True, compiled=False)
+    labels, z = kinematic_render(franka, cam, q, depth=True, compiled=True)
+    robot = ref_labels >= 0
+    assert robot.sum() > 1000
+    assert np.mean((labels >= 0) != robot) * robot.size < 0.002 * robot.sum()
+    assert (labels == ref_labels)[robot].mean() > 0.998
+    assert np.mean(np.abs(z[robot] - ref_z[robot]) < 1e-5) > 0.998
+    assert np.all(np.isinf(z[labels < 0]))

@@ -15,6 +15,7 @@ Four sources, one result: a bool mask (H, W) and, where known, a label image (H,
 
 from __future__ import annotations
 
+import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +29,7 @@ from ..validate import local_weights
 from .video import Video
 
 COVER_PX = 0.5  # a triangle covers pixel centres this close to it
+_HAVE_NUMBA = importlib.util.find_spec("numba") is not None
 # triangles are grouped by the pixel span of their bounding boxes
 RASTER_GROUPS = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)
 RASTER_BATCH = 2_000_000  # candidate pixels per vectorised batch (memory)
@@ -95,13 +97,19 @@ def kinematic_mask(robot: str | Robot, camera: Camera, q: np.ndarray, gripper: n
 
 
 def kinematic_render(robot: str | Robot, camera: Camera, q: np.ndarray, gripper: np.ndarray | None = None,
-                     near: float = 0.01, depth: bool = False, links=None) -> tuple[np.ndarray, np.ndarray | None]:
+                     near: float = 0.01, depth: bool = False, links=None,
+                     compiled: bool | None = None) -> tuple[np.ndarray, np.ndarray | None]:
     """The robot's link labels (H, W) (-1 off the robot) and, with ``depth``, its depth image (H, W), metres
     (+inf off the robot): see :func:`kinematic_mask` and :func:`rasterize`. ``links``: the link indices drawn
-    (default all)."""
+    (default all). ``compiled``: rasterise with numba (:mod:`ecflow_opt.data.raster_kernels`, the same rule;
+    default: where numba is installed) or in numpy."""
     robot = load_robot(robot)
     poses = link_poses(robot, q, gripper)
     drawn = np.ones(len(robot.links), dtype=bool) if links is None else np.isin(np.arange(len(robot.links)), links)
+    if compiled is None:
+        compiled = _HAVE_NUMBA
+    if compiled:
+        return _render_compiled(robot, camera, poses, drawn, near, depth)
     tris, tri_z, label = [np.zeros((0, 3, 2))], [np.zeros((0, 3))], [np.zeros(0, dtype=int)]
     for j, (link, T) in enumerate(zip(robot.links, poses, strict=True)):
         if len(link.faces) == 0 or not drawn[j]:
@@ -116,6 +124,44 @@ def kinematic_render(robot: str | Robot, camera: Camera, q: np.ndarray, gripper:
     labels, zbuf = rasterize(np.concatenate(tris), np.concatenate(tri_z), np.concatenate(label),
                              camera.width, camera.height)
     return labels, (zbuf if depth else None)
+
+
+def _render_compiled(robot: Robot, camera: Camera, poses: np.ndarray, drawn: np.ndarray, near: float,
+                     depth: bool) -> tuple[np.ndarray, np.ndarray | None]:
+    """:func:`kinematic_render` in the numba kernels: the drawn links' meshes posed, projected and rasterised."""
+    from .raster_kernels import project_vertices, render
+
+    vertices, vertex_range, faces, face_range = _robot_mesh(robot)
+    uv, z = np.empty((len(vertices), 2)), np.empty(len(vertices))
+    project_vertices(vertices, vertex_range, drawn, np.ascontiguousarray(poses, dtype=float), camera.T_world_camera,
+                     camera.K, uv, z)
+    labels = np.full((camera.height, camera.width), -1, dtype=np.int32)
+    zbuf = np.full((camera.height, camera.width), np.inf, dtype=np.float32)
+    render(uv, z, faces, face_range, drawn, float(near), COVER_PX, np.array(RASTER_GROUPS, dtype=np.int64), labels,
+           zbuf)
+    return labels, (zbuf if depth else None)
+
+
+_MESHES: dict[int, tuple] = {}  # id(robot) -> (robot, its links' meshes in one), built once per robot
+
+
+def _robot_mesh(robot: Robot) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Every link's mesh in one, in link order: link-frame vertices (V, 3), each link's [start, stop) of them
+    (L, 2), faces (F, 3) into the vertices, each link's [start, stop) of them (L, 2)."""
+    cached = _MESHES.get(id(robot))
+    if cached is None or cached[0] is not robot:
+        links = robot.links
+        n_vertices = np.array([len(link.vertices) if len(link.faces) else 0 for link in links])
+        n_faces = np.array([len(link.faces) for link in links])
+        v_end, f_end = np.cumsum(n_vertices), np.cumsum(n_faces)
+        vertices = np.concatenate([np.zeros((0, 3))] + [link.vertices for link in links if len(link.faces)])
+        faces = np.concatenate([np.zeros((0, 3), np.int64)] + [link.faces + v_end[j] - n_vertices[j]
+                                                                for j, link in enumerate(links) if len(link.faces)])
+        cached = _MESHES[id(robot)] = (robot, np.ascontiguousarray(vertices, dtype=float),
+                                       np.column_stack([v_end - n_vertices, v_end]).astype(np.int64),
+                                       np.ascontiguousarray(faces, dtype=np.int64),
+                                       np.column_stack([f_end - n_faces, f_end]).astype(np.int64))
+    return cached[1:]
 
 
 def rasterize(tri_uv: np.ndarray, tri_z: np.ndarray, label: np.ndarray, width: int,
