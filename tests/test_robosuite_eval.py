@@ -37,3 +37,16 @@ def test_an_oracle_episode_is_recorded_once(tmp_path, capsys):
     assert main(args) == 0  # resumes: nothing left to run
     assert len(out.read_text().splitlines()) == 1
     assert json.loads(capsys.readouterr().out)["average"] == 1.0
+
+
+@pytest.mark.slow
+def test_an_oracle_episode_succeeds_with_free_space_and_the_grasp_along_the_ray(tmp_path):
+    """The expert's flow, true to the scene, passes through no surface the camera sees and grasps the cube it
+    reaches along its ray: both options leave the episode a success, and the record carries them."""
+    pytest.importorskip("robosuite")
+    out = tmp_path / "lift.jsonl"
+    assert main(["--tasks", "Lift", "--seeds", "4", "--free-space", "--grasp-ray", "--grasp-search-m", "0.06",
+                 "--out", str(out), "--json"]) == 0
+    (record,) = [json.loads(line) for line in out.read_text().splitlines()]
+    assert record["free_space"] and record["grasp_ray"] and record["success"]
+    assert record["refused_commands"] == 0
