@@ -6,7 +6,8 @@ the dataset's tracks (``lk+kinematic`` or any other) are compared with it per ta
 on the robot at frame 0, the pixel error over the frames where both see a point, for all points and for the moving
 ones (the oracle moves them more than ``--moving-px`` over the episode: a robot's base is most of the points and
 never moves), for the points on the fingers (bodies named ``*finger*``: their closing is the grasp), and the
-visibility agreement. The oracle is the baseline; errors are relative to it.
+visibility agreement; the JSON holds each episode's figures too. The oracle is the baseline; errors are relative
+to it.
 
     python benchmarks/track_quality.py --data data/robosuite --videos data/robosuite_videos [--json F]
 """
@@ -71,15 +72,17 @@ def main() -> None:
     args = p.parse_args()
     ds = open_dataset(args.data)
     per_task: dict[str, list[dict]] = defaultdict(list)
+    per_episode = {}
     for name in ds.names:
         ep = ds.load(name)
-        per_task[ep.instruction].append(episode_quality(ep.tracks, read_video(f"{args.videos}/{name}.npz"),
-                                                        args.moving_px))
+        per_episode[name] = episode_quality(ep.tracks, read_video(f"{args.videos}/{name}.npz"), args.moving_px)
+        per_task[ep.instruction].append(per_episode[name])
     summary = {task: {k: float(np.nanmean([r[k] for r in rows])) for k in rows[0]} | {"episodes": len(rows)}
                for task, rows in per_task.items()}
     out = {"data": args.data, "tracker": ds.load(ds.names[0]).tracker, "code_version": code_version(),
            "per_task_mean_over_episodes": summary}
     print(json.dumps(out, indent=1))
+    out["per_episode"] = per_episode
     if args.json:
         with open(args.json, "w") as f:
             json.dump(out, f, indent=1)
