@@ -23,11 +23,12 @@ kernel = numba.njit(cache=True, nogil=True)
 
 
 @kernel
-def _edge(p0, p1, q0, q1, sign):
-    """The signed, normalised line (A, B, C) through p and q, and its length."""
+def _edge(p0, p1, q0, q1):
+    """The normalised line (A, B, C) through p and q, positive on the inside of a triangle turned towards the
+    camera (its signed area negative), and its length."""
     e0, e1 = q0 - p0, q1 - p1
     length = max(math.hypot(e0, e1), 1e-12)
-    A, B = -sign * e1 / length, sign * e0 / length
+    A, B = e1 / length, -e0 / length
     return A, B, -(A * p0 + B * p1), length
 
 
@@ -90,9 +91,9 @@ def _triangle(uv, z, face, label, near, cover_px, groups, labels, zbuf, L, scale
     px, py = (ua, ub, uc), (va, vb, vc)
     for k in range(3):
         i, j = (k + 1) % 3, (k + 2) % 3
-        A, B, C, length = _edge(px[i], py[i], px[j], py[j], -1.0)
+        A, B, C, length = _edge(px[i], py[i], px[j], py[j])
         L[k, 0], L[k, 1], L[k, 2] = A, B, C
-        scale[k] = length / abs(area)
+        scale[k] = length / -area
     lo_u, lo_v = int(math.ceil(min(ua, ub, uc) - cover_px)), int(math.ceil(min(va, vb, vc) - cover_px))
     span = max(int(math.floor(max(ua, ub, uc) + cover_px)) - lo_u,
                int(math.floor(max(va, vb, vc) + cover_px)) - lo_v) + 1
