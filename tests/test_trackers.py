@@ -134,6 +134,30 @@ def test_kinematic_refinement_beats_lucas_kanade_against_the_oracle(demo_video):
     assert tracker.last_separation > 0.9  # the red arm's outline is seen: the outline step ran
 
 
+@pytest.mark.slow
+def test_kinematic_refinement_laid_on_a_depth_sensor(demo_video):
+    """With depth (the simulator's through the D400-class sensor model), every frame's fit is laid on the depth
+    instead of the outline: on the same video and queries, within the bar for training tracks."""
+    from ecflow_opt.data import KinematicRefinedTracker, Video, sample_points
+    from ecflow_opt.sim.depth_noise import DepthSensor
+
+    video, sensor = demo_video, DepthSensor()
+    queries = sample_points(video.robot_mask[0], 300, np.random.default_rng(0), video.body_index[0].astype(int))
+    truth = OracleTracker().track(video, queries)
+    q, g = np.full_like(video.q, np.nan), np.full_like(video.gripper, np.nan)
+    q[0], g[0] = video.q[0], video.gripper[0]
+    depth = np.stack([sensor.measure(d, f, seed=t)
+                      for t, (d, f) in enumerate(zip(video.depth, video.frames, strict=True))])
+    seen_depth = Video(video.frames, video.fps, name=video.name, camera=video.camera, q=q, gripper=g, depth=depth)
+    tracker = KinematicRefinedTracker("sawyer")
+    tracks = tracker.track(seen_depth, queries)
+    seen = truth[:, 1:, 2] > 0.5
+    err = np.linalg.norm(tracks[:, 1:, :2] - truth[:, 1:, :2], axis=-1)[seen]
+    assert np.median(err) < 1.0 and np.percentile(err, 90) < 3.0
+    assert ((tracks[:, 1:, 2] > 0.5) == seen).mean() > 0.9
+    assert tracker.last_separation is None  # no colour model: the outline step did not run
+
+
 def test_kinematic_refinement_needs_the_robot_camera_and_first_state():
     from ecflow_opt.data import KinematicRefinedTracker, Video
 

@@ -18,8 +18,12 @@ robot explains its own points' motion with a handful of joint angles, so the ref
 3. **Refit each frame** to the window's features at that frame with a prior that the hand keeps frame 0's
    world orientation where the image does not say otherwise (:mod:`.frame_fit`): the hand's roll is seen by
    few features, and by none while it hides behind the arm.
-4. **Lay on the outline**: a chain of relative fits drifts, and the distal joints are weakly seen by a few
-   features. The robot's outline against the scene is seen in every frame: each frame's fit is corrected so
+4. **Lay on the depth, or on the outline**: a chain of relative fits drifts, and the distal joints are weakly
+   seen by a few features. Where the video has depth, each frame's fit is corrected so that the arm's rendered
+   surface lies on the sensor's (:mod:`.depth_fit`): the depth also fixes how far along the camera's rays the
+   arm stands, which pixels cannot. (On robosuite's training videos the outline step below, run after the
+   features' fit, turned fits within 1 cm into 5-15 cm misses; docs/robosuite.md.) Without depth, the robot's
+   outline against the scene is seen in every frame: each frame's fit is corrected so
    that the rendered outline of the arm lies on the image's (:mod:`.silhouette`: a colour model of robot and
    scene from frame 0's kinematic mask, less what the video's depth shows hidden where it has depth; outline
    pixels matched along their normals, Gauss-Newton), starting from the corrected previous frame moved by the
@@ -49,6 +53,7 @@ from ..points import NO_LINK, PointFilter, link_coordinates, link_points_to_worl
 from ..robot import Robot
 from ..robot_loading import load_robot
 from ..solve import solve_horizon
+from .depth_fit import align_to_depth
 from .finger_depth import FINGER_SPEED_M_S, bounded_speed_path, depth_scores
 from .frame_fit import ORIENTATION_PRIOR_PX2, fit_frame, hand_axes
 from .masks import kinematic_mask, kinematic_render
@@ -85,8 +90,10 @@ class KinematicRefinedTracker:
         base: the tracker whose raw tracks are refined (default :class:`LucasKanadeTracker`).
         anchors: also fit frame-0 features tracked through the whole video while the base tracker trusts them
             (its forward-backward check): they tie the window chain to frame 0's known configuration.
-        outline: correct every frame's fit on the robot's outline in the image (:mod:`.silhouette`).
+        outline: correct every frame's fit on the robot's outline in the image (:mod:`.silhouette`), where the
+            depth does not correct it.
         orientation_prior: λ of the hand's orientation prior in each frame's refit (:mod:`.frame_fit`; 0: none).
+        depth_fit: lay every frame's fit on the video's depth instead, where the video has depth (:mod:`.depth_fit`).
         fit_options: ``solve_horizon`` options of the fit, over :data:`FIT_OPTIONS`.
         window: frames per fitted window.
         depth_tolerance_m: the self-occlusion test's tolerance.
@@ -96,7 +103,7 @@ class KinematicRefinedTracker:
 
     def __init__(self, robot: str | Robot, base=None, window: int = WINDOW_FRAMES,
                  depth_tolerance_m: float = DEPTH_TOLERANCE_M, anchors: bool = True, outline: bool = True,
-                 orientation_prior: float = ORIENTATION_PRIOR_PX2, **fit_options):
+                 orientation_prior: float = ORIENTATION_PRIOR_PX2, depth_fit: bool = True, **fit_options):
         if window < 1:
             raise InvalidInputError(f"window must be >= 1 frames, got {window}")
         self.robot, self.base = load_robot(robot), base or LucasKanadeTracker()
@@ -105,6 +112,7 @@ class KinematicRefinedTracker:
         if not orientation_prior >= 0:  # NaN too
             raise InvalidInputError(f"orientation_prior must be >= 0 (px²), got {orientation_prior}")
         self.anchors, self.outline, self.orientation_prior = anchors, outline, float(orientation_prior)
+        self.depth_fit = bool(depth_fit)
         self.last_fit: np.ndarray | None = None  # the fitted joint trajectory (F, n) of the last video
         self.last_openings: np.ndarray | None = None  # and its gripper joint positions (F, k)
         self.last_separation: float | None = None  # frame 0's colour separation at the outline (outline on)
@@ -221,7 +229,8 @@ class KinematicRefinedTracker:
     def fit(self, video: Video, q0: np.ndarray, g0, anchors=None) -> np.ndarray:
         """The joint trajectory (F, n) whose projections explain the base tracker's tracks of the robot's own
         features, chosen afresh at each window's start (see :meth:`features`), each frame then refitted to its
-        features with the hand's orientation prior (:mod:`.frame_fit`) and laid on the robot's outline where
+        features with the hand's orientation prior (:mod:`.frame_fit`) and laid on the video's depth where
+        ``depth_fit`` is on and the video has depth, else on the robot's outline where
         ``outline`` is on and frame 0's colours show the outline."""
         return self._fit(video, q0, g0, anchors, self._colours(video, q0, g0))
 
@@ -253,10 +262,10 @@ class KinematicRefinedTracker:
         return np.asarray(qs)
 
     def _colours(self, video: Video, q0: np.ndarray, g0) -> ColourModel | None:
-        """Frame 0's colour model of robot and scene, where ``outline`` is on and it tells them apart along the
-        outline (its separation in ``last_separation``, None with ``outline`` off)."""
+        """Frame 0's colour model of robot and scene, where ``outline`` is on, the depth does not replace it and it
+        tells them apart along the outline (its separation in ``last_separation``, else None)."""
         self.last_separation = None
-        if not self.outline:
+        if not self.outline or self._on_depth(video):
             return None
         depth0 = None if video.depth is None else video.depth[0]  # what the sensor shows hidden is scene
         mask0 = kinematic_mask(self.robot, video.camera, q0, g0, depth=depth0)[0]
@@ -264,12 +273,17 @@ class KinematicRefinedTracker:
         self.last_separation = colours.separation(video.frames[0], mask0)
         return colours if self.last_separation >= MIN_OUTLINE_SEPARATION else None
 
+    def _on_depth(self, video: Video) -> bool:
+        """Whether each frame's fit is laid on the video's depth (``depth_fit`` and a video with depth)."""
+        return self.depth_fit and video.depth is not None
+
     def _refine(self, video: Video, start: int, q_s: np.ndarray, window: np.ndarray, g0, features,
                 colours: ColourModel | None) -> list[np.ndarray]:
         """The window's fit corrected frame by frame, each frame starting from the corrected previous one moved
         by the window fit's step: refitted to the window's features at that frame under the hand's orientation
         prior (``features``: the window's tracks, their links, link-frame points and the reference hand axes;
-        None where the window held still), then laid on the outline (``colours``, if any)."""
+        None where the window held still), then laid on the depth (:meth:`_on_depth`) or else on the outline
+        (``colours``, if any)."""
         robot, cam, links = self.robot, video.camera, self._fitted_links()
         out, prev_fit, prev = [], q_s, q_s
         raw, link_of, p_link, hand0 = features if features is not None else (None,) * 4
@@ -278,7 +292,9 @@ class KinematicRefinedTracker:
             if features is not None:
                 q_c = fit_frame(robot, cam, q_c, raw[:, k, :2], raw[:, k, 2], link_of, p_link, hand0,
                                 self.orientation_prior)
-            if colours is not None:
+            if self._on_depth(video):
+                q_c = align_to_depth(robot, cam, q_c, g0, video.depth[start + k], links)
+            elif colours is not None:
                 q_c = align_to_outline(robot, cam, q_c, g0, colours.probability(video.frames[start + k]), links)
             prev_fit, prev = q, np.clip(q_c, robot.lower, robot.upper)  # the outline may not carry a joint past it
             out.append(prev)
