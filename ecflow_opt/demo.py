@@ -30,7 +30,7 @@ from .provenance import code_version
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
 RELEASED_CHECKPOINT = MODELS / "metaworld_realistic" / "model.pt"
-ROBOSUITE_CHECKPOINT = MODELS / "robosuite_50fps" / "model.pt"
+ROBOSUITE_CHECKPOINT = MODELS / "robosuite_50fps_dfit" / "model.pt"
 LEARNED_AFTER_GRASP, LEARNED_GRASP_SEARCH_M = "follow", 0.06
 """How the executor runs a learned flow in the robosuite demo: as the learned test row ran (docs/robosuite.md)."""
 DEMO_FLOWS = ("model", "oracle")
@@ -106,7 +106,7 @@ def run_robosuite_demo(task: str = "Lift", seed: int = 0, out: str | Path = "dem
                        progress: bool = True, perception: str = "ideal", flow: str = "oracle",
                        checkpoint: str | None = None) -> dict:
     """One robosuite episode at the joint level, saved like the Meta-World demo: the flow of ``checkpoint``
-    (default the robosuite release, ``models/robosuite_50fps/model.pt``, run with the executor settings of its
+    (default the robosuite release, ``models/robosuite_50fps_dfit/model.pt``, run with the executor settings of its
     test row) or the oracle's."""
     from tqdm import tqdm
 
