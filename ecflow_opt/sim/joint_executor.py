@@ -143,6 +143,20 @@ def approach_direction(path: np.ndarray, point: np.ndarray, min_m: float = 0.02,
     return np.array([d[0] / level, d[1] / level, 0.0]) if level >= level_cos else np.array([0.0, 0.0, 1.0])
 
 
+def grasp_estimate(robot, waypoints: np.ndarray, closed: np.ndarray, seen: np.ndarray
+                   ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+    """A plan's grasp, read from its waypoints (T+1, n) and where the flow has the gripper ``closed`` and
+    ``seen``, open at waypoint 0 and closed at some later one: (the first closed waypoint w, the grasp point
+    (:func:`grasp_point`, between the last seen open waypoint and w), the way in (:func:`approach_direction`),
+    the hand's rotation (3x3) at the last open waypoint)."""
+    w = int(np.argmax(closed))
+    last_open = max(1, int(np.flatnonzero(seen[:w])[-1])) if seen[:w].any() else max(w - 1, 1)
+    poses = frame_poses(robot, waypoints, [TCP_FRAME])[:, 0]
+    tcps = poses[:, :3, 3]
+    point = grasp_point(tcps, last_open, w)
+    return w, point, approach_direction(tcps[: last_open + 1], point), poses[last_open, :3, :3]
+
+
 class JointExecutor:
     """Runs one episode in a torque-driven scene, asking ``flow_source(scene)`` for a flow at every plan."""
 
@@ -162,7 +176,7 @@ class JointExecutor:
         last = self.controller.opening_c
         return OPEN_M if last is None else last
 
-    def _on_object(self, point: np.ndarray, way_in: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def on_object(self, point: np.ndarray, way_in: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Where the hand coming in along ``way_in`` comes from above: the grasp moved onto the axis of the
         object under ``point`` (with ``grasp_ray``, under where its ray meets what the camera sees), halfway
         up, as the depth sensor shows it now (the robot's own pixels left out), and approached straight down.
@@ -188,9 +202,11 @@ class JointExecutor:
             surface = surface_depth(obs.depth, obs.robot_mask)
         return lambda f: solve_horizon(f, self.robot, mode=cfg.mode, exclude_links=self.fingers, free_space=surface)
 
-    def plan_and_run(self) -> bool:
-        """One plan, executed; False when its solve failed or a command was refused."""
-        scene, cfg, c = self.scene, self.config, self.controller
+    def plan(self):
+        """The next plan: (its flow, its solve, and where the flow has the gripper closed and seen at waypoints
+        0..T), or None where the solve failed (the frames that can be trusted planned where a full solve is
+        refused)."""
+        scene, cfg = self.scene, self.config
         t0 = time.perf_counter()
         flows = self.flow_source(scene)
         t1 = time.perf_counter()
@@ -204,20 +220,23 @@ class JointExecutor:
         self.flow_s, self.solve_s = self.flow_s + t1 - t0, self.solve_s + time.perf_counter() - t1
         self.solve_status.append(sol.status)
         if not sol.ok:
+            return None
+        closed, seen = closed_waypoints(flow, sol, self.robot, scene.gripper_separation(),
+                                        self._opening() == CLOSED_M, cfg.close_ratio)
+        return flow, sol, closed, seen
+
+    def plan_and_run(self) -> bool:
+        """One plan, executed; False when its solve failed or a command was refused."""
+        cfg, c = self.config, self.controller
+        planned = self.plan()
+        if planned is None:
             c.hold(cfg.settle_ticks, self._opening())
             return False
-        closed_now = self._opening() == CLOSED_M
-        closed, seen = closed_waypoints(flow, sol, self.robot, scene.gripper_separation(), closed_now,
-                                        cfg.close_ratio)
+        _, sol, closed, seen = planned
         waypoints = sol.waypoints
         if not closed[0] and closed.any():  # grasp phase, then the rest of the plan closed
-            w = int(np.argmax(closed))
-            last_open = max(1, int(np.flatnonzero(seen[:w])[-1])) if seen[:w].any() else max(w - 1, 1)
-            poses = frame_poses(self.robot, waypoints, [TCP_FRAME])[:, 0]
-            tcps, hand = poses[:, :3, 3], poses[last_open, :3, :3]
-            point = grasp_point(tcps, last_open, w)
-            way_in = approach_direction(tcps[: last_open + 1], point)
-            point, way_in = self._on_object(point, way_in)
+            w, point, way_in, hand = grasp_estimate(self.robot, waypoints, closed, seen)
+            point, way_in = self.on_object(point, way_in)
             start = point + cfg.approach_height_m * way_in
             reach = [Leg(start, OPEN_M, rotation=hand)]
             grasp = [Leg(point, OPEN_M, rotation=hand), Leg(point, CLOSED_M, GRASP_HOLD_TICKS, rotation=hand)]
