@@ -23,12 +23,10 @@ validation seeds (25-49).
 
 from __future__ import annotations
 
-import argparse
 import json
-from collections import defaultdict
-from multiprocessing import Pool
 
 import numpy as np
+from robosuite_sources import gather, parse_sources, source_parser
 
 from ecflow_opt.eval.selection import parse_robosuite_tasks, parse_seeds
 from ecflow_opt.provenance import code_version
@@ -131,23 +129,12 @@ def one(job: tuple[str, int, dict[str, str]]) -> tuple[str, int, dict[str, dict[
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("sources", nargs="+", help="name=model:CHECKPOINT or name=nearest:DATASET")
-    p.add_argument("--tasks", default="Lift,Door,Stack,PickPlaceCan")
-    p.add_argument("--seeds", default="25-34")
-    p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--json")
+    p = source_parser(__doc__.splitlines()[0])
     args = p.parse_args()
-    sources = dict(s.split("=", 1) for s in args.sources)
+    sources = parse_sources(args.sources)
     jobs = [(t, s, sources) for t in parse_robosuite_tasks(args.tasks) for s in parse_seeds(args.seeds)]
-    rows: dict[str, dict[str, dict[str, list]]] = defaultdict(lambda: defaultdict(lambda: defaultdict(list)))
-    with Pool(args.workers, maxtasksperchild=1) as pool:  # a fresh process per episode (robosuite's memory)
-        for task, seed, out in pool.imap_unordered(one, jobs):
-            for name, figures in out.items():
-                for key, value in figures.items():
-                    rows[task][name][key].append(value)
-            print(task, seed, {n: (round(float(f["hand_cm"]), 1), round(f["tcp3d_cm"], 1),
-                                   round(f["tcp3d_free_cm"], 1)) for n, f in out.items()}, flush=True)
+    rows = gather(one, jobs, args.workers,
+                  lambda f: (round(float(f["hand_cm"]), 1), round(f["tcp3d_cm"], 1), round(f["tcp3d_free_cm"], 1)))
     keys = ("hand_px", "hand_last_px", "moving_px", "hand_cm", "tcp3d_cm", "tcp3d_free_cm", "oracle_free_cm")
     print("\n| task | source | " + " | ".join(keys) + " |\n|---|---|" + "---|" * len(keys))
     for task, per in rows.items():

@@ -19,12 +19,10 @@ or training data.
 
 from __future__ import annotations
 
-import argparse
 import json
-from collections import defaultdict
-from multiprocessing import Pool
 
 import numpy as np
+from robosuite_sources import gather, parse_sources, source_parser
 
 from ecflow_opt.eval.selection import parse_robosuite_tasks, parse_seeds
 from ecflow_opt.provenance import code_version
@@ -69,27 +67,14 @@ def one(job: tuple[str, int, dict[str, str], float]) -> tuple[str, int, dict[str
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("sources", nargs="+", help="name=model:CHECKPOINT or name=nearest:DATASET")
-    p.add_argument("--tasks", default="Lift,Door,Stack,PickPlaceCan")
-    p.add_argument("--seeds", default="25-34")
+    p = source_parser(__doc__.splitlines()[0])
     p.add_argument("--grasp-search-m", type=float, default=0.06, help="the release's placement search (m)")
-    p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--json")
     args = p.parse_args()
-    sources = dict(s.split("=", 1) for s in args.sources)
-    if any(not s.startswith(("model:", "nearest:")) for s in sources.values()):
-        raise SystemExit("a source is name=model:CHECKPOINT or name=nearest:DATASET")
+    sources = parse_sources(args.sources)
     jobs = [(t, s, sources, args.grasp_search_m) for t in parse_robosuite_tasks(args.tasks)
             for s in parse_seeds(args.seeds)]
-    rows: dict[str, dict[str, dict[str, list]]] = defaultdict(lambda: defaultdict(lambda: defaultdict(list)))
-    with Pool(args.workers, maxtasksperchild=1) as pool:  # a fresh process per episode (robosuite's memory)
-        for task, seed, out in pool.imap_unordered(one, jobs):
-            for name, figures in out.items():
-                for key, value in figures.items():
-                    rows[task][name][key].append(value)
-            print(task, seed, {n: (f["closes"], round(f["grasp_cm"], 1), round(f["placed_cm"], 1))
-                               for n, f in out.items()}, flush=True)
+    rows = gather(one, jobs, args.workers,
+                  lambda f: (f["closes"], round(f["grasp_cm"], 1), round(f["placed_cm"], 1)))
     print("\n| task | source | closes | grasp, median cm | placed, median cm | placed within 2 cm |\n"
           "|---|---|---|---|---|---|")
     for task, per in rows.items():
