@@ -67,3 +67,31 @@ def test_a_plan_refused_for_late_residuals_keeps_the_frames_before_them():
     assert trusted_frames(solve_horizon(flow, robot="franka")) is None
     uv[:, 1:] = flow.uv[:, 1:] + rng.normal(0.0, 25.0, uv[:, 1:].shape)
     assert trusted_frames(solve_horizon(flow.replace(uv=uv), robot="franka")) is None
+
+
+@pytest.mark.slow
+def test_a_plan_descending_onto_a_point_and_closing_there_is_read_as_a_grasp_at_it_from_above():
+    """Waypoints whose tool centre point comes straight down 12 cm onto a point and closes there: the grasp
+    estimate is that point, its way in straight up, its hand the one of the last open waypoint."""
+    from ecflow_opt.ik import solve_ik
+    from ecflow_opt.kinematics import frame_poses
+    from ecflow_opt.sim.joint_executor import grasp_estimate
+    from ecflow_opt.sim.robosuite_experts import TCP_FRAME
+    from ecflow_opt.sim.robosuite_scene import RobosuiteScene
+
+    with RobosuiteScene("Lift", seed=0) as scene:
+        robot, q = scene.robot, scene.observe(rgb=False).q
+    start = frame_poses(robot, q, [TCP_FRAME])[0]
+    waypoints = [q]
+    for dz in (-0.04, -0.08, -0.12, -0.12, -0.02):  # down, down, at the point, closed there, lifted
+        T = start.copy()
+        T[2, 3] += dz
+        waypoints.append(solve_ik(robot, T, waypoints[-1], TCP_FRAME, max_iter=300)[0])
+    waypoints = np.array(waypoints)
+    closed = np.array([0, 0, 0, 0, 1, 1], dtype=bool)
+    w, point, way_in, hand = grasp_estimate(robot, waypoints, closed, np.ones(6, dtype=bool))
+    tcps = frame_poses(robot, waypoints, [TCP_FRAME])[:, 0]
+    assert w == 4
+    np.testing.assert_allclose(point, start[:3, 3] + [0.0, 0.0, -0.12], atol=1e-3)
+    np.testing.assert_allclose(way_in, [0.0, 0.0, 1.0], atol=1e-2)
+    np.testing.assert_allclose(hand, tcps[3, :3, :3], atol=1e-9)

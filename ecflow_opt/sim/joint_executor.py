@@ -202,7 +202,7 @@ class JointExecutor:
             surface = surface_depth(obs.depth, obs.robot_mask)
         return lambda f: solve_horizon(f, self.robot, mode=cfg.mode, exclude_links=self.fingers, free_space=surface)
 
-    def plan(self):
+    def plan(self) -> tuple[Flow, object, np.ndarray, np.ndarray] | None:
         """The next plan: (its flow, its solve, and where the flow has the gripper closed and seen at waypoints
         0..T), or None where the solve failed (the frames that can be trusted planned where a full solve is
         refused)."""
