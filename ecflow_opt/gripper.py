@@ -112,17 +112,41 @@ def gripper_closure(flow: Flow, solution: Solution, robot: str | Robot, camera: 
     return out
 
 
+FINGER_READINGS = ("absolute", "relative")
+"""How a flow's finger separations become gripper states: against a fixed level (:func:`closed_states`) or
+by how far they fall from the widest shown, or rise from the narrowest (:func:`closed_states_relative`)."""
+
+
 def closed_waypoints(flow: Flow, solution: Solution, robot: str | Robot, separation_now: float,
-                     closed_now: bool, close_ratio: float) -> tuple[np.ndarray, np.ndarray]:
+                     closed_now: bool, close_ratio: float, reading: str = "absolute"
+                     ) -> tuple[np.ndarray, np.ndarray]:
     """Whether the gripper is closed at waypoints 0..T, and whether the flow saw the fingers there.
 
-    The flow's closure (:func:`gripper_closure`) read as states by :func:`closed_states`.
+    The flow's closure (:func:`gripper_closure`) read as states by :func:`closed_states` (``reading``
+    ``"absolute"``: closed below ``close_ratio`` of the full opening) or :func:`closed_states_relative`
+    (``"relative"``: a change of ``1 − close_ratio`` of it flips the state; on a flow that shows the fingers
+    fully open, both close at the same separation).
     """
+    if reading not in FINGER_READINGS:
+        raise InvalidInputError(f"reading must be one of {FINGER_READINGS}, got {reading!r}")
     robot = load_robot(robot)
     closure = np.concatenate([[0.0], gripper_closure(flow, solution, robot)])
     seen = np.isfinite(closure)
-    closed = closed_states(closure, separation_now, closed_now, close_ratio * finger_separation(robot))
+    full = finger_separation(robot)
+    if reading == "relative":
+        closed = closed_states_relative(closure, separation_now, closed_now, (1.0 - close_ratio) * full)
+    else:
+        closed = closed_states(closure, separation_now, closed_now, close_ratio * full)
     return closed, seen
+
+
+def _held_closure(closure: np.ndarray) -> np.ndarray:
+    """The closure with an unseen frame (NaN) holding the one before it (frame 0 is 0: seen)."""
+    closure = np.array(closure, dtype=float)
+    for t in range(1, len(closure)):
+        if not np.isfinite(closure[t]):
+            closure[t] = closure[t - 1]
+    return closure
 
 
 def closed_states(closure: np.ndarray, separation_now: float, closed_now: bool, closed_below_m: float) -> np.ndarray:
@@ -134,14 +158,38 @@ def closed_states(closure: np.ndarray, separation_now: float, closed_now: bool, 
     half open, 4.2 cm) stays open until the flow has shown it open: at 4.2 cm, a frame before the fingers
     opened read as closed and started a grasp there (robosuite Door, validation seed 33).
     """
-    closure = np.array(closure, dtype=float)
-    for t in range(1, len(closure)):  # an unseen gripper keeps its state
-        if not np.isfinite(closure[t]):
-            closure[t] = closure[t - 1]
+    closure = _held_closure(closure)
     shown_open = np.logical_or.accumulate(separation_now - closure >= closed_below_m)
     closure = median_filter(closure, size=3, mode="nearest")
     closed = separation_now - closure < closed_below_m
     if not closed_now:  # shown open before the median: the opening of a half-open start may last one frame
         closed &= shown_open
     closed[0] = closed_now
+    return closed
+
+
+def closed_states_relative(closure: np.ndarray, separation_now: float, closed_now: bool, change_m: float
+                           ) -> np.ndarray:
+    """Closed at frames 0..T, from the flow's ``closure`` there (m, 0 at frame 0, NaN where unseen), by how the
+    separation s_t = ``separation_now`` − closure_t moves rather than where it lies: a learned flow shows the
+    fingers' motion damped (robosuite PickPlaceCan validation seeds 25-29: opened to 5.1-6.9 cm where the
+    expert opens to 7.8, so that no 6.4 cm level was ever passed), but still shows it.
+
+    Open, the gripper closes at the first frame whose 3-frame median s̃_t lies ``change_m`` below the widest
+    s since it opened, max s_τ; closed, it opens where s̃_t lies ``change_m`` above the narrowest since it
+    closed. The extremes are taken on s itself, so that a one-frame opening still counts; the median keeps
+    one bad frame from flipping the state. An unseen frame holds the closure before it; frame 0 is
+    ``closed_now``.
+    """
+    s = separation_now - _held_closure(closure)
+    smooth = median_filter(s, size=3, mode="nearest")
+    closed = np.zeros(len(s), dtype=bool)
+    closed[0], extreme = closed_now, s[0]
+    for t in range(1, len(s)):
+        was = closed[t - 1]
+        extreme = min(extreme, s[t]) if was else max(extreme, s[t])
+        flips = smooth[t] > extreme + change_m if was else smooth[t] < extreme - change_m
+        closed[t] = was != flips
+        if flips:
+            extreme = s[t]
     return closed

@@ -6,6 +6,8 @@ import dataclasses
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 pytest.importorskip("metaworld")
 
@@ -73,3 +75,50 @@ def test_a_half_open_gripper_commanded_open_stays_open_until_the_flow_shows_it_o
     one_frame_open = np.array([0.0, -0.037, -0.008, -0.008, -0.008, 0.0, -0.036])
     np.testing.assert_array_equal(closed_states(one_frame_open, 0.042, False, 0.064),
                                   [False, True, True, True, True, True, False])
+
+
+def test_the_relative_reading_closes_on_a_damped_flow_that_the_level_never_sees_open():
+    """PickPlaceCan validation seed 25's first plan (the release's flow): the fingers open to 6.3 cm, close on
+    the can at 4.4 cm; below the 6.4 cm level, the absolute reading never opens, so never grasps."""
+    from ecflow_opt.gripper import closed_states, closed_states_relative
+
+    sep = np.array([0.042, 0.063, 0.063, 0.044, 0.044, 0.045, 0.046, 0.054, 0.057])
+    closure = 0.042 - sep
+    assert not closed_states(closure, 0.042, False, 0.064).any()
+    np.testing.assert_array_equal(closed_states_relative(closure, 0.042, False, 0.016),
+                                  [False, False, False, True, True, True, True, True, True])
+
+
+def test_the_relative_reading_opens_again_and_holds_through_unseen_frames():
+    """Stack's pattern: open, close on the cube, hidden for a frame, open on the placed cube."""
+    from ecflow_opt.gripper import closed_states_relative
+
+    sep = np.array([0.042, 0.087, 0.087, 0.055, np.nan, 0.054, 0.054, 0.090, 0.088])
+    closed = closed_states_relative(0.042 - sep, 0.042, False, 0.016)
+    np.testing.assert_array_equal(closed, [False, False, False, True, True, True, True, False, False])
+    # holding at the start: it opens only where the fingers widen by the change
+    held = closed_states_relative(0.05 - np.array([0.05, 0.055, 0.06, 0.07]), 0.05, True, 0.016)
+    np.testing.assert_array_equal(held, [True, True, True, False])
+
+
+@given(st.lists(st.floats(0.0, 0.08), min_size=2, max_size=12), st.booleans())
+@settings(max_examples=100, deadline=None)
+def test_the_relative_and_absolute_readings_share_what_a_fully_open_flow_shows(seps, start_closed):
+    """A flow that only ever shows the fingers fully open (8 cm) or shut on nothing (0): both readings agree
+    from the first frame shown open on, whatever the start."""
+    from ecflow_opt.gripper import closed_states, closed_states_relative
+
+    sep = np.where(np.asarray(seps) > 0.04, 0.08, 0.0)
+    sep[0] = 0.08 if not start_closed else 0.0
+    closure = sep[0] - sep
+    a = closed_states(closure, sep[0], start_closed, 0.064)
+    r = closed_states_relative(closure, sep[0], start_closed, 0.016)
+    np.testing.assert_array_equal(a, r)
+
+
+def test_an_unknown_finger_reading_is_refused():
+    from ecflow_opt.errors import InvalidInputError
+    from ecflow_opt.sim.joint_executor import JointExecutorConfig
+
+    with pytest.raises(InvalidInputError, match="finger_reading"):
+        JointExecutorConfig(finger_reading="level")

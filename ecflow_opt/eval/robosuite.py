@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InvalidInputError
+from ..gripper import FINGER_READINGS
 from ..parallel import add_executor_arguments, check_executor
 from ..provenance import code_version
 from ..sim.joint_executor import AFTER_GRASP
@@ -57,7 +58,7 @@ def run_episode(job: tuple[str, int, dict, object]) -> dict:
         config = JointExecutorConfig(mode=settings["mode"], max_plans=settings["max_plans"],
                                      max_seconds=settings["max_seconds"], after_grasp=settings["after_grasp"],
                                      grasp_search_m=settings["grasp_search_m"], free_space=settings["free_space"],
-                                     grasp_ray=settings["grasp_ray"])
+                                     grasp_ray=settings["grasp_ray"], finger_reading=settings["finger_reading"])
         record.update(JointExecutor(scene, source, config).run())
     return record
 
@@ -100,6 +101,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--grasp-ray", dest="grasp_ray", action="store_true",
                    help="grasp from above: move the grasp estimate along the camera's ray to the surface the "
                         "depth image shows there first")
+    p.add_argument("--finger-reading", dest="finger_reading", choices=FINGER_READINGS, default="absolute",
+                   help="the gripper closed where the flow's finger separation lies below a level (absolute) or "
+                        "has fallen from the widest it showed (relative)")
     add_executor_arguments(p)
     p.add_argument("--out", type=Path, default=Path("results_robosuite.jsonl"))
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of the table")

@@ -28,7 +28,7 @@ from ..errors import ECFlowError, InvalidInputError
 from ..flow import Flow
 from ..free_space import surface_depth
 from ..grasp import along_ray, grasp_on_object
-from ..gripper import closed_waypoints, finger_names
+from ..gripper import FINGER_READINGS, closed_waypoints, finger_names
 from ..kinematics import frame_poses
 from ..solve import MODES, solve_horizon
 from ..tabletop import lift_image
@@ -94,12 +94,15 @@ class JointExecutorConfig:
     grasp_search_m: float = 0.0
     free_space: bool = False
     grasp_ray: bool = False
+    finger_reading: str = "absolute"
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise InvalidInputError(f"mode must be one of {MODES}, got {self.mode!r}")
         if self.after_grasp not in AFTER_GRASP:
             raise InvalidInputError(f"after_grasp must be one of {AFTER_GRASP}, got {self.after_grasp!r}")
+        if self.finger_reading not in FINGER_READINGS:
+            raise InvalidInputError(f"finger_reading must be one of {FINGER_READINGS}, got {self.finger_reading!r}")
         if self.max_plans < 1 or self.max_seconds <= 0 or not 0 < self.plan_scale <= 1 \
                 or not 0 < self.approach_scale <= 1 or not self.grasp_search_m >= 0:
             raise InvalidInputError("max_plans >= 1, max_seconds > 0, plan_scale, approach_scale in (0, 1] and "
@@ -222,7 +225,7 @@ class JointExecutor:
         if not sol.ok:
             return None
         closed, seen = closed_waypoints(flow, sol, self.robot, scene.gripper_separation(),
-                                        self._opening() == CLOSED_M, cfg.close_ratio)
+                                        self._opening() == CLOSED_M, cfg.close_ratio, cfg.finger_reading)
         return flow, sol, closed, seen
 
     def plan_and_run(self) -> bool:
