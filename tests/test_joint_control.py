@@ -216,3 +216,19 @@ def test_a_measured_state_outside_the_limits_is_caught(franka):
     fast = zero.copy()
     fast[3] = 1.01 * franka.velocity_limit[3]
     assert _outside_limits(franka, mid, fast)
+
+
+def test_a_plan_onto_a_limit_keeps_a_margin_inside_it(lift):
+    """A follow whose waypoint lies 1 cm past joint 7's lower limit (a solve's bound, a flow pulling past it) ends
+    ``LIMIT_MARGIN_RAD`` inside the limit, not on it, and no measured state leaves the limits."""
+    from ecflow_opt.sim.joint_executor import LIMIT_MARGIN_RAD, JointExecutor
+
+    executor = JointExecutor(lift, lambda scene: None)
+    robot, c = executor.robot, executor.controller
+    q0 = c.q_c.copy()
+    past = q0.copy()
+    past[6] = robot.lower[6] - 0.01
+    assert executor._follow(np.stack([q0, past]), np.zeros(2, dtype=bool))
+    assert c.q_c[6] == pytest.approx(robot.lower[6] + LIMIT_MARGIN_RAD, abs=1e-9)
+    assert c.tracking.state_violations == 0 and c.tracking.refused_commands == 0
+    assert executor._follow(np.stack([c.q_c, q0]), np.zeros(2, dtype=bool))  # back, for the module's other tests

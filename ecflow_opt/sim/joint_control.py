@@ -39,6 +39,13 @@ within 0.006 rad, turning Door's spring lever within 0.012): the plan stops, as 
 stops it, and the command then returns (jerk-limited) to where the arm is instead of pressing on."""
 
 
+def inside_limits(robot: Robot, q: np.ndarray, margin_rad: float) -> np.ndarray:
+    """q clipped to [lower + ``margin_rad``, upper − ``margin_rad``]: a command on a position limit tracked
+    within 5e-5 rad reads past it on about half its ticks (robosuite validation PickPlaceCan seed 29, joint 7),
+    so that plans keep their goals a tracking bound inside."""
+    return np.clip(q, robot.lower + margin_rad, robot.upper - margin_rad)
+
+
 def limit_violations(robot: Robot, q: np.ndarray, v: np.ndarray, a: np.ndarray, a_prev: np.ndarray,
                      dt: float) -> list[str]:
     """The limits a command (q, q̇, q̈) breaks, given the previous command's q̈ and the period ``dt``: a subset of

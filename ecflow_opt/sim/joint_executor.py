@@ -33,7 +33,7 @@ from ..kinematics import frame_poses
 from ..solve import MODES, solve_horizon
 from ..tabletop import lift_image
 from ..timing import time_parameterize
-from .joint_control import JointController
+from .joint_control import REFLEX_ERROR_RAD, JointController, inside_limits
 from .predicted_flow import best_reproduced
 from .robosuite_experts import CLOSED_M, GRASP_HOLD_TICKS, OPEN_M, PLAN_SCALE, TCP_FRAME, Leg, run_legs
 
@@ -43,6 +43,10 @@ APPROACH_SCALE = 0.1
 move, so that what the hand strikes there it strikes slowly."""
 AFTER_GRASP = ("replan", "follow")
 """After a grasp: plan afresh from the grasp, or go on with the plan's own frames after it first."""
+LIMIT_MARGIN_RAD = REFLEX_ERROR_RAD
+"""Every plan's waypoints and grasp goals keep this far inside the position limits: the arm tracks within the
+reflex's bound or is stopped, so its measured state stays inside them (on a limit, it read past it on about
+half the ticks: robosuite PickPlaceCan validation seed 29, 461 ticks, by < 5e-5 rad)."""
 LEVEL_COS = 0.5
 """A way in from below is levelled where at least this much of it is level, else taken from above (a hand
 rising to a grasp point over it came up through what holds the object: docs/robosuite.md)."""
@@ -243,7 +247,8 @@ class JointExecutor:
             start = point + cfg.approach_height_m * way_in
             reach = [Leg(start, OPEN_M, rotation=hand)]
             grasp = [Leg(point, OPEN_M, rotation=hand), Leg(point, CLOSED_M, GRASP_HOLD_TICKS, rotation=hand)]
-            ok = run_legs(c, reach, cfg.plan_scale) and run_legs(c, grasp, cfg.approach_scale)
+            ok = run_legs(c, reach, cfg.plan_scale, LIMIT_MARGIN_RAD) and \
+                run_legs(c, grasp, cfg.approach_scale, LIMIT_MARGIN_RAD)
             c.hold(cfg.settle_ticks, CLOSED_M if ok else self._opening())  # no closing on a stopped approach
             if not ok or cfg.after_grasp == "replan" or w == len(waypoints) - 1:
                 return ok  # holding something changes what comes next: plan again from here
@@ -251,12 +256,13 @@ class JointExecutor:
         return self._follow(waypoints, closed)
 
     def _follow(self, waypoints: np.ndarray, closed: np.ndarray) -> bool:
-        """The arm from where it stands through ``waypoints[1:]`` (TOPP-RA), the gripper closed at those the
-        flow reads closed; False when a command was refused."""
+        """The arm from where it stands through ``waypoints[1:]`` (TOPP-RA; :data:`LIMIT_MARGIN_RAD` inside the
+        position limits), the gripper closed at those the flow reads closed; False when a command was
+        refused."""
         c, cfg = self.controller, self.config
-        path = np.vstack([c.q_c, waypoints[1:]]) if len(waypoints) > 1 else np.stack([c.q_c, c.q_c])
-        traj = time_parameterize(np.clip(path, self.robot.lower, self.robot.upper), self.robot, cfg.plan_scale,
-                                 cfg.plan_scale)
+        here = inside_limits(self.robot, c.q_c, 0.0)  # a stop may end a tolerance past a limit
+        ahead = inside_limits(self.robot, waypoints[1:], LIMIT_MARGIN_RAD) if len(waypoints) > 1 else here[None]
+        traj = time_parameterize(np.vstack([here, ahead]), self.robot, cfg.plan_scale, cfg.plan_scale)
         times = traj.waypoint_times
 
         def opening(t: float) -> float:

@@ -18,7 +18,7 @@ from ..grasp import FINGER_DEPTH_M
 from ..ik import solve_ik
 from ..kinematics import frame_poses
 from ..timing import time_parameterize
-from .joint_control import JointController
+from .joint_control import JointController, inside_limits
 
 TCP_FRAME = "gripper0_right_eef"
 OPEN_M, CLOSED_M = 0.08, 0.0
@@ -196,8 +196,10 @@ def _reach(robot, T: np.ndarray, q: np.ndarray) -> np.ndarray:
     raise ECFlowError(f"the tool centre point's target {np.round(T[:3, 3], 3)} is out of the arm's reach")
 
 
-def run_legs(controller: JointController, legs: list[Leg], scale: float = PLAN_SCALE) -> bool:
-    """Execute the legs; False when a command was refused."""
+def run_legs(controller: JointController, legs: list[Leg], scale: float = PLAN_SCALE, margin_rad: float = 0.0
+             ) -> bool:
+    """Execute the legs, each goal at least ``margin_rad`` inside the position limits; False when a command was
+    refused."""
     robot = controller.robot
     for leg in legs:
         q = controller.q_c
@@ -205,7 +207,7 @@ def run_legs(controller: JointController, legs: list[Leg], scale: float = PLAN_S
         T[:3, 3] = leg.target
         if leg.rotation is not None:
             T[:3, :3] = leg.rotation
-        q_goal = _reach(robot, T, q)
+        q_goal = inside_limits(robot, _reach(robot, T, q), margin_rad)
         if np.linalg.norm(q_goal - q) > 1e-6:
             if not controller.follow(time_parameterize(np.stack([q, q_goal]), robot, scale, scale), leg.opening):
                 return False
