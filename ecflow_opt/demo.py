@@ -31,7 +31,7 @@ from .provenance import code_version
 MODELS = Path(__file__).resolve().parent.parent / "models"
 RELEASED_CHECKPOINT = MODELS / "metaworld_realistic" / "model.pt"
 ROBOSUITE_CHECKPOINT = MODELS / "robosuite_50fps_dfit" / "model.pt"
-LEARNED_AFTER_GRASP, LEARNED_GRASP_SEARCH_M = "follow", 0.06
+LEARNED_EXECUTOR = {"after_grasp": "follow", "grasp_search_m": 0.06, "finger_reading": "relative"}
 """How the executor runs a learned flow in the robosuite demo: as the learned test row ran (docs/robosuite.md)."""
 DEMO_FLOWS = ("model", "oracle")
 
@@ -117,7 +117,7 @@ def run_robosuite_demo(task: str = "Lift", seed: int = 0, out: str | Path = "dem
     if flow not in DEMO_FLOWS:
         raise InvalidInputError(f"flow must be one of {DEMO_FLOWS}, got {flow!r}")
     config = (JointExecutorConfig() if flow == "oracle" else
-              JointExecutorConfig(after_grasp=LEARNED_AFTER_GRASP, grasp_search_m=LEARNED_GRASP_SEARCH_M))
+              JointExecutorConfig(**LEARNED_EXECUTOR))
     with RobosuiteScene(task, seed, perception=perception) as scene:
         source, predictor = demo_flow_source(scene, flow, checkpoint, seed, ROBOSUITE_CHECKPOINT)
         executor = JointExecutor(scene, source, config)
