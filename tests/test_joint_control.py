@@ -232,3 +232,21 @@ def test_a_plan_onto_a_limit_keeps_a_margin_inside_it(lift):
     assert c.q_c[6] == pytest.approx(robot.lower[6] + LIMIT_MARGIN_RAD, abs=1e-9)
     assert c.tracking.state_violations == 0 and c.tracking.refused_commands == 0
     assert executor._follow(np.stack([c.q_c, q0]), np.zeros(2, dtype=bool))  # back, for the module's other tests
+
+
+def test_after_a_missed_grasp_the_arm_backs_out_open_and_returns_to_its_start(lift):
+    """``retry_missed``'s way back: the hand out along its way in with the fingers open, then the arm to where the
+    episode began, every command within the limits."""
+    from ecflow_opt.kinematics import frame_poses
+    from ecflow_opt.sim.joint_executor import JointExecutor
+    from ecflow_opt.sim.robosuite_experts import OPEN_M, TCP_FRAME, Leg
+
+    executor = JointExecutor(lift, lambda scene: None)
+    robot, c = executor.robot, executor.controller
+    away = np.clip(executor.home + np.array([0.2, 0.15, 0.0, -0.2, 0.0, 0.2, 0.1]), robot.lower + 0.05,
+                   robot.upper - 0.05)
+    assert executor._follow(np.stack([c.q_c, away]), np.ones(2, dtype=bool))  # there, fingers closed
+    out = frame_poses(robot, c.q_c, [TCP_FRAME])[0][:3, 3] + [0.0, 0.0, 0.05]
+    assert executor._back_home(Leg(out, OPEN_M))
+    np.testing.assert_allclose(c.q_c, executor.home, atol=1e-6)
+    assert c.opening_c == OPEN_M and c.tracking.refused_commands == 0 and c.tracking.state_violations == 0

@@ -58,7 +58,8 @@ def run_episode(job: tuple[str, int, dict, object]) -> dict:
         config = JointExecutorConfig(mode=settings["mode"], max_plans=settings["max_plans"],
                                      max_seconds=settings["max_seconds"], after_grasp=settings["after_grasp"],
                                      grasp_search_m=settings["grasp_search_m"], free_space=settings["free_space"],
-                                     grasp_ray=settings["grasp_ray"], finger_reading=settings["finger_reading"])
+                                     grasp_ray=settings["grasp_ray"], finger_reading=settings["finger_reading"],
+                                     retry_missed=settings["retry_missed"])
         record.update(JointExecutor(scene, source, config).run())
     return record
 
@@ -104,6 +105,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--finger-reading", dest="finger_reading", choices=FINGER_READINGS, default="absolute",
                    help="the gripper closed where the flow's finger separation lies below a level (absolute) or "
                         "has fallen from the widest it showed (relative)")
+    p.add_argument("--retry-missed", dest="retry_missed", action="store_true",
+                   help="after a grasp that closed on nothing, back out, return to the start and plan again")
     add_executor_arguments(p)
     p.add_argument("--out", type=Path, default=Path("results_robosuite.jsonl"))
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of the table")

@@ -47,6 +47,9 @@ LIMIT_MARGIN_RAD = REFLEX_ERROR_RAD
 """Every plan's waypoints and grasp goals keep this far inside the position limits: the arm tracks within the
 reflex's bound or is stopped, so its measured state stays inside them (on a limit, it read past it on about
 half the ticks: robosuite PickPlaceCan validation seed 29, 461 ticks, by < 5e-5 rad)."""
+MISSED_GRASP_M = 0.02
+"""A grasp whose fingers closed to under this separation holds nothing: closed on the thinnest thing grasped,
+Door's 3 cm lever, they read 4.1 cm; on nothing, 0.1-0.4 cm (robosuite validation seeds 25-28)."""
 LEVEL_COS = 0.5
 """A way in from below is levelled where at least this much of it is level, else taken from above (a hand
 rising to a grasp point over it came up through what holds the object: docs/robosuite.md)."""
@@ -83,6 +86,14 @@ class JointExecutorConfig:
         grasp_ray: grasp phase, from above: the grasp estimate first moved along the camera's ray to the
             surface the depth sensor shows at its pixel (:func:`~ecflow_opt.grasp.along_ray`), then placed on
             the object there.
+        retry_missed: a grasp whose fingers closed on nothing (measured separation under
+            :data:`MISSED_GRASP_M`) is retried: the hand backs out along its way in, opens, the arm returns to
+            where the episode began, and the next plan is asked from there, a state like those the demos start
+            from, with a fresh sample of the flow.
+        finger_reading: one of :data:`~ecflow_opt.gripper.FINGER_READINGS`: the gripper closed where the
+            flow's finger separation lies below ``close_ratio`` of the full opening (``"absolute"``), or where
+            it has fallen by ``1 − close_ratio`` of it from the widest the flow showed (``"relative"``: a
+            learned flow shows the fingers' motion damped).
     """
 
     mode: str = "full"
@@ -98,6 +109,7 @@ class JointExecutorConfig:
     grasp_search_m: float = 0.0
     free_space: bool = False
     grasp_ray: bool = False
+    retry_missed: bool = False
     finger_reading: str = "absolute"
 
     def __post_init__(self) -> None:
@@ -174,6 +186,8 @@ class JointExecutor:
         self.fingers = finger_names(self.robot)
         self.controller = JointController(scene)
         self.solve_s = self.flow_s = 0.0
+        self.home = self.controller.q_c.copy()
+        self.grasps = self.missed_grasps = 0
         self.solve_status: list[str] = []
         self.first_flow: Flow | None = None
 
@@ -250,10 +264,23 @@ class JointExecutor:
             ok = run_legs(c, reach, cfg.plan_scale, LIMIT_MARGIN_RAD) and \
                 run_legs(c, grasp, cfg.approach_scale, LIMIT_MARGIN_RAD)
             c.hold(cfg.settle_ticks, CLOSED_M if ok else self._opening())  # no closing on a stopped approach
+            if ok:
+                self.grasps += 1
+                if self.scene.gripper_separation() < MISSED_GRASP_M:
+                    self.missed_grasps += 1
+                    if cfg.retry_missed:
+                        return self._back_home(Leg(start, OPEN_M, rotation=hand))
             if not ok or cfg.after_grasp == "replan" or w == len(waypoints) - 1:
                 return ok  # holding something changes what comes next: plan again from here
             return self._follow(waypoints[w:], closed[w:])
         return self._follow(waypoints, closed)
+
+    def _back_home(self, out: Leg) -> bool:
+        """After a missed grasp: the hand out to ``out`` (open), then the arm to where the episode began."""
+        c, cfg = self.controller, self.config
+        if not run_legs(c, [out], cfg.approach_scale, LIMIT_MARGIN_RAD):
+            return False
+        return self._follow(np.stack([c.q_c, self.home]), np.zeros(2, dtype=bool))
 
     def _follow(self, waypoints: np.ndarray, closed: np.ndarray) -> bool:
         """The arm from where it stands through ``waypoints[1:]`` (TOPP-RA; :data:`LIMIT_MARGIN_RAD` inside the
@@ -294,5 +321,6 @@ class JointExecutor:
                 "tracking_rms_rad": t.rms_rad(), "tracking_max_rad": t.max_rad(),
                 "refused_commands": t.refused_commands, "saturated_ticks": t.saturated_ticks, "reflexes": t.reflexes,
                 "state_violations": t.state_violations,
+                "grasps": self.grasps, "missed_grasps": self.missed_grasps,
                 "wall_s": time.perf_counter() - t_start, "solve_s": self.solve_s, "flow_s": self.flow_s,
                 "solve_status": self.solve_status}
