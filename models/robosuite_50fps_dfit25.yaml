@@ -1,9 +1,9 @@
 # The robosuite Panda flow model on 25 depth-laid demos a task (issue 21): models/robosuite_50fps_dfit (the release)
 # fine-tuned 4,000 steps at 1e-3 on data/robosuite_50fps_dfit25: the 100 kept 50 fps recordings (seeds 100-124 of
 # Lift, Stack, PickPlaceCan and Door), tracked by lk+kinematic with each frame's fit laid on the depth of the
-# D400-class sensor model, the kinematic mask; no simulator truth. Build (resumes; the first 20 copied), train:
-# cp -r data/robosuite_50fps_dfit data/robosuite_50fps_dfit25
-# ecflow data collect-robosuite --tasks Lift,Stack,PickPlaceCan,Door --episodes 25 --first-seed 100 --from-videos data/robosuite_videos50 --depth-sensor d435 --out data/robosuite_50fps_dfit25 --workers 2
+# D400-class sensor model, the kinematic mask; no simulator truth. Build (resumes; with the recordings kept in
+# data/robosuite_videos50, add --from-videos data/robosuite_videos50 and drop --keep-videos), train:
+# ecflow data collect-robosuite --tasks Lift,Stack,PickPlaceCan,Door --episodes 25 --first-seed 100 --depth-sensor d435 --keep-videos data/robosuite_videos50 --out data/robosuite_50fps_dfit25 --workers 2
 # ecflow train --data data/robosuite_50fps_dfit25 --config models/robosuite_50fps_dfit25.yaml --init models/robosuite_50fps_dfit/model.pt --out out/robosuite_50fps_dfit25
 model:
   horizon: 8

@@ -12,8 +12,10 @@ guarded move (``approach_scale``), close and hold, the hand as the plan holds it
 run them; an approach the reflex stopped does not close); then, with ``after_grasp="follow"``, the plan's own
 frames after the grasp, closed as the flow says, or (``"replan"``) the next plan from the grasp. From above,
 the grasp is placed on the axis of the object the depth sensor shows there, halfway up
-(:func:`ecflow_opt.grasp.grasp_on_object`), and approached straight down. The episode
-replans after each plan, up to ``max_plans``.
+(:func:`ecflow_opt.grasp.grasp_on_object`), and approached straight down. A grasp that closed on nothing
+may be retried from the episode's start (``retry_missed``). Every waypoint and grasp goal stays
+:data:`LIMIT_MARGIN_RAD` inside the position limits. The episode replans after each plan, up to
+``max_plans``.
 """
 
 from __future__ import annotations
