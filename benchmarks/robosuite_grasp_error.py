@@ -42,7 +42,7 @@ def expert_grasp(scene) -> np.ndarray:
 def one(job: tuple[str, int, dict[str, str], float]) -> tuple[str, int, dict[str, dict[str, float]]]:
     """Worker: every source's first plan of (task, seed) and its grasp against the expert's."""
     from ecflow_opt.eval.flow_sources import flow_source
-    from ecflow_opt.sim.joint_executor import JointExecutor, JointExecutorConfig, grasp_estimate
+    from ecflow_opt.sim.joint_executor import JointExecutor, JointExecutorConfig, grasp_begins, grasp_estimate
     from ecflow_opt.sim.robosuite_scene import RobosuiteScene
 
     task, seed, sources, search_m = job
@@ -57,7 +57,7 @@ def one(job: tuple[str, int, dict[str, str], float]) -> tuple[str, int, dict[str
                                      JointExecutorConfig(after_grasp="follow", grasp_search_m=search_m))
             planned = executor.plan()
             row = {"closes": 0.0, "grasp_cm": float("nan"), "placed_cm": float("nan")}
-            if planned is not None and not planned[2][0] and planned[2].any():
+            if planned is not None and grasp_begins(planned[2]):
                 _, point, way_in, _ = grasp_estimate(scene.robot, planned[1].waypoints, planned[2], planned[3])
                 placed = executor.on_object(point, way_in)[0]
                 row = {"closes": 1.0, "grasp_cm": 100.0 * float(np.linalg.norm(point - truth)),

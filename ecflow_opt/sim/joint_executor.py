@@ -178,6 +178,11 @@ def grasp_estimate(robot, waypoints: np.ndarray, closed: np.ndarray, seen: np.nd
     return w, point, approach_direction(tcps[: last_open + 1], point), poses[last_open, :3, :3]
 
 
+def grasp_begins(closed: np.ndarray) -> bool:
+    """Whether a plan's gripper, open at waypoint 0, closes at a later one: the plan starts with a grasp."""
+    return bool(not closed[0] and closed.any())
+
+
 class JointExecutor:
     """Runs one episode in a torque-driven scene, asking ``flow_source(scene)`` for a flow at every plan."""
 
@@ -256,26 +261,41 @@ class JointExecutor:
             c.hold(cfg.settle_ticks, self._opening())
             return False
         _, sol, closed, seen = planned
-        waypoints = sol.waypoints
-        if not closed[0] and closed.any():  # grasp phase, then the rest of the plan closed
-            w, point, way_in, hand = grasp_estimate(self.robot, waypoints, closed, seen)
-            point, way_in = self.on_object(point, way_in)
-            start = point + cfg.approach_height_m * way_in
-            reach = [Leg(start, OPEN_M, rotation=hand)]
-            grasp = [Leg(point, OPEN_M, rotation=hand), Leg(point, CLOSED_M, GRASP_HOLD_TICKS, rotation=hand)]
-            ok = run_legs(c, reach, cfg.plan_scale, LIMIT_MARGIN_RAD) and \
-                run_legs(c, grasp, cfg.approach_scale, LIMIT_MARGIN_RAD)
-            c.hold(cfg.settle_ticks, CLOSED_M if ok else self._opening())  # no closing on a stopped approach
-            if ok:
-                self.grasps += 1
-                if self.scene.gripper_separation() < MISSED_GRASP_M:
-                    self.missed_grasps += 1
-                    if cfg.retry_missed:
-                        return self._back_home(Leg(start, OPEN_M, rotation=hand))
-            if not ok or cfg.after_grasp == "replan" or w == len(waypoints) - 1:
-                return ok  # holding something changes what comes next: plan again from here
-            return self._follow(waypoints[w:], closed[w:])
-        return self._follow(waypoints, closed)
+        if grasp_begins(closed):
+            return self._grasp_and_follow(sol.waypoints, closed, seen)
+        return self._follow(sol.waypoints, closed)
+
+    def _grasp_and_follow(self, waypoints: np.ndarray, closed: np.ndarray, seen: np.ndarray) -> bool:
+        """The grasp phase of a plan that closes the gripper, then (``follow``) the plan's frames after the grasp
+        closed; a missed grasp retried from the start (``retry_missed``). False when a move was stopped."""
+        cfg = self.config
+        w, point, way_in, hand = grasp_estimate(self.robot, waypoints, closed, seen)
+        point, way_in = self.on_object(point, way_in)
+        start = point + cfg.approach_height_m * way_in
+        ok = self._grasp(start, point, hand)
+        if ok and self._missed() and cfg.retry_missed:
+            return self._back_home(Leg(start, OPEN_M, rotation=hand))
+        if not ok or cfg.after_grasp == "replan" or w == len(waypoints) - 1:
+            return ok  # holding something changes what comes next: plan again from here
+        return self._follow(waypoints[w:], closed[w:])
+
+    def _grasp(self, start: np.ndarray, point: np.ndarray, hand: np.ndarray) -> bool:
+        """The tool centre point to ``start``, guarded to ``point``, close and hold, the hand at rotation ``hand``;
+        False (and never closed) where the reflex stopped an approach."""
+        c, cfg = self.controller, self.config
+        reach = [Leg(start, OPEN_M, rotation=hand)]
+        grasp = [Leg(point, OPEN_M, rotation=hand), Leg(point, CLOSED_M, GRASP_HOLD_TICKS, rotation=hand)]
+        ok = run_legs(c, reach, cfg.plan_scale, LIMIT_MARGIN_RAD) and \
+            run_legs(c, grasp, cfg.approach_scale, LIMIT_MARGIN_RAD)
+        c.hold(cfg.settle_ticks, CLOSED_M if ok else self._opening())
+        self.grasps += int(ok)
+        return ok
+
+    def _missed(self) -> bool:
+        """Whether the grasp just made holds nothing (the fingers closed under :data:`MISSED_GRASP_M`)."""
+        missed = self.scene.gripper_separation() < MISSED_GRASP_M
+        self.missed_grasps += int(missed)
+        return missed
 
     def _back_home(self, out: Leg) -> bool:
         """After a missed grasp: the hand out to ``out`` (open), then the arm to where the episode began."""
