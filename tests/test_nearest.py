@@ -58,3 +58,17 @@ def test_zero_motion():
     q = np.array([[1.0, 2.0], [3.0, 4.0]])
     flow = zero_motion_flow(q, 3)
     assert flow.uv.shape == (2, 4, 2) and np.all(flow.uv == q[:, None]) and np.all(flow.visible == 1)
+
+
+def test_the_yardstick_loads_without_torch_and_the_package_still_exports_the_model():
+    """The nearest-demo rows' workers stay off torch (about 180 MB each); FlowPredictor and train load on use."""
+    import subprocess
+    import sys
+
+    probe = ("import sys, ecflow_opt.learn.nearest, ecflow_opt.eval.flow_sources\n"
+             "assert 'torch' not in sys.modules, 'torch was imported'\n"
+             "from ecflow_opt.learn import FlowPredictor, train\n"
+             "assert callable(train) and train.__module__ == 'ecflow_opt.learn.train', train\n"
+             "assert FlowPredictor.__name__ == 'FlowPredictor'\n")
+    run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-2000:]

@@ -99,7 +99,8 @@ def _demo(args) -> int:
 
 
 def _train(args) -> int:
-    from ..learn import load_config, train
+    from ..learn.config import load_config
+    from ..learn.train import train
 
     out = Path(args.out) if args.out else Path(args.config).with_suffix("")
     release = train(args.data, load_config(args.config), out, steps=args.steps, init=args.init,

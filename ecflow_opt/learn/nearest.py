@@ -45,9 +45,10 @@ class _Demo:
 
     @classmethod
     def of(cls, episode, horizon: int) -> _Demo:
+        """From a lazily read episode (``FlowDataset[name]``): only the first model copy and the tracks are read."""
         frames = np.round(np.linspace(0, episode.n_frames - 1, horizon + 1)).astype(int)
-        return cls(episode.name, episode.instruction, episode.camera, np.asarray(episode.frames_small[0]),
-                   tuple(episode.size), np.asarray(episode.tracks[:, frames], dtype=float))
+        return cls(episode.name, episode.instruction, episode.camera, np.array(episode.frames_small[0]),
+                   tuple(episode.size), np.asarray(episode.tracks[:], dtype=float)[:, frames])
 
 
 class NearestDemoFlow:
@@ -64,7 +65,7 @@ class NearestDemoFlow:
 
         ds = dataset if isinstance(dataset, FlowDataset) else open_dataset(dataset)
         self.horizon = int(horizon)
-        self.demos = [_Demo.of(ds.load(n, frames=False), self.horizon) for n in (episodes or ds.names)]
+        self.demos = [_Demo.of(ds[n], self.horizon) for n in (episodes or ds.names)]
         if not self.demos:
             raise InvalidInputError(f"{ds.path}: no demos to copy from")
         self.last_demo: str | None = None
