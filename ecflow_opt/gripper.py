@@ -112,7 +112,7 @@ def gripper_closure(flow: Flow, solution: Solution, robot: str | Robot, camera: 
     return out
 
 
-FINGER_READINGS = ("absolute", "relative")
+FINGER_READINGS = ("absolute", "relative", "relative-gap")
 """How a flow's finger separations become gripper states: against a fixed level (:func:`closed_states`) or
 by how far they fall from the widest shown, or rise from the narrowest (:func:`closed_states_relative`)."""
 
@@ -125,7 +125,8 @@ def closed_waypoints(flow: Flow, solution: Solution, robot: str | Robot, separat
     The flow's closure (:func:`gripper_closure`) read as states by :func:`closed_states` (``reading``
     ``"absolute"``: closed below ``close_ratio`` of the full opening) or :func:`closed_states_relative`
     (``"relative"``: a change of ``1 − close_ratio`` of it flips the state; on a flow that shows the fingers
-    fully open, both close at the same separation).
+    fully open, both close at the same separation; ``"relative-gap"``: so, but opening by ``1 − close_ratio``
+    of the gap left to full opening).
     """
     if reading not in FINGER_READINGS:
         raise InvalidInputError(f"reading must be one of {FINGER_READINGS}, got {reading!r}")
@@ -133,8 +134,9 @@ def closed_waypoints(flow: Flow, solution: Solution, robot: str | Robot, separat
     closure = np.concatenate([[0.0], gripper_closure(flow, solution, robot)])
     seen = np.isfinite(closure)
     full = finger_separation(robot)
-    if reading == "relative":
-        closed = closed_states_relative(closure, separation_now, closed_now, (1.0 - close_ratio) * full)
+    if reading in ("relative", "relative-gap"):
+        closed = closed_states_relative(closure, separation_now, closed_now, (1.0 - close_ratio) * full,
+                                        full if reading == "relative-gap" else None)
     else:
         closed = closed_states(closure, separation_now, closed_now, close_ratio * full)
     return closed, seen
@@ -168,8 +170,8 @@ def closed_states(closure: np.ndarray, separation_now: float, closed_now: bool, 
     return closed
 
 
-def closed_states_relative(closure: np.ndarray, separation_now: float, closed_now: bool, change_m: float
-                           ) -> np.ndarray:
+def closed_states_relative(closure: np.ndarray, separation_now: float, closed_now: bool, change_m: float,
+                           full_m: float | None = None) -> np.ndarray:
     """Closed at frames 0..T, from the flow's ``closure`` there (m, 0 at frame 0, NaN where unseen), by how the
     separation s_t = ``separation_now`` − closure_t moves rather than where it lies: a learned flow shows the
     fingers' motion damped (robosuite PickPlaceCan validation seeds 25-29: opened to 5.1-6.9 cm where the
@@ -180,15 +182,24 @@ def closed_states_relative(closure: np.ndarray, separation_now: float, closed_no
     closed. The extremes are taken on s itself, so that a one-frame opening still counts; the median keeps
     one bad frame from flipping the state. An unseen frame holds the closure before it; frame 0 is
     ``closed_now``.
+
+    With the full opening ``full_m``, closed, it opens where s̃_t has risen by the fraction ρ = ``change_m`` /
+    ``full_m`` of the gap left to full opening, ρ (``full_m`` − min s_τ): an object held keeps the fingers
+    apart, so a release opens them by less than a closing on nothing closes them (PickPlaceCan validation
+    seed 27: the can held at 5.0 cm, the flow's release rising 1.6 cm from 4.0, short of the 1.6 + median).
     """
     s = separation_now - _held_closure(closure)
     smooth = median_filter(s, size=3, mode="nearest")
     closed = np.zeros(len(s), dtype=bool)
     closed[0], extreme = closed_now, s[0]
+
+    def rise(narrowest: float) -> float:
+        return change_m if full_m is None else change_m / full_m * max(full_m - narrowest, 0.0)
+
     for t in range(1, len(s)):
         was = closed[t - 1]
         extreme = min(extreme, s[t]) if was else max(extreme, s[t])
-        flips = smooth[t] > extreme + change_m if was else smooth[t] < extreme - change_m
+        flips = smooth[t] > extreme + rise(extreme) if was else smooth[t] < extreme - change_m
         closed[t] = was != flips
         if flips:
             extreme = s[t]

@@ -101,6 +101,23 @@ def test_the_relative_reading_opens_again_and_holds_through_unseen_frames():
     np.testing.assert_array_equal(held, [True, True, True, False])
 
 
+def test_the_gap_reading_releases_a_held_can_that_the_fixed_change_keeps():
+    """PickPlaceCan validation seed 27's first plan (the release's flow): closed on the can at 4.4 cm, the flow
+    rises from 4.0 to 5.1 and 5.6 at its end. A rise of 1.6 cm is never shown; 0.2 of the 4.0 cm gap left to
+    the full 8 cm (0.8 cm) is, at the first frame whose median passes it."""
+    from ecflow_opt.gripper import closed_states_relative
+
+    sep = np.array([0.0417, 0.0626, 0.0666, 0.0438, 0.0427, 0.0440, 0.0401, 0.0509, 0.0560])
+    fixed = closed_states_relative(0.0417 - sep, 0.0417, False, 0.016)
+    gap = closed_states_relative(0.0417 - sep, 0.0417, False, 0.016, full_m=0.08)
+    np.testing.assert_array_equal(fixed, [False, False, False, True, True, True, True, True, True])
+    np.testing.assert_array_equal(gap, [False, False, False, True, True, True, True, False, False])
+    # the gap's threshold does not touch closing, and on nothing held (narrowest 0) it is the fixed change
+    shut = np.array([0.08, 0.08, 0.0, 0.0, 0.012, 0.015, 0.03])
+    np.testing.assert_array_equal(closed_states_relative(0.08 - shut, 0.08, False, 0.016, full_m=0.08),
+                                  closed_states_relative(0.08 - shut, 0.08, False, 0.016))
+
+
 @given(st.lists(st.floats(0.0, 0.08), min_size=2, max_size=12), st.booleans())
 @settings(max_examples=100, deadline=None)
 def test_the_relative_and_absolute_readings_share_what_a_fully_open_flow_shows(seps, start_closed):

@@ -104,7 +104,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "depth image shows there first")
     p.add_argument("--finger-reading", dest="finger_reading", choices=FINGER_READINGS, default="absolute",
                    help="the gripper closed where the flow's finger separation lies below a level (absolute) or "
-                        "has fallen from the widest it showed (relative)")
+                        "has fallen from the widest it showed (relative; relative-gap: and opens again by a share "
+                        "of the gap left to full opening, not a fixed change)")
     p.add_argument("--retry-missed", dest="retry_missed", action="store_true",
                    help="after a grasp that closed on nothing, back out, return to the start and plan again")
     add_executor_arguments(p)

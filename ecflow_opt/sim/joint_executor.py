@@ -95,7 +95,8 @@ class JointExecutorConfig:
         finger_reading: one of :data:`~ecflow_opt.gripper.FINGER_READINGS`: the gripper closed where the
             flow's finger separation lies below ``close_ratio`` of the full opening (``"absolute"``), or where
             it has fallen by ``1 − close_ratio`` of it from the widest the flow showed (``"relative"``: a
-            learned flow shows the fingers' motion damped).
+            learned flow shows the fingers' motion damped); ``"relative-gap"`` opens again where it has risen
+            by ``1 − close_ratio`` of the gap left to full opening (a held object keeps the fingers apart).
     """
 
     mode: str = "full"
