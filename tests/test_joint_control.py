@@ -250,3 +250,25 @@ def test_after_a_missed_grasp_the_arm_backs_out_open_and_returns_to_its_start(li
     assert executor._back_home(Leg(out, OPEN_M))
     np.testing.assert_allclose(c.q_c, executor.home, atol=1e-6)
     assert c.opening_c == OPEN_M and c.tracking.refused_commands == 0 and c.tracking.state_violations == 0
+
+
+def test_a_grip_lost_opens_the_fingers_and_returns_the_arm_before_the_next_plan(lift):
+    """``retry_lost``: a plan that would start with the gripper commanded closed on nothing (Lift's cube not
+    held) asks for no flow: the fingers open where the hand is and the arm returns to where the episode began;
+    with the fingers open nothing is lost."""
+    from ecflow_opt.sim.joint_executor import JointExecutor, JointExecutorConfig
+    from ecflow_opt.sim.robosuite_experts import CLOSED_M, OPEN_M
+
+    def no_flow(scene):
+        raise AssertionError("a lost grip asks for no flow")
+
+    executor = JointExecutor(lift, no_flow, JointExecutorConfig(retry_lost=True))
+    robot, c = executor.robot, executor.controller
+    away = np.clip(executor.home + np.array([0.1, 0.1, 0.0, -0.1, 0.0, 0.1, 0.0]), robot.lower + 0.05,
+                   robot.upper - 0.05)
+    assert executor._follow(np.stack([c.q_c, away]), np.ones(2, dtype=bool))  # closed on nothing
+    assert c.opening_c == CLOSED_M
+    assert executor.plan_and_run() and executor.lost_grips == 1
+    np.testing.assert_allclose(c.q_c, executor.home, atol=1e-6)
+    assert c.opening_c == OPEN_M and c.tracking.refused_commands == 0
+    assert not executor._lost() and executor.lost_grips == 1

@@ -12,14 +12,16 @@ SETTINGS = ("flow", "mode", "gripper", "camera", "width", "height", "horizon", "
 """A Meta-World episode's settings."""
 ROBOSUITE_SETTINGS = ("flow", "checkpoint", "train_data", "ddim_steps", "samples", "select", "mode", "camera", "width",
                       "height", "horizon", "points", "perception", "max_seconds", "max_plans",
-                      "after_grasp", "grasp_search_m", "free_space", "grasp_ray", "finger_reading", "retry_missed")
+                      "after_grasp", "grasp_search_m", "free_space", "grasp_ray", "finger_reading", "retry_missed",
+                      "retry_lost")
 """A robosuite episode's settings."""
 # settings added after results were first written: what records without them ran with
 _SETTING_DEFAULTS = {"sampling": "links", "checkpoint": None, "train_data": None, "ddim_steps": 5,
                      "point_filter": "on", "samples": 1, "select": "mean",
                      "snap_grasp": 0.0, "perception": "ideal", "after_grasp": "replan",
                      "grasp_search_m": 0.0, "free_space": False, "grasp_ray": False,
-                     "finger_reading": "absolute", "retry_missed": False}
+                     "finger_reading": "absolute", "retry_missed": False,
+                     "retry_lost": False}
 _OLD_NAMES = {"balanced": "links", "area": "uniform"}  # the first names of the sampling settings
 
 

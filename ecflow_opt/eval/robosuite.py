@@ -59,7 +59,7 @@ def run_episode(job: tuple[str, int, dict, object]) -> dict:
                                      max_seconds=settings["max_seconds"], after_grasp=settings["after_grasp"],
                                      grasp_search_m=settings["grasp_search_m"], free_space=settings["free_space"],
                                      grasp_ray=settings["grasp_ray"], finger_reading=settings["finger_reading"],
-                                     retry_missed=settings["retry_missed"])
+                                     retry_missed=settings["retry_missed"], retry_lost=settings["retry_lost"])
         record.update(JointExecutor(scene, source, config).run())
     return record
 
@@ -108,6 +108,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "of the gap left to full opening, not a fixed change)")
     p.add_argument("--retry-missed", dest="retry_missed", action="store_true",
                    help="after a grasp that closed on nothing, back out, return to the start and plan again")
+    p.add_argument("--retry-lost", dest="retry_lost", action="store_true",
+                   help="where a plan starts with the gripper closed on nothing (what it held slipped out), open, "
+                        "return to the start and plan again")
     add_executor_arguments(p)
     p.add_argument("--out", type=Path, default=Path("results_robosuite.jsonl"))
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of the table")

@@ -13,9 +13,9 @@ run them; an approach the reflex stopped does not close); then, with ``after_gra
 frames after the grasp, closed as the flow says, or (``"replan"``) the next plan from the grasp. From above,
 the grasp is placed on the axis of the object the depth sensor shows there, halfway up
 (:func:`ecflow_opt.grasp.grasp_on_object`), and approached straight down. A grasp that closed on nothing
-may be retried from the episode's start (``retry_missed``). Every waypoint and grasp goal stays
-:data:`LIMIT_MARGIN_RAD` inside the position limits. The episode replans after each plan, up to
-``max_plans``.
+may be retried from the episode's start (``retry_missed``), and so may a grip lost since (``retry_lost``).
+Every waypoint and grasp goal stays :data:`LIMIT_MARGIN_RAD` inside the position limits. The episode replans
+after each plan, up to ``max_plans``.
 """
 
 from __future__ import annotations
@@ -92,6 +92,10 @@ class JointExecutorConfig:
             :data:`MISSED_GRASP_M`) is retried: the hand backs out along its way in, opens, the arm returns to
             where the episode began, and the next plan is asked from there, a state like those the demos start
             from, with a fresh sample of the flow.
+        retry_lost: a grip lost after its grasp (the gripper commanded closed, its measured separation under
+            :data:`MISSED_GRASP_M` at the start of a plan: what it held slipped out) is retried as a missed
+            one: the fingers open where the hand is, the arm returns to where the episode began and the next
+            plan is asked from there.
         finger_reading: one of :data:`~ecflow_opt.gripper.FINGER_READINGS`: the gripper closed where the
             flow's finger separation lies below ``close_ratio`` of the full opening (``"absolute"``), or where
             it has fallen by ``1 − close_ratio`` of it from the widest the flow showed (``"relative"``: a
@@ -113,6 +117,7 @@ class JointExecutorConfig:
     free_space: bool = False
     grasp_ray: bool = False
     retry_missed: bool = False
+    retry_lost: bool = False
     finger_reading: str = "absolute"
 
     def __post_init__(self) -> None:
@@ -195,7 +200,7 @@ class JointExecutor:
         self.controller = JointController(scene)
         self.solve_s = self.flow_s = 0.0
         self.home = self.controller.q_c.copy()
-        self.grasps = self.missed_grasps = 0
+        self.grasps = self.missed_grasps = self.lost_grips = 0
         self.solve_status: list[str] = []
         self.first_flow: Flow | None = None
 
@@ -257,6 +262,8 @@ class JointExecutor:
     def plan_and_run(self) -> bool:
         """One plan, executed; False when its solve failed or a command was refused."""
         cfg, c = self.config, self.controller
+        if cfg.retry_lost and self._lost():
+            return self._back_home()
         planned = self.plan()
         if planned is None:
             c.hold(cfg.settle_ticks, self._opening())
@@ -298,10 +305,20 @@ class JointExecutor:
         self.missed_grasps += int(missed)
         return missed
 
-    def _back_home(self, out: Leg) -> bool:
-        """After a missed grasp: the hand out to ``out`` (open), then the arm to where the episode began."""
+    def _lost(self) -> bool:
+        """Whether the gripper, commanded closed, now holds nothing (its separation under
+        :data:`MISSED_GRASP_M`)."""
+        lost = self._opening() == CLOSED_M and self.scene.gripper_separation() < MISSED_GRASP_M
+        self.lost_grips += int(lost)
+        return lost
+
+    def _back_home(self, out: Leg | None = None) -> bool:
+        """After a missed grasp the hand out to ``out`` (open), after a lost grip (``out`` None) the fingers
+        opened where the hand is; then the arm to where the episode began."""
         c, cfg = self.controller, self.config
-        if not run_legs(c, [out], cfg.approach_scale, LIMIT_MARGIN_RAD):
+        if out is None:
+            c.hold(cfg.settle_ticks, OPEN_M)
+        elif not run_legs(c, [out], cfg.approach_scale, LIMIT_MARGIN_RAD):
             return False
         return self._follow(np.stack([c.q_c, self.home]), np.zeros(2, dtype=bool))
 
@@ -344,6 +361,6 @@ class JointExecutor:
                 "tracking_rms_rad": t.rms_rad(), "tracking_max_rad": t.max_rad(),
                 "refused_commands": t.refused_commands, "saturated_ticks": t.saturated_ticks, "reflexes": t.reflexes,
                 "state_violations": t.state_violations,
-                "grasps": self.grasps, "missed_grasps": self.missed_grasps,
+                "grasps": self.grasps, "missed_grasps": self.missed_grasps, "lost_grips": self.lost_grips,
                 "wall_s": time.perf_counter() - t_start, "solve_s": self.solve_s, "flow_s": self.flow_s,
                 "solve_status": self.solve_status}
