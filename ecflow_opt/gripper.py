@@ -186,7 +186,7 @@ def closed_states_relative(closure: np.ndarray, separation_now: float, closed_no
     With the full opening ``full_m``, closed, it opens where s̃_t has risen by the fraction ρ = ``change_m`` /
     ``full_m`` of the gap left to full opening, ρ (``full_m`` − min s_τ): an object held keeps the fingers
     apart, so a release opens them by less than a closing on nothing closes them (PickPlaceCan validation
-    seed 27: the can held at 5.0 cm, the flow's release rising 1.6 cm from 4.0, short of the 1.6 + median).
+    seed 27: the can held at 5.0 cm, the flow's release from 4.0 to 5.6 cm, its median 1.59 cm up: short of 1.6).
     """
     s = separation_now - _held_closure(closure)
     smooth = median_filter(s, size=3, mode="nearest")
