@@ -272,3 +272,18 @@ def test_a_grip_lost_opens_the_fingers_and_returns_the_arm_before_the_next_plan(
     np.testing.assert_allclose(c.q_c, executor.home, atol=1e-6)
     assert c.opening_c == OPEN_M and c.tracking.refused_commands == 0
     assert not executor._lost() and executor.lost_grips == 1
+
+
+def test_the_saturation_reflex_trips_earlier_only_with_a_motor_at_its_limit(lift):
+    """``saturation_reflex``: an error past 0.006 rad trips the reflex on a saturated tick only; past 0.015 rad
+    it trips either way; off, only the 0.015 rad level counts."""
+    from ecflow_opt.sim.joint_control import REFLEX_ERROR_RAD, SATURATED_REFLEX_RAD, JointController
+
+    c = JointController(lift)
+    between = 0.5 * (SATURATED_REFLEX_RAD + REFLEX_ERROR_RAD)
+    cases = [(between, True, True, True), (between, False, True, False), (between, True, False, False),
+             (1.1 * REFLEX_ERROR_RAD, False, False, True), (0.9 * SATURATED_REFLEX_RAD, True, True, False)]
+    for error, saturated, on, trips in cases:
+        c.tracking.errors.append(np.array([0.0, -error, 0.0, 0.0, 0.0, 0.0, 0.0]))
+        c.saturated, c.saturation_reflex = saturated, on
+        assert c._pressed() is trips, (error, saturated, on)

@@ -59,7 +59,8 @@ def run_episode(job: tuple[str, int, dict, object]) -> dict:
                                      max_seconds=settings["max_seconds"], after_grasp=settings["after_grasp"],
                                      grasp_search_m=settings["grasp_search_m"], free_space=settings["free_space"],
                                      grasp_ray=settings["grasp_ray"], finger_reading=settings["finger_reading"],
-                                     retry_missed=settings["retry_missed"], retry_lost=settings["retry_lost"])
+                                     retry_missed=settings["retry_missed"], retry_lost=settings["retry_lost"],
+                                     saturation_reflex=settings["saturation_reflex"])
         record.update(JointExecutor(scene, source, config).run())
     return record
 
@@ -111,6 +112,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--retry-lost", dest="retry_lost", action="store_true",
                    help="where a plan starts with the gripper closed on nothing (what it held slipped out), open, "
                         "return to the start and plan again")
+    p.add_argument("--saturation-reflex", dest="saturation_reflex", action="store_true",
+                   help="the reflex also stops a plan where a motor saturates with the tracking error past 0.006 rad")
     add_executor_arguments(p)
     p.add_argument("--out", type=Path, default=Path("results_robosuite.jsonl"))
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of the table")

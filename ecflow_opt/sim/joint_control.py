@@ -37,6 +37,11 @@ REFLEX_ERROR_RAD = 0.015
 """A tracking error this large on any joint means the arm is pressed against something (free-space plans track
 within 0.006 rad, turning Door's spring lever within 0.012): the plan stops, as a Franka's collision reflex
 stops it, and the command then returns (jerk-limited) to where the arm is instead of pressing on."""
+SATURATED_REFLEX_RAD = 0.006
+"""With ``JointController.saturation_reflex``, an error this large on a tick whose torque saturates trips the
+reflex too: past free-space tracking with a motor at its limit, the arm is pressed on something it cannot move,
+and braking from the plans' speed adds about 0.015 rad before the stop holds (a Franka stops on a torque
+limit as on a collision)."""
 
 
 def inside_limits(robot: Robot, q: np.ndarray, margin_rad: float) -> np.ndarray:
@@ -157,6 +162,8 @@ class JointController:
         self.tracking = Tracking()
         self.keep_states = keep_states
         self.reflex_rad = REFLEX_ERROR_RAD
+        self.saturation_reflex = False
+        self.saturated = False  # whether the last tick's torque saturated
         self.success = False
         self.on_tick = None  # called with the controller after every tick (recorders)
 
@@ -176,7 +183,8 @@ class JointController:
         q, v, a = self.scene.joint_state()
         tau = self.torque(q_c, v_c, a_c, (q, v))
         limit = self.scene.torque_limit
-        if np.any(np.abs(tau) > limit):  # the motors' range is physics, not a command: saturate, and count it
+        self.saturated = bool(np.any(np.abs(tau) > limit))
+        if self.saturated:  # the motors' range is physics, not a command: saturate, and count it
             self.tracking.saturated_ticks += 1
             tau = np.clip(tau, -limit, limit)
         self.tracking.errors.append(q_c - q)
@@ -217,6 +225,12 @@ class JointController:
         if self._come_to_rest(opening) and yield_:
             self._come_to_rest(opening, self.scene.joint_state()[0])
 
+    def _pressed(self) -> bool:
+        """Whether the last tick's error trips the reflex: past ``reflex_rad``, or (``saturation_reflex``) past
+        :data:`SATURATED_REFLEX_RAD` with the torque saturated."""
+        error = float(np.max(np.abs(self.tracking.errors[-1])))
+        return error > self.reflex_rad or (self.saturation_reflex and self.saturated and error > SATURATED_REFLEX_RAD)
+
     def follow(self, trajectory: JointTrajectory, opening) -> bool:
         """Execute ``trajectory`` (from the last command, at rest) as jerk-limited commands (:func:`jerk_limited`),
         ``opening`` the finger opening, m, a number or a function of the time into the trajectory. False when
@@ -228,7 +242,7 @@ class JointController:
         q, v, a = jerk_limited(trajectory, self.robot, self.dt)
         for k in range(len(q)):
             sent = self.send(q[k], v[k], a[k], grip(k * self.dt))
-            pressed = sent and np.max(np.abs(self.tracking.errors[-1])) > self.reflex_rad
+            pressed = sent and self._pressed()
             if not sent or pressed:
                 self.tracking.reflexes += int(pressed)
                 self._stop(grip(k * self.dt), yield_=pressed)

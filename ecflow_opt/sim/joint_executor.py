@@ -96,6 +96,9 @@ class JointExecutorConfig:
             :data:`MISSED_GRASP_M` at the start of a plan: what it held slipped out) is retried as a missed
             one: the fingers open where the hand is, the arm returns to where the episode began and the next
             plan is asked from there.
+        saturation_reflex: the reflex also trips where a tick's torque saturates with the tracking error past
+            :data:`~ecflow_opt.sim.joint_control.SATURATED_REFLEX_RAD` (the arm pressed on what its motors
+            cannot move: stopped early, the braking stays within the tracking bound).
         finger_reading: one of :data:`~ecflow_opt.gripper.FINGER_READINGS`: the gripper closed where the
             flow's finger separation lies below ``close_ratio`` of the full opening (``"absolute"``), or where
             it has fallen by ``1 − close_ratio`` of it from the widest the flow showed (``"relative"``: a
@@ -118,6 +121,7 @@ class JointExecutorConfig:
     grasp_ray: bool = False
     retry_missed: bool = False
     retry_lost: bool = False
+    saturation_reflex: bool = False
     finger_reading: str = "absolute"
 
     def __post_init__(self) -> None:
@@ -198,6 +202,7 @@ class JointExecutor:
         self.robot = scene.robot
         self.fingers = finger_names(self.robot)
         self.controller = JointController(scene)
+        self.controller.saturation_reflex = self.config.saturation_reflex
         self.solve_s = self.flow_s = 0.0
         self.home = self.controller.q_c.copy()
         self.grasps = self.missed_grasps = self.lost_grips = 0
