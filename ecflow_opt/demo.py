@@ -32,7 +32,7 @@ MODELS = Path(__file__).resolve().parent.parent / "models"
 RELEASED_CHECKPOINT = MODELS / "metaworld_realistic" / "model.pt"
 ROBOSUITE_CHECKPOINT = MODELS / "robosuite_50fps_dfit25" / "model.pt"
 LEARNED_EXECUTOR = {"after_grasp": "follow", "grasp_search_m": 0.06, "finger_reading": "relative-gap",
-                    "retry_missed": True}
+                    "retry_missed": True, "saturation_reflex": True}
 """How the executor runs a learned flow in the robosuite demo: as the learned test row ran (docs/robosuite.md)."""
 DEMO_FLOWS = ("model", "oracle")
 
