@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
@@ -55,12 +56,8 @@ def run_episode(job: tuple[str, int, dict, object]) -> dict:
         source = flow_source(settings, scene, seed)
         opened.append(getattr(source, "twin", None))
         record["checkpoint_sha256"] = checkpoint_sha256(settings)
-        config = JointExecutorConfig(mode=settings["mode"], max_plans=settings["max_plans"],
-                                     max_seconds=settings["max_seconds"], after_grasp=settings["after_grasp"],
-                                     grasp_search_m=settings["grasp_search_m"], free_space=settings["free_space"],
-                                     grasp_ray=settings["grasp_ray"], finger_reading=settings["finger_reading"],
-                                     retry_missed=settings["retry_missed"], retry_lost=settings["retry_lost"],
-                                     saturation_reflex=settings["saturation_reflex"])
+        config = JointExecutorConfig(**{f.name: settings[f.name] for f in fields(JointExecutorConfig)
+                                        if f.name in settings})  # the executor's own options, by name
         record.update(JointExecutor(scene, source, config).run())
     return record
 

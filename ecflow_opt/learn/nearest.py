@@ -48,7 +48,7 @@ class _Demo:
         """From a lazily read episode (``FlowDataset[name]``): only the first model copy and the tracks are read."""
         frames = np.round(np.linspace(0, episode.n_frames - 1, horizon + 1)).astype(int)
         return cls(episode.name, episode.instruction, episode.camera, np.array(episode.frames_small[0]),
-                   tuple(episode.size), np.asarray(episode.tracks[:], dtype=float)[:, frames])
+                   tuple(episode.size), np.asarray(episode.tracks[:])[:, frames].astype(float))
 
 
 class NearestDemoFlow:

@@ -147,10 +147,11 @@ class JointController:
             ``step(torque, opening)``).
         natural_frequency_hz, damping_ratio: the joint impedance's ω / 2π and ζ.
         keep_states: record every executed (q, q̇, q̈) for checking.
+        saturation_reflex: the reflex also trips on a saturated tick past :data:`SATURATED_REFLEX_RAD`.
     """
 
     def __init__(self, scene, natural_frequency_hz: float = NATURAL_FREQUENCY_HZ,
-                 damping_ratio: float = DAMPING_RATIO, keep_states: bool = False):
+                 damping_ratio: float = DAMPING_RATIO, keep_states: bool = False, saturation_reflex: bool = False):
         if natural_frequency_hz <= 0 or damping_ratio <= 0:
             raise InvalidInputError("natural_frequency_hz and damping_ratio must be positive")
         self.scene, self.robot, self.dt = scene, scene.robot, float(scene.dt)
@@ -162,7 +163,7 @@ class JointController:
         self.tracking = Tracking()
         self.keep_states = keep_states
         self.reflex_rad = REFLEX_ERROR_RAD
-        self.saturation_reflex = False
+        self.saturation_reflex = saturation_reflex
         self.saturated = False  # whether the last tick's torque saturated
         self.success = False
         self.on_tick = None  # called with the controller after every tick (recorders)

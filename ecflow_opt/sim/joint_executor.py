@@ -201,8 +201,7 @@ class JointExecutor:
         self.config = config or JointExecutorConfig()
         self.robot = scene.robot
         self.fingers = finger_names(self.robot)
-        self.controller = JointController(scene)
-        self.controller.saturation_reflex = self.config.saturation_reflex
+        self.controller = JointController(scene, saturation_reflex=self.config.saturation_reflex)
         self.solve_s = self.flow_s = 0.0
         self.home = self.controller.q_c.copy()
         self.grasps = self.missed_grasps = self.lost_grips = 0
@@ -304,16 +303,19 @@ class JointExecutor:
         self.grasps += int(ok)
         return ok
 
+    def _holds_nothing(self) -> bool:
+        """Whether the fingers have closed under :data:`MISSED_GRASP_M`: nothing between them."""
+        return self.scene.gripper_separation() < MISSED_GRASP_M
+
     def _missed(self) -> bool:
-        """Whether the grasp just made holds nothing (the fingers closed under :data:`MISSED_GRASP_M`)."""
-        missed = self.scene.gripper_separation() < MISSED_GRASP_M
+        """Whether the grasp just made holds nothing."""
+        missed = self._holds_nothing()
         self.missed_grasps += int(missed)
         return missed
 
     def _lost(self) -> bool:
-        """Whether the gripper, commanded closed, now holds nothing (its separation under
-        :data:`MISSED_GRASP_M`)."""
-        lost = self._opening() == CLOSED_M and self.scene.gripper_separation() < MISSED_GRASP_M
+        """Whether the gripper, commanded closed, now holds nothing."""
+        lost = self._opening() == CLOSED_M and self._holds_nothing()
         self.lost_grips += int(lost)
         return lost
 
