@@ -170,3 +170,19 @@ def test_kinematic_refinement_needs_the_robot_camera_and_first_state():
     for bad in (-1.0, float("nan")):
         with pytest.raises(InvalidInputError, match="orientation_prior"):
             KinematicRefinedTracker("sawyer", orientation_prior=bad)
+
+
+def test_the_hand_prior_is_lighter_where_the_fit_is_laid_on_depth():
+    """The depth sees a turned hand: there the prior defaults to the lighter λ; an explicit λ is kept."""
+    from ecflow_opt.data import KinematicRefinedTracker, Video
+    from ecflow_opt.data.frame_fit import ORIENTATION_PRIOR_PX2
+    from ecflow_opt.data.kinematic_tracker import ORIENTATION_PRIOR_ON_DEPTH_PX2
+
+    frames = np.zeros((3, 24, 32, 3), np.uint8)
+    plain = Video(frames, 10.0, name="v")
+    with_depth = Video(frames, 10.0, name="v", depth=np.ones((3, 24, 32)))
+    tracker = KinematicRefinedTracker("sawyer")
+    assert tracker.orientation_prior_for(plain) == ORIENTATION_PRIOR_PX2
+    assert tracker.orientation_prior_for(with_depth) == ORIENTATION_PRIOR_ON_DEPTH_PX2 < ORIENTATION_PRIOR_PX2
+    assert KinematicRefinedTracker("sawyer", depth_fit=False).orientation_prior_for(with_depth) == ORIENTATION_PRIOR_PX2
+    assert KinematicRefinedTracker("sawyer", orientation_prior=3.0).orientation_prior_for(with_depth) == 3.0

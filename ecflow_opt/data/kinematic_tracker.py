@@ -72,6 +72,10 @@ COARSE_OPENINGS = 4  # the outline's opening search first tries every this many 
 DEPTH_OPENING_STRIDE = 2  # the depth's opening search tries every this many grid steps (2 mm)
 FINGER_ROBUST_PX = 5.0  # a raw finger track further off than this counts as this far
 MIN_OUTLINE_SEPARATION = 0.7  # balanced accuracy of frame 0's colour model at the outline (0.5 = chance)
+ORIENTATION_PRIOR_ON_DEPTH_PX2 = 10.0
+"""λ of the hand's orientation prior where each frame's fit is then laid on the depth: the depth sees a turned
+hand, and the default λ = 100 held robosuite Door's rolling hand back by up to 15° (p90 12°, against 6° at this
+λ; chosen on robosuite training videos against their recorded joint states, docs/perception.md)."""
 """On the training videos (frame 0's kinematic mask less what the depth shows hidden): Meta-World's Sawyer
 0.92-0.94; robosuite's Panda 0.77-0.88 on Door, Lift and Stack, 0.50 on PickPlaceCan, whose tracks the outline step
 took from 1.4-1.9 px to 39 px median on moving points (docs/robosuite.md)."""
@@ -92,7 +96,9 @@ class KinematicRefinedTracker:
             (its forward-backward check): they tie the window chain to frame 0's known configuration.
         outline: correct every frame's fit on the robot's outline in the image (:mod:`.silhouette`), where the
             depth does not correct it.
-        orientation_prior: λ of the hand's orientation prior in each frame's refit (:mod:`.frame_fit`; 0: none).
+        orientation_prior: λ of the hand's orientation prior in each frame's refit (:mod:`.frame_fit`; 0: none);
+            default :data:`~.frame_fit.ORIENTATION_PRIOR_PX2`, or :data:`ORIENTATION_PRIOR_ON_DEPTH_PX2` where
+            the fit is laid on the depth (:meth:`orientation_prior_for`).
         depth_fit: lay every frame's fit on the video's depth instead, where the video has depth (:mod:`.depth_fit`).
         fit_options: ``solve_horizon`` options of the fit, over :data:`FIT_OPTIONS`.
         window: frames per fitted window.
@@ -103,15 +109,16 @@ class KinematicRefinedTracker:
 
     def __init__(self, robot: str | Robot, base=None, window: int = WINDOW_FRAMES,
                  depth_tolerance_m: float = DEPTH_TOLERANCE_M, anchors: bool = True, outline: bool = True,
-                 orientation_prior: float = ORIENTATION_PRIOR_PX2, depth_fit: bool = True, **fit_options):
+                 orientation_prior: float | None = None, depth_fit: bool = True, **fit_options):
         if window < 1:
             raise InvalidInputError(f"window must be >= 1 frames, got {window}")
         self.robot, self.base = load_robot(robot), base or LucasKanadeTracker()
         self.window, self.depth_tolerance_m = int(window), float(depth_tolerance_m)
         self.fit_options = {**FIT_OPTIONS, **fit_options}
-        if not orientation_prior >= 0:  # NaN too
+        if orientation_prior is not None and not orientation_prior >= 0:  # NaN too
             raise InvalidInputError(f"orientation_prior must be >= 0 (px²), got {orientation_prior}")
-        self.anchors, self.outline, self.orientation_prior = anchors, outline, float(orientation_prior)
+        self.anchors, self.outline = anchors, outline
+        self.orientation_prior = None if orientation_prior is None else float(orientation_prior)
         self.depth_fit = bool(depth_fit)
         self.last_fit: np.ndarray | None = None  # the fitted joint trajectory (F, n) of the last video
         self.last_openings: np.ndarray | None = None  # and its gripper joint positions (F, k)
@@ -273,6 +280,13 @@ class KinematicRefinedTracker:
         self.last_separation = colours.separation(video.frames[0], mask0)
         return colours if self.last_separation >= MIN_OUTLINE_SEPARATION else None
 
+    def orientation_prior_for(self, video: Video) -> float:
+        """λ of the hand's orientation prior on ``video``: the one given, else the default for how its frames
+        are corrected (laid on the depth or not, :meth:`_on_depth`)."""
+        if self.orientation_prior is not None:
+            return self.orientation_prior
+        return ORIENTATION_PRIOR_ON_DEPTH_PX2 if self._on_depth(video) else ORIENTATION_PRIOR_PX2
+
     def _on_depth(self, video: Video) -> bool:
         """Whether each frame's fit is laid on the video's depth (``depth_fit`` and a video with depth)."""
         return self.depth_fit and video.depth is not None
@@ -287,11 +301,11 @@ class KinematicRefinedTracker:
         robot, cam, links = self.robot, video.camera, self._fitted_links()
         out, prev_fit, prev = [], q_s, q_s
         raw, link_of, p_link, hand0 = features if features is not None else (None,) * 4
+        prior = self.orientation_prior_for(video)
         for k, q in enumerate(window, start=1):
             q_c = prev + (q - prev_fit)
             if features is not None:
-                q_c = fit_frame(robot, cam, q_c, raw[:, k, :2], raw[:, k, 2], link_of, p_link, hand0,
-                                self.orientation_prior)
+                q_c = fit_frame(robot, cam, q_c, raw[:, k, :2], raw[:, k, 2], link_of, p_link, hand0, prior)
             if self._on_depth(video):
                 q_c = align_to_depth(robot, cam, q_c, g0, video.depth[start + k], links)
             elif colours is not None:

@@ -47,8 +47,9 @@ CARRY_HEIGHT_M, RELEASE_HOLD_TICKS = 0.15, 200
 STACK_CARRY_M = 0.05  # the arm stays in agentview's image (validation: 0.15 lost it on 3 of 3 seeds, 0.08 on 29, 31)
 BIN_MARGIN_M = 0.05
 DOOR_GRASP_LOCAL_M = np.array([0.11, -0.10, 0.0])  # on the lever, in the latch's frame (the lever: x 0..0.15)
-# the lever turned up: the latch clears the frame past ±1.2 rad; turned down, the wrist meets its limit
-DOOR_UNLATCH_RAD = -1.25
+# the lever turned up: the latch clears the frame past ±1.2 rad; turned down, the wrist meets its limit. Turned
+# to 1.45 of its 1.57 rad range: a plan that follows a demo's turn 0.2 rad short still clears the frame
+DOOR_UNLATCH_RAD = -1.45
 DOOR_UNLATCH_STEP_RAD = 0.45
 DOOR_STEP_RAD, DOOR_OPEN_RAD = 0.1, 0.45  # robosuite's success: the hinge past 0.3 rad (its stop: 0.4)
 DOOR_OPENED_RAD = 0.05  # past this the latch is clear of the frame
