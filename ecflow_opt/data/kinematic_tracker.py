@@ -72,13 +72,13 @@ COARSE_OPENINGS = 4  # the outline's opening search first tries every this many 
 DEPTH_OPENING_STRIDE = 2  # the depth's opening search tries every this many grid steps (2 mm)
 FINGER_ROBUST_PX = 5.0  # a raw finger track further off than this counts as this far
 MIN_OUTLINE_SEPARATION = 0.7  # balanced accuracy of frame 0's colour model at the outline (0.5 = chance)
+"""On the training videos (frame 0's kinematic mask less what the depth shows hidden): Meta-World's Sawyer
+0.92-0.94; robosuite's Panda 0.77-0.88 on Door, Lift and Stack, 0.50 on PickPlaceCan, whose tracks the outline step
+took from 1.4-1.9 px to 39 px median on moving points (docs/robosuite.md)."""
 ORIENTATION_PRIOR_ON_DEPTH_PX2 = 10.0
 """λ of the hand's orientation prior where each frame's fit is then laid on the depth: the depth sees a turned
 hand, and the default λ = 100 held robosuite Door's rolling hand back by up to 15° (p90 12°, against 6° at this
 λ; chosen on robosuite training videos against their recorded joint states, docs/perception.md)."""
-"""On the training videos (frame 0's kinematic mask less what the depth shows hidden): Meta-World's Sawyer
-0.92-0.94; robosuite's Panda 0.77-0.88 on Door, Lift and Stack, 0.50 on PickPlaceCan, whose tracks the outline step
-took from 1.4-1.9 px to 39 px median on moving points (docs/robosuite.md)."""
 DEPTH_TOLERANCE_M = 0.01  # a point is hidden where the robot's own surface lies this much nearer
 # every tracked point counts, moving or not, and a window is fitted even where the raw tracks leave residuals
 # a plan would refuse: the fit's role is to explain the tracks, not to be executed
