@@ -287,3 +287,30 @@ def test_the_saturation_reflex_trips_earlier_only_with_a_motor_at_its_limit(lift
         c.tracking.errors.append(np.array([0.0, -error, 0.0, 0.0, 0.0, 0.0, 0.0]))
         c.saturated, c.saturation_reflex = saturated, on
         assert c._pressed() is trips, (error, saturated, on)
+
+
+def test_a_compliant_hold_softens_the_impedance_and_its_reflexes_alike(lift):
+    """``hold_stiffness`` s: on ticks with the fingers commanded closed, K_p s ω² and K_d 2ζ√s ω (the damping ratio
+    kept), and the reflexes trip at an error 1/s as large (the same contact force); open, as in free space."""
+    from ecflow_opt.dynamics import inverse_dynamics
+    from ecflow_opt.sim.joint_control import REFLEX_ERROR_RAD, JointController
+
+    with pytest.raises(InvalidInputError, match="hold_stiffness"):
+        JointController(lift, hold_stiffness=0.0)
+    s = 0.1
+    c = JointController(lift, hold_stiffness=s)
+    q, v = lift.joint_state()[:2]
+    e, de, a = np.full(7, 0.01), np.full(7, -0.02), np.full(7, 0.3)
+    expected = inverse_dynamics(lift.robot, q, v, a + s * c.kp * e + np.sqrt(s) * c.kd * de, lift.gripper_joints())
+    np.testing.assert_allclose(c.torque(q + e, v + de, a, (q, v), s), expected, rtol=1e-12, atol=1e-12)
+    state = lift.get_state()
+    try:
+        for opening, share in ((0.0, s), (0.08, 1.0)):
+            assert c.send(c.q_c, np.zeros(7), np.zeros(7), opening) and c.compliance == share
+    finally:
+        lift.set_state(state)
+    for compliance, error, trips in ((s, 0.5 * REFLEX_ERROR_RAD / s, False), (s, 1.5 * REFLEX_ERROR_RAD / s, True),
+                                     (1.0, 1.5 * REFLEX_ERROR_RAD, True)):
+        c.compliance = compliance
+        c.tracking.errors.append(np.r_[error, np.zeros(6)])
+        assert c._pressed() is trips

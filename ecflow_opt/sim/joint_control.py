@@ -13,6 +13,12 @@ Each control tick (period Δt):
    τ = ID(q, q̇, q̈_c + K_p (q_c − q) + K_d (q̇_c − q̇)), K_p = ω², K_d = 2ζω, with the robot's own model
    (:func:`ecflow_opt.dynamics.inverse_dynamics`). Torque beyond the motors' range saturates there, as a
    real motor does, and is counted (``Tracking.saturated_ticks``).
+
+A **compliant hold** (``hold_stiffness`` s < 1): on ticks whose fingers are commanded closed, K_p = s ω² and
+K_d = 2ζ√s ω (the same damping ratio), and the reflexes' error thresholds grow by 1/s, so that they trip at the
+same contact force. A hand gripping a mechanism (a lever on its axis) cannot follow a planned path that departs
+from the mechanism's own by millimetres without pressing on it: a stiff hold saturates the wrist's motors
+(docs/robosuite.md, "The hand's roll on Door").
 """
 
 from __future__ import annotations
@@ -148,15 +154,21 @@ class JointController:
         natural_frequency_hz, damping_ratio: the joint impedance's ω / 2π and ζ.
         keep_states: record every executed (q, q̇, q̈) for checking.
         saturation_reflex: the reflex also trips on a saturated tick past :data:`SATURATED_REFLEX_RAD`.
+        hold_stiffness: s in (0, 1], the stiffness of a compliant hold (module docstring; 1: as in free space).
     """
 
     def __init__(self, scene, natural_frequency_hz: float = NATURAL_FREQUENCY_HZ,
-                 damping_ratio: float = DAMPING_RATIO, keep_states: bool = False, saturation_reflex: bool = False):
+                 damping_ratio: float = DAMPING_RATIO, keep_states: bool = False, saturation_reflex: bool = False,
+                 hold_stiffness: float = 1.0):
         if natural_frequency_hz <= 0 or damping_ratio <= 0:
             raise InvalidInputError("natural_frequency_hz and damping_ratio must be positive")
+        if not 0.0 < hold_stiffness <= 1.0:
+            raise InvalidInputError(f"hold_stiffness must be in (0, 1], got {hold_stiffness}")
         self.scene, self.robot, self.dt = scene, scene.robot, float(scene.dt)
         w = 2.0 * np.pi * natural_frequency_hz
         self.kp, self.kd = w**2, 2.0 * damping_ratio * w
+        self.hold_stiffness = float(hold_stiffness)
+        self.compliance = 1.0  # the last tick's stiffness share: hold_stiffness while holding, else 1
         n = self.robot.n_dof
         self.q_c, self.v_c, self.a_c = scene.joint_state()[0], np.zeros(n), np.zeros(n)  # the last command
         self.opening_c: float | None = None  # the last commanded finger opening, m (None: none yet)
@@ -168,10 +180,12 @@ class JointController:
         self.success = False
         self.on_tick = None  # called with the controller after every tick (recorders)
 
-    def torque(self, q_c: np.ndarray, v_c: np.ndarray, a_c: np.ndarray, state: tuple | None = None) -> np.ndarray:
-        """Computed torque towards the command, from the measured ``state`` (q, q̇, ...; default read now)."""
+    def torque(self, q_c: np.ndarray, v_c: np.ndarray, a_c: np.ndarray, state: tuple | None = None,
+               stiffness: float = 1.0) -> np.ndarray:
+        """Computed torque towards the command, from the measured ``state`` (q, q̇, ...; default read now), the
+        impedance at ``stiffness`` times its free-space stiffness (the damping ratio kept)."""
         q, v = (state or self.scene.joint_state())[:2]
-        a = a_c + self.kp * (q_c - q) + self.kd * (v_c - v)
+        a = a_c + stiffness * self.kp * (q_c - q) + np.sqrt(stiffness) * self.kd * (v_c - v)
         return inverse_dynamics(self.robot, q, v, a, self.scene.gripper_joints())
 
     def send(self, q_c: np.ndarray, v_c: np.ndarray, a_c: np.ndarray, opening: float) -> bool:
@@ -182,7 +196,8 @@ class JointController:
             self.tracking.refusals.append("+".join(bad))
             return False
         q, v, a = self.scene.joint_state()
-        tau = self.torque(q_c, v_c, a_c, (q, v))
+        self.compliance = self.hold_stiffness if opening <= 0.0 else 1.0  # a compliant hold: fingers closed
+        tau = self.torque(q_c, v_c, a_c, (q, v), self.compliance)
         limit = self.scene.torque_limit
         self.saturated = bool(np.any(np.abs(tau) > limit))
         if self.saturated:  # the motors' range is physics, not a command: saturate, and count it
@@ -229,7 +244,7 @@ class JointController:
     def _pressed(self) -> bool:
         """Whether the last tick's error trips the reflex: past ``reflex_rad``, or (``saturation_reflex``) past
         :data:`SATURATED_REFLEX_RAD` with the torque saturated."""
-        error = float(np.max(np.abs(self.tracking.errors[-1])))
+        error = float(np.max(np.abs(self.tracking.errors[-1]))) * self.compliance  # the same force, held or not
         return error > self.reflex_rad or (self.saturation_reflex and self.saturated and error > SATURATED_REFLEX_RAD)
 
     def follow(self, trajectory: JointTrajectory, opening) -> bool:

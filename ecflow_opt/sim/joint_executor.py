@@ -99,6 +99,9 @@ class JointExecutorConfig:
         saturation_reflex: the reflex also trips where a tick's torque saturates with the tracking error past
             :data:`~ecflow_opt.sim.joint_control.SATURATED_REFLEX_RAD` (the arm pressed on what its motors
             cannot move: stopped early, the braking stays within the tracking bound).
+        hold_stiffness: the joint impedance's stiffness while the fingers are commanded closed, a share of
+            its free-space stiffness, the reflexes scaled alike (:class:`~ecflow_opt.sim.joint_control.
+            JointController`; 1: as in free space): a lever gripped on its axis leads the hand along its own arc.
         finger_reading: one of :data:`~ecflow_opt.gripper.FINGER_READINGS`: the gripper closed where the
             flow's finger separation lies below ``close_ratio`` of the full opening (``"absolute"``), or where
             it has fallen by ``1 − close_ratio`` of it from the widest the flow showed (``"relative"``: a
@@ -122,6 +125,7 @@ class JointExecutorConfig:
     retry_missed: bool = False
     retry_lost: bool = False
     saturation_reflex: bool = False
+    hold_stiffness: float = 1.0
     finger_reading: str = "absolute"
 
     def __post_init__(self) -> None:
@@ -132,9 +136,10 @@ class JointExecutorConfig:
         if self.finger_reading not in FINGER_READINGS:
             raise InvalidInputError(f"finger_reading must be one of {FINGER_READINGS}, got {self.finger_reading!r}")
         if self.max_plans < 1 or self.max_seconds <= 0 or not 0 < self.plan_scale <= 1 \
-                or not 0 < self.approach_scale <= 1 or not self.grasp_search_m >= 0:
-            raise InvalidInputError("max_plans >= 1, max_seconds > 0, plan_scale, approach_scale in (0, 1] and "
-                                    "grasp_search_m >= 0 are required")
+                or not 0 < self.approach_scale <= 1 or not self.grasp_search_m >= 0 \
+                or not 0 < self.hold_stiffness <= 1:
+            raise InvalidInputError("max_plans >= 1, max_seconds > 0, plan_scale, approach_scale and hold_stiffness "
+                                    "in (0, 1] and grasp_search_m >= 0 are required")
 
 
 def trusted_frames(sol) -> int | None:
@@ -201,7 +206,8 @@ class JointExecutor:
         self.config = config or JointExecutorConfig()
         self.robot = scene.robot
         self.fingers = finger_names(self.robot)
-        self.controller = JointController(scene, saturation_reflex=self.config.saturation_reflex)
+        self.controller = JointController(scene, saturation_reflex=self.config.saturation_reflex,
+                                          hold_stiffness=self.config.hold_stiffness)
         self.solve_s = self.flow_s = 0.0
         self.home = self.controller.q_c.copy()
         self.grasps = self.missed_grasps = self.lost_grips = 0
