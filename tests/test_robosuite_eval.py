@@ -50,3 +50,17 @@ def test_an_oracle_episode_succeeds_with_free_space_and_the_grasp_along_the_ray(
     (record,) = [json.loads(line) for line in out.read_text().splitlines()]
     assert record["free_space"] and record["grasp_ray"] and record["success"]
     assert record["refused_commands"] == 0
+
+
+def test_every_executor_option_of_the_command_line_reaches_the_records():
+    """An option the command line takes for the joint executor is one of the recorded settings (the executor's
+    config is built from those settings by name: an unrecorded option would silently not run)."""
+    from dataclasses import fields
+
+    from ecflow_opt.eval.results import ROBOSUITE_SETTINGS
+    from ecflow_opt.eval.robosuite import build_parser
+    from ecflow_opt.sim.joint_executor import JointExecutorConfig
+
+    options = {a.dest for a in build_parser()._actions}
+    executor = {f.name for f in fields(JointExecutorConfig)} & options
+    assert "hold_stiffness" in executor and executor <= set(ROBOSUITE_SETTINGS)
