@@ -30,9 +30,9 @@ from .provenance import code_version
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
 RELEASED_CHECKPOINT = MODELS / "metaworld_realistic" / "model.pt"
-ROBOSUITE_CHECKPOINT = MODELS / "robosuite_50fps_dfit25" / "model.pt"
+ROBOSUITE_CHECKPOINT = MODELS / "robosuite_50fps_roll25" / "model.pt"
 LEARNED_EXECUTOR = {"after_grasp": "follow", "grasp_search_m": 0.06, "finger_reading": "relative-gap",
-                    "retry_missed": True, "saturation_reflex": True}
+                    "retry_missed": True, "saturation_reflex": True, "hold_stiffness": 0.1}
 """How the executor runs a learned flow in the robosuite demo: as the learned test row ran (docs/robosuite.md)."""
 DEMO_FLOWS = ("model", "oracle")
 
@@ -107,7 +107,7 @@ def run_robosuite_demo(task: str = "Lift", seed: int = 0, out: str | Path = "dem
                        progress: bool = True, perception: str = "ideal", flow: str = "oracle",
                        checkpoint: str | None = None) -> dict:
     """One robosuite episode at the joint level, saved like the Meta-World demo: the flow of ``checkpoint``
-    (default the robosuite release, ``models/robosuite_50fps_dfit25/model.pt``, run with the executor settings of its
+    (default the robosuite release, ``models/robosuite_50fps_roll25/model.pt``, run with the executor settings of its
     test row) or the oracle's."""
     from tqdm import tqdm
 

@@ -16,14 +16,14 @@ def _add_demo(sub) -> None:
     demo = sub.add_parser("demo", help="one Meta-World episode with the released flow model: video + flow overlay")
     demo.add_argument("--suite", choices=("metaworld", "robosuite"), default="metaworld",
                       help="robosuite: the Panda at the joint level (the oracle's flow by default; --flow model: "
-                           "models/robosuite_50fps_dfit25/model.pt, 0.56 on the test seeds: docs/robosuite.md)")
+                           "models/robosuite_50fps_roll25/model.pt, 0.65 on the test seeds: docs/robosuite.md)")
     demo.add_argument("--task", help="the suite's task (default door-open; robosuite: Lift)")
     demo.add_argument("--seed", type=int, default=0, help="layout seed (0-24 were held out of training)")
     demo.add_argument("--flow", choices=("model", "oracle"),
                       help="model: the checkpoint's predicted flow (Meta-World's default); oracle: the scripted "
                            "expert's (robosuite's default)")
     demo.add_argument("--checkpoint", help="a model.pt (default: the suite's release, models/metaworld_realistic/"
-                                           "model.pt or models/robosuite_50fps_dfit25/model.pt)")
+                                           "model.pt or models/robosuite_50fps_roll25/model.pt)")
     demo.add_argument("--mode", choices=MODES, default="full")
     demo.add_argument("--out", default="demo", help="output folder (default demo/)")
     demo.add_argument("--format", dest="video_format", choices=("mp4", "gif"), default="mp4")
