@@ -242,7 +242,8 @@ class JointController:
             self._come_to_rest(opening, self.scene.joint_state()[0])
 
     def _pressed(self) -> bool:
-        """Whether the last tick's error trips the reflex: past ``reflex_rad``, or (``saturation_reflex``) past
+        """Whether the last tick's error, times the tick's stiffness share (a compliant hold's 1/s larger error is
+        the same force), trips the reflex: past ``reflex_rad``, or (``saturation_reflex``) past
         :data:`SATURATED_REFLEX_RAD` with the torque saturated."""
         error = float(np.max(np.abs(self.tracking.errors[-1]))) * self.compliance  # the same force, held or not
         return error > self.reflex_rad or (self.saturation_reflex and self.saturated and error > SATURATED_REFLEX_RAD)
