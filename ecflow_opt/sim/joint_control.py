@@ -43,6 +43,8 @@ REFLEX_ERROR_RAD = 0.015
 """A tracking error this large on any joint means the arm is pressed against something (free-space plans track
 within 0.006 rad, turning Door's spring lever within 0.012): the plan stops, as a Franka's collision reflex
 stops it, and the command then returns (jerk-limited) to where the arm is instead of pressing on."""
+HOLD_OPENING_M = 0.0
+"""A commanded finger opening at or below this (m) is a hold: the fingers driven shut on what lies between them."""
 SATURATED_REFLEX_RAD = 0.006
 """With ``JointController.saturation_reflex``, an error this large on a tick whose torque saturates trips the
 reflex too: past free-space tracking with a motor at its limit, the arm is pressed on something it cannot move,
@@ -196,7 +198,7 @@ class JointController:
             self.tracking.refusals.append("+".join(bad))
             return False
         q, v, a = self.scene.joint_state()
-        self.compliance = self.hold_stiffness if opening <= 0.0 else 1.0  # a compliant hold: fingers closed
+        self.compliance = self.hold_stiffness if opening <= HOLD_OPENING_M else 1.0  # a compliant hold
         tau = self.torque(q_c, v_c, a_c, (q, v), self.compliance)
         limit = self.scene.torque_limit
         self.saturated = bool(np.any(np.abs(tau) > limit))
