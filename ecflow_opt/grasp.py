@@ -1,4 +1,4 @@
-"""Where to close the fingers on an object grasped from above, from a depth image.
+"""Where to close the fingers on an object grasped from above or from the side, from a depth image.
 
 A flow's sparse frames rarely catch the moment the fingers close: the hand descends to an object between two
 frames and rises after, and both frames show it high above the grasp, a centimetre or so to the side. The
@@ -10,6 +10,13 @@ lies deeper, a floor seen past the support's edge, holds nothing up). The finger
 up but no deeper than ``FINGER_DEPTH_M`` below the top: z_grasp = max((z_top + z_support) / 2,
 z_top − FINGER_DEPTH_M). Where nothing stands under the estimate, an object within ``search_m`` of it may be
 taken instead: the one whose raised points (MIN_HEIGHT_M over the area's low heights) come nearest.
+
+From the side (a hand coming in level, along −d): the object ahead is the points within ``SIDE_CORRIDOR_M``
+of the line through the estimate along d and of the estimate along it; its face towards the hand those within
+``SIDE_FACE_M`` of the nearest of them along −d (``SIDE_FRONT_PERCENTILE``). The fingers close on the face's
+centre across the way in (midway across its extent), as deep along it as the estimate: a lever's height and a
+flow's are centimetres apart (robosuite Door, validation seeds 26, 28 and 32: 2.1-3.3 cm), and the fingers
+strike the lever where they should straddle it. The corridor is centred once more about what it found.
 
 The estimate itself comes from a plan fitted to the image, which places the hand well across the camera's
 ray but poorly along it (robosuite, docs/robosuite.md). A hand that grasps touches what it grasps, and what
@@ -43,6 +50,13 @@ MIN_HEIGHT_M, MAX_HEIGHT_M = 0.01, 0.25
 """An object lower than MIN_HEIGHT_M above its support is no object (no grasp height is given); one taller
 than MAX_HEIGHT_M is not grasped from above by a hand with 8 cm fingers' reach."""
 
+
+SIDE_CORRIDOR_M = 0.04
+"""From the side: the object ahead is looked for within this of the way in's line through the estimate, and of
+the estimate along it, m (a lever 4 cm tall, a flow's estimate 2-3.3 cm off it)."""
+SIDE_FACE_M, SIDE_FRONT_PERCENTILE, SIDE_SPAN_PERCENTILES = 0.015, 5.0, (5.0, 95.0)
+"""From the side: the face towards the hand, the points within SIDE_FACE_M (m) of the nearest along the way in
+(its SIDE_FRONT_PERCENTILE, clear of stray depth); its extent across the way in, between SIDE_SPAN_PERCENTILES."""
 
 RAY_WINDOW_PX = 2
 """The depth along an estimate's ray: the median of the known depths within this many pixels of its pixel."""
@@ -120,3 +134,36 @@ def _grasp_under(points: np.ndarray, xy: np.ndarray) -> np.ndarray | None:
     if top - support < MIN_HEIGHT_M:
         return None
     return np.array([*axis, max(0.5 * (top + support), top - FINGER_DEPTH_M)])
+
+
+def grasp_from_side(points: np.ndarray, estimate: np.ndarray, way_in: np.ndarray) -> np.ndarray | None:
+    """The grasp, m, world, on the object ahead of a hand coming in along −``way_in`` (3,) to the grasp
+    ``estimate`` (3,), from the world ``points`` (N, 3): the centre across the way in of the object's face
+    towards the hand, at the estimate's depth along it (module docstring); None when fewer than
+    ``MIN_POINTS`` lie in the corridor."""
+    d = np.asarray(way_in, dtype=float) / np.linalg.norm(way_in)
+    grasp = np.asarray(estimate, dtype=float)
+    for _ in range(2):  # the corridor centred once more about the face it found
+        face = _face_ahead(points - grasp, d)
+        if face is None:
+            return None
+        grasp = grasp + face
+    return grasp
+
+
+def _face_ahead(rel: np.ndarray, d: np.ndarray) -> np.ndarray | None:
+    """The centre, across the way in ``d``, of the face ahead in points ``rel`` (N, 3) relative to the grasp
+    (midway between its ``SIDE_SPAN_PERCENTILES`` along the vertical across d and along the level axis across
+    it: a face's centroid leans to the top the camera sees beside it), or None (too few in the corridor)."""
+    along = rel @ d
+    across = rel - np.outer(along, d)
+    near = (np.linalg.norm(across, axis=1) < SIDE_CORRIDOR_M) & (np.abs(along) < SIDE_CORRIDOR_M)
+    if near.sum() < MIN_POINTS:
+        return None
+    ahead = -along[near]  # depth past the grasp, along the hand's motion
+    face = across[near][ahead < np.percentile(ahead, SIDE_FRONT_PERCENTILE) + SIDE_FACE_M]
+    up = np.array([0.0, 0.0, 1.0]) - d[2] * d
+    up /= np.linalg.norm(up)
+    axes = np.stack([up, np.cross(d, up)])
+    lo, hi = np.percentile(face @ axes.T, SIDE_SPAN_PERCENTILES, axis=0)
+    return 0.5 * (lo + hi) @ axes

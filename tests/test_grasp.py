@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from ecflow_opt.camera import Camera
-from ecflow_opt.grasp import FINGER_DEPTH_M, along_ray, grasp_on_object
+from ecflow_opt.grasp import FINGER_DEPTH_M, along_ray, grasp_from_side, grasp_on_object
 from ecflow_opt.tabletop import lift_image
 
 TABLE_Z, TABLE_HALF_M = 0.8, 0.3  # a table top 0.6 m square at 0.8 m, the floor at 0 beyond its edge
@@ -113,3 +113,22 @@ def test_no_ray_where_nothing_is_known():
     unknown = np.full((camera.height, camera.width), np.nan)
     assert along_ray(unknown, camera, np.array([0.0, 0.0, TABLE_Z])) is None
     assert along_ray(np.ones_like(unknown), camera, np.array([0.0, 5.0, TABLE_Z])) is None  # out of the image
+
+
+@pytest.mark.parametrize("lengthwise", [False, True])
+@pytest.mark.parametrize(("dz", "dy"), [(-0.029, 0.01), (0.033, 0.0), (-0.021, -0.02), (0.0, 0.03)])
+def test_a_grasp_from_the_side_lands_on_the_lever_across_the_way_in(dz, dy, lengthwise):
+    """A lever 15 cm long, 4 cm tall and 3 cm thick, 25 cm over the table, approached level from the camera's
+    side, across it or along its length: from an estimate 2-3.3 cm above or below its middle (as a learned
+    flow gives Door's), the grasp lands within 5 mm of its mid-height, as deep along the way in as the
+    estimate (and, along its length, within 5 mm of its middle across); in empty air there is none."""
+    half = np.array([0.075, 0.015, 0.02]) if lengthwise else np.array([0.015, 0.075, 0.02])
+    mid = np.array([0.0, 0.0, TABLE_Z + 0.25])
+    camera = _camera()
+    points = lift_image(_depth(camera, mid - half, mid + half), camera, np.ones((240, 320), bool))[1]
+    estimate = mid + np.array([half[0] + (0.015 if lengthwise else 0.0), dy, dz])
+    grasp = grasp_from_side(points, estimate, np.array([1.0, 0.0, 0.0]))
+    assert grasp is not None
+    assert abs(grasp[2] - mid[2]) < 0.005 and abs(grasp[0] - estimate[0]) < 1e-9
+    assert not lengthwise or abs(grasp[1] - mid[1]) < 0.005
+    assert grasp_from_side(points, mid + [0.0, 0.0, 0.15], np.array([1.0, 0.0, 0.0])) is None

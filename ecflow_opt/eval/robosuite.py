@@ -100,6 +100,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--grasp-ray", dest="grasp_ray", action="store_true",
                    help="grasp from above: move the grasp estimate along the camera's ray to the surface the "
                         "depth image shows there first")
+    p.add_argument("--side-grasp", dest="side_grasp", action="store_true",
+                   help="grasp from the side: move the grasp across the way in onto the centre of the face the "
+                        "depth image shows ahead of the hand")
     p.add_argument("--finger-reading", dest="finger_reading", choices=FINGER_READINGS, default="absolute",
                    help="the gripper closed where the flow's finger separation lies below a level (absolute) or "
                         "has fallen from the widest it showed (relative; relative-gap: and opens again by a share "

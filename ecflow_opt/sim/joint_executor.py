@@ -29,7 +29,7 @@ import numpy as np
 from ..errors import ECFlowError, InvalidInputError
 from ..flow import Flow
 from ..free_space import surface_depth
-from ..grasp import along_ray, grasp_on_object
+from ..grasp import along_ray, grasp_from_side, grasp_on_object
 from ..gripper import FINGER_READINGS, closed_waypoints, finger_names
 from ..kinematics import frame_poses
 from ..solve import MODES, solve_horizon
@@ -88,6 +88,9 @@ class JointExecutorConfig:
         grasp_ray: grasp phase, from above: the grasp estimate first moved along the camera's ray to the
             surface the depth sensor shows at its pixel (:func:`~ecflow_opt.grasp.along_ray`), then placed on
             the object there.
+        side_grasp: grasp phase, from the side (a way in below ``from_above_cos``): the grasp moved across
+            the way in onto the centre of the face the depth sensor shows ahead of the hand
+            (:func:`~ecflow_opt.grasp.grasp_from_side`; Door's lever stands centimetres off a flow's estimate).
         retry_missed: a grasp whose fingers closed on nothing (measured separation under
             :data:`MISSED_GRASP_M`) is retried: the hand backs out along its way in, opens, the arm returns to
             where the episode began, and the next plan is asked from there, a state like those the demos start
@@ -122,6 +125,7 @@ class JointExecutorConfig:
     grasp_search_m: float = 0.0
     free_space: bool = False
     grasp_ray: bool = False
+    side_grasp: bool = False
     retry_missed: bool = False
     retry_lost: bool = False
     saturation_reflex: bool = False
@@ -224,16 +228,22 @@ class JointExecutor:
         """Where the hand coming in along ``way_in`` comes from above: the grasp moved onto the axis of the
         object under ``point`` (with ``grasp_ray``, under where its ray meets what the camera sees), halfway
         up, as the depth sensor shows it now (the robot's own pixels left out), and approached straight down.
-        As they are otherwise, or where the depth shows no object there."""
+        From the side, with ``side_grasp``: onto the centre of the face ahead (:func:`~ecflow_opt.grasp.
+        grasp_from_side`), the way in kept. As they are otherwise, or where the depth shows no object there."""
         cfg = self.config
-        if way_in[2] < cfg.from_above_cos:
+        from_above = way_in[2] >= cfg.from_above_cos
+        if not (from_above or cfg.side_grasp):
             return point, way_in
         obs = self.scene.observe(rgb=False)
+        points = lift_image(obs.depth, obs.camera, ~obs.robot_mask)[1]
+        if not from_above:
+            found = grasp_from_side(points, point, way_in)
+            return (point if found is None else found), way_in
         estimate = point
         if cfg.grasp_ray:
             on_ray = along_ray(surface_depth(obs.depth, obs.robot_mask), obs.camera, point)
             estimate = point if on_ray is None else on_ray
-        found = grasp_on_object(lift_image(obs.depth, obs.camera, ~obs.robot_mask)[1], estimate, cfg.grasp_search_m)
+        found = grasp_on_object(points, estimate, cfg.grasp_search_m)
         return (point, way_in) if found is None else (found, np.array([0.0, 0.0, 1.0]))
 
     def _solver(self) -> Callable[[Flow], object]:
