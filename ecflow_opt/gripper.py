@@ -131,7 +131,7 @@ def closed_waypoints(flow: Flow, solution: Solution, robot: str | Robot, separat
     if reading not in FINGER_READINGS:
         raise InvalidInputError(f"reading must be one of {FINGER_READINGS}, got {reading!r}")
     robot = load_robot(robot)
-    closure = np.concatenate([[0.0], gripper_closure(flow, solution, robot)])
+    closure = separation_now - flow_separations(flow, solution, robot, separation_now)
     seen = np.isfinite(closure)
     full = finger_separation(robot)
     if reading in ("relative", "relative-gap"):
@@ -140,6 +140,25 @@ def closed_waypoints(flow: Flow, solution: Solution, robot: str | Robot, separat
     else:
         closed = closed_states(closure, separation_now, closed_now, close_ratio * full)
     return closed, seen
+
+
+def flow_separations(flow: Flow, solution: Solution, robot: str | Robot, separation_now: float) -> np.ndarray:
+    """The finger separation the flow shows at frames 0..T, m: s_t = ``separation_now`` − the closure since
+    frame 0 (:func:`gripper_closure`); NaN where unseen, s_0 = ``separation_now``."""
+    return separation_now - np.concatenate([[0.0], gripper_closure(flow, solution, load_robot(robot))])
+
+
+def closed_while_holding(separations: np.ndarray, held_m: float, close_ratio: float, full_m: float) -> np.ndarray:
+    """Closed at frames 0..k of a plan whose fingers, closed at frame 0, hold something ``held_m`` apart
+    (measured), from the flow's ``separations`` there (m, NaN where unseen): floored at ``held_m``, since
+    fingers closed on an object cannot close through it and a flow that shows them doing so shows something
+    else (Door: the hand's roll read as the fingers' closing, 4.8 → 0.3 → 3.9 cm with the lever held at 4.2,
+    validation seed 32), then read as :func:`closed_states_relative` reads a closed gripper with the full
+    opening ``full_m``: open where the median rises by 1 − ``close_ratio`` of the gap from ``held_m`` to full
+    opening, s̃_t > h + (1 − ρ)(full − h)."""
+    s = np.where(np.isfinite(separations), np.maximum(separations, held_m), np.nan)
+    s[0] = held_m
+    return closed_states_relative(held_m - s, held_m, True, (1.0 - close_ratio) * full_m, full_m)
 
 
 def _held_closure(closure: np.ndarray) -> np.ndarray:

@@ -114,6 +114,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "return to the start and plan again")
     p.add_argument("--saturation-reflex", dest="saturation_reflex", action="store_true",
                    help="the reflex also stops a plan where a motor saturates with the tracking error past 0.006 rad")
+    p.add_argument("--release-past-held", dest="release_past_held", action="store_true",
+                   help="fingers holding something open only where the flow shows them opening past what they hold")
     p.add_argument("--hold-stiffness", dest="hold_stiffness", type=float, default=1.0,
                    help="with the fingers commanded closed, the joint impedance at this share of its stiffness, "
                         "the reflexes scaled alike (default 1: as in free space)")

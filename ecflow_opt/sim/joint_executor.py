@@ -30,7 +30,14 @@ from ..errors import ECFlowError, InvalidInputError
 from ..flow import Flow
 from ..free_space import surface_depth
 from ..grasp import along_ray, grasp_from_side, grasp_on_object
-from ..gripper import FINGER_READINGS, closed_waypoints, finger_names
+from ..gripper import (
+    FINGER_READINGS,
+    closed_waypoints,
+    closed_while_holding,
+    finger_names,
+    finger_separation,
+    flow_separations,
+)
 from ..kinematics import frame_poses
 from ..solve import MODES, solve_horizon
 from ..tabletop import lift_image
@@ -102,6 +109,9 @@ class JointExecutorConfig:
         saturation_reflex: the reflex also trips where a tick's torque saturates with the tracking error past
             :data:`~ecflow_opt.sim.joint_control.SATURATED_REFLEX_RAD` (the arm pressed on what its motors
             cannot move: stopped early, the braking stays within the tracking bound).
+        release_past_held: fingers that hold something (measured separation at least :data:`MISSED_GRASP_M`)
+            open only where the flow shows them opening past it (:func:`~ecflow_opt.gripper.
+            closed_while_holding`): a flow showing them closing through a held lever shows the hand's roll.
         hold_stiffness: the joint impedance's stiffness while the fingers are commanded closed, a share of
             its free-space stiffness, the reflexes scaled alike (:class:`~ecflow_opt.sim.joint_control.
             JointController`; 1: as in free space): a lever gripped on its axis leads the hand along its own arc.
@@ -129,6 +139,7 @@ class JointExecutorConfig:
     retry_missed: bool = False
     retry_lost: bool = False
     saturation_reflex: bool = False
+    release_past_held: bool = False
     hold_stiffness: float = 1.0
     finger_reading: str = "absolute"
 
@@ -210,6 +221,7 @@ class JointExecutor:
         self.config = config or JointExecutorConfig()
         self.robot = scene.robot
         self.fingers = finger_names(self.robot)
+        self.full_opening = finger_separation(self.robot)
         self.controller = JointController(scene, saturation_reflex=self.config.saturation_reflex,
                                           hold_stiffness=self.config.hold_stiffness)
         self.solve_s = self.flow_s = 0.0
@@ -256,10 +268,11 @@ class JointExecutor:
             surface = surface_depth(obs.depth, obs.robot_mask)
         return lambda f: solve_horizon(f, self.robot, mode=cfg.mode, exclude_links=self.fingers, free_space=surface)
 
-    def plan(self) -> tuple[Flow, object, np.ndarray, np.ndarray] | None:
-        """The next plan: (its flow, its solve, and where the flow has the gripper closed and seen at waypoints
-        0..T), or None where the solve failed (the frames that can be trusted planned where a full solve is
-        refused)."""
+    def plan(self) -> tuple[Flow, object, np.ndarray, np.ndarray, np.ndarray] | None:
+        """The next plan: (its flow, its solve, where the flow has the gripper closed and seen at waypoints
+        0..T, and the finger separations it shows there), or None where the solve failed (the frames that can
+        be trusted planned where a full solve is refused). With ``release_past_held``, fingers that hold
+        something now open only past it (:meth:`_held_reading`)."""
         scene, cfg = self.scene, self.config
         t0 = time.perf_counter()
         flows = self.flow_source(scene)
@@ -275,9 +288,24 @@ class JointExecutor:
         self.solve_status.append(sol.status)
         if not sol.ok:
             return None
-        closed, seen = closed_waypoints(flow, sol, self.robot, scene.gripper_separation(),
-                                        self._opening() == CLOSED_M, cfg.close_ratio, cfg.finger_reading)
-        return flow, sol, closed, seen
+        now = scene.gripper_separation()
+        closed, seen = closed_waypoints(flow, sol, self.robot, now, self._opening() == CLOSED_M, cfg.close_ratio,
+                                        cfg.finger_reading)
+        separations = flow_separations(flow, sol, self.robot, now)
+        if closed[0]:
+            closed = self._held_reading(closed, separations, 0)
+        return flow, sol, closed, seen, separations
+
+    def _held_reading(self, closed: np.ndarray, separations: np.ndarray, w: int) -> np.ndarray:
+        """``closed`` with its waypoints from ``w`` on read as fingers holding what they hold now
+        (:func:`~ecflow_opt.gripper.closed_while_holding`), where ``release_past_held`` asks for it and they
+        hold something; else as it is."""
+        if not self.config.release_past_held or self._holds_nothing():
+            return closed
+        out = closed.copy()
+        out[w:] = closed_while_holding(separations[w:], self.scene.gripper_separation(), self.config.close_ratio,
+                                       self.full_opening)
+        return out
 
     def plan_and_run(self) -> bool:
         """One plan, executed; False when its solve failed or a command was refused."""
@@ -288,14 +316,16 @@ class JointExecutor:
         if planned is None:
             c.hold(cfg.settle_ticks, self._opening())
             return False
-        _, sol, closed, seen = planned
+        _, sol, closed, seen, separations = planned
         if grasp_begins(closed):
-            return self._grasp_and_follow(sol.waypoints, closed, seen)
+            return self._grasp_and_follow(sol.waypoints, closed, seen, separations)
         return self._follow(sol.waypoints, closed)
 
-    def _grasp_and_follow(self, waypoints: np.ndarray, closed: np.ndarray, seen: np.ndarray) -> bool:
+    def _grasp_and_follow(self, waypoints: np.ndarray, closed: np.ndarray, seen: np.ndarray,
+                          separations: np.ndarray) -> bool:
         """The grasp phase of a plan that closes the gripper, then (``follow``) the plan's frames after the grasp
-        closed; a missed grasp retried from the start (``retry_missed``). False when a move was stopped."""
+        closed (with ``release_past_held``, read as holding what the grasp holds); a missed grasp retried from
+        the start (``retry_missed``). False when a move was stopped."""
         cfg = self.config
         w, point, way_in, hand = grasp_estimate(self.robot, waypoints, closed, seen)
         point, way_in = self.on_object(point, way_in)
@@ -305,7 +335,7 @@ class JointExecutor:
             return self._back_home(Leg(start, OPEN_M, rotation=hand))
         if not ok or cfg.after_grasp == "replan" or w == len(waypoints) - 1:
             return ok  # holding something changes what comes next: plan again from here
-        return self._follow(waypoints[w:], closed[w:])
+        return self._follow(waypoints[w:], self._held_reading(closed, separations, w)[w:])
 
     def _grasp(self, start: np.ndarray, point: np.ndarray, hand: np.ndarray) -> bool:
         """The tool centre point to ``start``, guarded to ``point``, close and hold, the hand at rotation ``hand``;
