@@ -118,15 +118,15 @@ by how far they fall from the widest shown, or rise from the narrowest (:func:`c
 
 
 def closed_waypoints(flow: Flow, solution: Solution, robot: str | Robot, separation_now: float,
-                     closed_now: bool, close_ratio: float, reading: str = "absolute"
-                     ) -> tuple[np.ndarray, np.ndarray]:
+                     closed_now: bool, close_ratio: float, reading: str = "absolute",
+                     release_ratio: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Whether the gripper is closed at waypoints 0..T, and whether the flow saw the fingers there.
 
     The flow's closure (:func:`gripper_closure`) read as states by :func:`closed_states` (``reading``
     ``"absolute"``: closed below ``close_ratio`` of the full opening) or :func:`closed_states_relative`
     (``"relative"``: a change of ``1 − close_ratio`` of it flips the state; on a flow that shows the fingers
-    fully open, both close at the same separation; ``"relative-gap"``: so, but opening by ``1 − close_ratio``
-    of the gap left to full opening).
+    fully open, both close at the same separation; ``"relative-gap"``: so, but opening by ``release_ratio``
+    of the gap left to full opening, by default ``1 − close_ratio``).
     """
     if reading not in FINGER_READINGS:
         raise InvalidInputError(f"reading must be one of {FINGER_READINGS}, got {reading!r}")
@@ -136,7 +136,7 @@ def closed_waypoints(flow: Flow, solution: Solution, robot: str | Robot, separat
     full = finger_separation(robot)
     if reading in ("relative", "relative-gap"):
         closed = closed_states_relative(closure, separation_now, closed_now, (1.0 - close_ratio) * full,
-                                        full if reading == "relative-gap" else None)
+                                        full if reading == "relative-gap" else None, release_ratio)
     else:
         closed = closed_states(closure, separation_now, closed_now, close_ratio * full)
     return closed, seen
@@ -148,17 +148,17 @@ def flow_separations(flow: Flow, solution: Solution, robot: str | Robot, separat
     return separation_now - np.concatenate([[0.0], gripper_closure(flow, solution, load_robot(robot))])
 
 
-def closed_while_holding(separations: np.ndarray, held_m: float, close_ratio: float, full_m: float) -> np.ndarray:
+def closed_while_holding(separations: np.ndarray, held_m: float, release_ratio: float, full_m: float) -> np.ndarray:
     """Closed at frames 0..k of a plan whose fingers, closed at frame 0, hold something ``held_m`` apart
     (measured), from the flow's ``separations`` there (m, NaN where unseen): floored at ``held_m``, since
     fingers closed on an object cannot close through it and a flow that shows them doing so shows something
     else (Door: the hand's roll read as the fingers' closing, 4.8 → 0.3 → 3.9 cm with the lever held at 4.2,
     validation seed 32), then read as :func:`closed_states_relative` reads a closed gripper with the full
-    opening ``full_m``: open where the median rises by 1 − ``close_ratio`` of the gap from ``held_m`` to full
-    opening, s̃_t > h + (1 − ρ)(full − h)."""
+    opening ``full_m``: open where the median rises by ``release_ratio`` r of the gap from ``held_m`` to full
+    opening, s̃_t > h + r (full − h)."""
     s = np.where(np.isfinite(separations), np.maximum(separations, held_m), np.nan)
     s[0] = held_m
-    return closed_states_relative(held_m - s, held_m, True, (1.0 - close_ratio) * full_m, full_m)
+    return closed_states_relative(held_m - s, held_m, True, release_ratio * full_m, full_m)
 
 
 def _held_closure(closure: np.ndarray) -> np.ndarray:
@@ -190,7 +190,7 @@ def closed_states(closure: np.ndarray, separation_now: float, closed_now: bool, 
 
 
 def closed_states_relative(closure: np.ndarray, separation_now: float, closed_now: bool, change_m: float,
-                           full_m: float | None = None) -> np.ndarray:
+                           full_m: float | None = None, release_ratio: float | None = None) -> np.ndarray:
     """Closed at frames 0..T, from the flow's ``closure`` there (m, 0 at frame 0, NaN where unseen), by how the
     separation s_t = ``separation_now`` − closure_t moves rather than where it lies: a learned flow shows the
     fingers' motion damped (robosuite PickPlaceCan validation seeds 25-29: opened to 5.1-6.9 cm where the
@@ -202,18 +202,21 @@ def closed_states_relative(closure: np.ndarray, separation_now: float, closed_no
     one bad frame from flipping the state. An unseen frame holds the closure before it; frame 0 is
     ``closed_now``.
 
-    With the full opening ``full_m``, closed, it opens where s̃_t has risen by the fraction ρ = ``change_m`` /
-    ``full_m`` of the gap left to full opening, ρ (``full_m`` − min s_τ): an object held keeps the fingers
-    apart, so a release opens them by less than a closing on nothing closes them (PickPlaceCan validation
-    seed 27: the can held at 5.0 cm, the flow's release from 4.0 to 5.6 cm, its median 1.59 cm up: short of 1.6).
+    With the full opening ``full_m``, closed, it opens where s̃_t has risen by the fraction ρ (``release_ratio``,
+    by default ``change_m`` / ``full_m``) of the gap left to full opening, ρ (``full_m`` − min s_τ): an object
+    held keeps the fingers apart, so a release opens them by less than a closing on nothing closes them
+    (PickPlaceCan validation seed 27: the can held at 5.0 cm, the flow's release from 4.0 to 5.6 cm, its median
+    1.59 cm up: short of 1.6).
     """
     s = separation_now - _held_closure(closure)
     smooth = median_filter(s, size=3, mode="nearest")
     closed = np.zeros(len(s), dtype=bool)
     closed[0], extreme = closed_now, s[0]
 
+    share = change_m / full_m if full_m is not None and release_ratio is None else release_ratio
+
     def rise(narrowest: float) -> float:
-        return change_m if full_m is None else change_m / full_m * max(full_m - narrowest, 0.0)
+        return change_m if full_m is None else share * max(full_m - narrowest, 0.0)
 
     for t in range(1, len(s)):
         was = closed[t - 1]

@@ -118,19 +118,36 @@ def test_the_gap_reading_releases_a_held_can_that_the_fixed_change_keeps():
                                   closed_states_relative(0.08 - shut, 0.08, False, 0.016))
 
 
+def test_a_lower_closing_threshold_keeps_the_release_share():
+    """PickPlaceCan validation seed 33's first plan (the release's flow): 5.0 cm at its widest, 4.0 and 3.7 cm
+    at the can (a 1.0 cm fall of the median, under the 1.6 cm of close_ratio 0.8), 8.7 and 9.5 cm over the bin.
+    A 0.8 cm fall closes it at the can; with the release's share kept at 0.2 of the gap it holds the can a frame
+    longer (to 4.4 cm) than the share tied to the closing (0.1) does."""
+    from ecflow_opt.gripper import closed_states_relative
+
+    sep = np.array([0.042, 0.050, 0.048, 0.040, 0.037, 0.044, 0.047, 0.087, 0.095])
+    base = closed_states_relative(0.042 - sep, 0.042, False, 0.016, full_m=0.08)
+    lower = closed_states_relative(0.042 - sep, 0.042, False, 0.008, full_m=0.08, release_ratio=0.2)
+    tied = closed_states_relative(0.042 - sep, 0.042, False, 0.008, full_m=0.08)
+    assert not base.any()
+    assert lower.tolist() == [False] * 3 + [True] * 3 + [False] * 3
+    assert tied.tolist() == [False] * 3 + [True] * 2 + [False] * 4
+
+
 def test_fingers_holding_a_lever_open_only_past_it():
     """Door validation seed 32's first plan (the release's flow): closed on the lever, held 4.2 cm apart, the
     flow shows the fingers at 3.2, hidden, 0.3 and 3.9 cm (the hand's roll, read as the fingers'): the gap
-    reading opens at the 0.3 cm frame (its median 3.2 cm), the held reading keeps the lever. PickPlaceCan seed 27's can, held 4.4 cm
-    apart, the flow rising to 5.1 and 5.6 cm: released once the median passes 4.4 + 0.2 (8 − 4.4) cm."""
+    reading opens at the 0.3 cm frame (its median 3.2 cm), the held reading keeps the lever. PickPlaceCan seed
+    27's can, held 4.4 cm apart, the flow rising to 5.1 and 5.6 cm: released once the median passes
+    4.4 + 0.2 (8 − 4.4) cm."""
     from ecflow_opt.gripper import closed_states_relative, closed_while_holding
 
     door = np.array([0.048, 0.032, np.nan, np.nan, 0.003, 0.039])
     gap = closed_states_relative(0.048 - door, 0.048, True, 0.016, full_m=0.08)
     assert gap.tolist() == [True, True, True, True, False, False]
-    assert closed_while_holding(door, 0.042, 0.8, 0.08).all()
+    assert closed_while_holding(door, 0.042, 0.2, 0.08).all()
     can = np.array([0.0438, 0.0427, 0.0440, 0.0401, 0.0509, 0.0560])
-    assert closed_while_holding(can, 0.044, 0.8, 0.08).tolist() == [True] * 5 + [False]
+    assert closed_while_holding(can, 0.044, 0.2, 0.08).tolist() == [True] * 5 + [False]
 
 
 @given(st.lists(st.floats(0.0, 0.08), min_size=2, max_size=12), st.booleans())

@@ -107,6 +107,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the gripper closed where the flow's finger separation lies below a level (absolute) or "
                         "has fallen from the widest it showed (relative; relative-gap: and opens again by a share "
                         "of the gap left to full opening, not a fixed change)")
+    p.add_argument("--close-ratio", dest="close_ratio", type=float, default=0.8,
+                   help="the gripper closes where the flow's finger separation lies below this share of the full "
+                        "opening (absolute) or has fallen by 1 minus it (relative readings; default 0.8)")
+    p.add_argument("--release-ratio", dest="release_ratio", type=float, default=None,
+                   help="relative-gap: a closed gripper opens where the separation rises by this share of the gap "
+                        "left to full opening (default: 1 minus --close-ratio)")
     p.add_argument("--retry-missed", dest="retry_missed", action="store_true",
                    help="after a grasp that closed on nothing, back out, return to the start and plan again")
     p.add_argument("--retry-lost", dest="retry_lost", action="store_true",

@@ -73,6 +73,9 @@ class JointExecutorConfig:
         plan_scale: fraction of the velocity and acceleration limits the plans use.
         close_ratio: closed below this fraction of the open finger separation (the Panda closed on Lift's
             4 cm cube: 0.70-0.72 of its 8 cm; 0.7 missed 1 of 10 grasps on validation seeds 25-34, 0.8 none).
+        release_ratio: the relative-gap reading: a closed gripper opens where the flow's separation rises by
+            this share of the gap left to full opening (None: 1 − ``close_ratio``, the share by which an open
+            one closes).
         approach_height_m: grasp phase: how far short of the grasp point the approach starts (m).
         approach_scale: grasp phase: fraction of the limits for the last ``approach_height_m`` to the grasp, a
             guarded move (a cube struck at the plans' 30 % pushed the wrist 0.032 rad off its command before
@@ -127,6 +130,7 @@ class JointExecutorConfig:
     max_seconds: float = 20.0
     plan_scale: float = PLAN_SCALE
     close_ratio: float = 0.8
+    release_ratio: float | None = None
     approach_height_m: float = 0.10
     approach_scale: float = APPROACH_SCALE
     from_above_cos: float = 0.5
@@ -143,6 +147,11 @@ class JointExecutorConfig:
     hold_stiffness: float = 1.0
     finger_reading: str = "absolute"
 
+    @property
+    def release_share(self) -> float:
+        """The share of the gap to full opening by which a closed gripper's separation rises to open."""
+        return 1.0 - self.close_ratio if self.release_ratio is None else self.release_ratio
+
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise InvalidInputError(f"mode must be one of {MODES}, got {self.mode!r}")
@@ -152,9 +161,11 @@ class JointExecutorConfig:
             raise InvalidInputError(f"finger_reading must be one of {FINGER_READINGS}, got {self.finger_reading!r}")
         if self.max_plans < 1 or self.max_seconds <= 0 or not 0 < self.plan_scale <= 1 \
                 or not 0 < self.approach_scale <= 1 or not self.grasp_search_m >= 0 \
-                or not 0 < self.hold_stiffness <= 1:
+                or not 0 < self.hold_stiffness <= 1 or not 0 < self.close_ratio < 1 \
+                or not 0 < self.release_share < 1:
             raise InvalidInputError("max_plans >= 1, max_seconds > 0, plan_scale, approach_scale and hold_stiffness "
-                                    "in (0, 1] and grasp_search_m >= 0 are required")
+                                    "in (0, 1], close_ratio and release_ratio in (0, 1) and grasp_search_m >= 0 "
+                                    "are required")
 
 
 def trusted_frames(sol) -> int | None:
@@ -290,7 +301,7 @@ class JointExecutor:
             return None
         now = scene.gripper_separation()
         closed, seen = closed_waypoints(flow, sol, self.robot, now, self._opening() == CLOSED_M, cfg.close_ratio,
-                                        cfg.finger_reading)
+                                        cfg.finger_reading, cfg.release_share)
         separations = flow_separations(flow, sol, self.robot, now)
         if closed[0]:
             closed = self._held_reading(closed, separations, 0)
@@ -303,8 +314,8 @@ class JointExecutor:
         if not self.config.release_past_held or self._holds_nothing():
             return closed
         out = closed.copy()
-        out[w:] = closed_while_holding(separations[w:], self.scene.gripper_separation(), self.config.close_ratio,
-                                       self.full_opening)
+        out[w:] = closed_while_holding(separations[w:], self.scene.gripper_separation(),
+                                       self.config.release_share, self.full_opening)
         return out
 
     def plan_and_run(self) -> bool:
