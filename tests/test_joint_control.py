@@ -252,6 +252,23 @@ def test_after_a_missed_grasp_the_arm_backs_out_open_and_returns_to_its_start(li
     assert c.opening_c == OPEN_M and c.tracking.refused_commands == 0 and c.tracking.state_violations == 0
 
 
+def test_a_retry_as_started_returns_the_fingers_half_open(lift):
+    """``retry_as_started``: the way back ends with the fingers at the separation the episode began at (the Panda's
+    half-open 4.2 cm, as every demo begins), commanded and measured, every command within the limits."""
+    from ecflow_opt.kinematics import frame_poses
+    from ecflow_opt.sim.joint_executor import JointExecutor, JointExecutorConfig
+    from ecflow_opt.sim.robosuite_experts import OPEN_M, TCP_FRAME, Leg
+
+    executor = JointExecutor(lift, lambda scene: None, JointExecutorConfig(retry_as_started=True))
+    executor.start_separation = 0.042  # as a fresh episode begins (this module's scene is shared)
+    c = executor.controller
+    out = frame_poses(executor.robot, c.q_c, [TCP_FRAME])[0][:3, 3] + [0.0, 0.0, 0.03]
+    assert executor._back_home(Leg(out, OPEN_M))
+    assert c.opening_c == 0.042 and abs(lift.gripper_separation() - 0.042) < 0.003
+    assert c.tracking.refused_commands == 0 and c.tracking.state_violations == 0
+    executor._follow(np.stack([c.q_c, c.q_c]), np.zeros(2, dtype=bool))  # fingers open again, for the others
+
+
 def test_a_grip_lost_opens_the_fingers_and_returns_the_arm_before_the_next_plan(lift):
     """``retry_lost``: a plan that would start with the gripper commanded closed on nothing (Lift's cube not
     held) asks for no flow: the fingers open where the hand is and the arm returns to where the episode began;

@@ -118,6 +118,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--retry-lost", dest="retry_lost", action="store_true",
                    help="where a plan starts with the gripper closed on nothing (what it held slipped out), open, "
                         "return to the start and plan again")
+    p.add_argument("--retry-as-started", dest="retry_as_started", action="store_true",
+                   help="a retry also returns the fingers to the separation they began at (half open), as the demos "
+                        "begin")
     p.add_argument("--saturation-reflex", dest="saturation_reflex", action="store_true",
                    help="the reflex also stops a plan where a motor saturates with the tracking error past 0.006 rad")
     p.add_argument("--release-past-held", dest="release_past_held", action="store_true",

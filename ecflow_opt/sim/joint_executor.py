@@ -109,6 +109,8 @@ class JointExecutorConfig:
             :data:`MISSED_GRASP_M` at the start of a plan: what it held slipped out) is retried as a missed
             one: the fingers open where the hand is, the arm returns to where the episode began and the next
             plan is asked from there.
+        retry_as_started: a retry (``retry_missed``, ``retry_lost``) also returns the fingers to the separation
+            they began the episode at (the Panda's half-open 4.2 cm, as every demo begins), not fully open.
         saturation_reflex: the reflex also trips where a tick's torque saturates with the tracking error past
             :data:`~ecflow_opt.sim.joint_control.SATURATED_REFLEX_RAD` (the arm pressed on what its motors
             cannot move: stopped early, the braking stays within the tracking bound).
@@ -142,6 +144,7 @@ class JointExecutorConfig:
     side_grasp: bool = False
     retry_missed: bool = False
     retry_lost: bool = False
+    retry_as_started: bool = False
     saturation_reflex: bool = False
     release_past_held: bool = False
     hold_stiffness: float = 1.0
@@ -237,6 +240,7 @@ class JointExecutor:
                                           hold_stiffness=self.config.hold_stiffness)
         self.solve_s = self.flow_s = 0.0
         self.home = self.controller.q_c.copy()
+        self.start_separation = scene.gripper_separation()  # the Panda's fingers start half open
         self.grasps = self.missed_grasps = self.lost_grips = 0
         self.solve_status: list[str] = []
         self.first_flow: Flow | None = None
@@ -378,18 +382,20 @@ class JointExecutor:
 
     def _back_home(self, out: Leg | None = None) -> bool:
         """After a missed grasp the hand out to ``out`` (open), after a lost grip (``out`` None) the fingers
-        opened where the hand is; then the arm to where the episode began."""
+        opened where the hand is; then the arm to where the episode began, and with ``retry_as_started`` the
+        fingers to the separation they began at."""
         c, cfg = self.controller, self.config
         if out is None:
             c.hold(cfg.settle_ticks, OPEN_M)
         elif not run_legs(c, [out], cfg.approach_scale, LIMIT_MARGIN_RAD):
             return False
-        return self._follow(np.stack([c.q_c, self.home]), np.zeros(2, dtype=bool))
+        fingers = self.start_separation if cfg.retry_as_started else OPEN_M
+        return self._follow(np.stack([c.q_c, self.home]), np.zeros(2, dtype=bool), fingers)
 
-    def _follow(self, waypoints: np.ndarray, closed: np.ndarray) -> bool:
+    def _follow(self, waypoints: np.ndarray, closed: np.ndarray, open_m: float = OPEN_M) -> bool:
         """The arm from where it stands through ``waypoints[1:]`` (TOPP-RA; :data:`LIMIT_MARGIN_RAD` inside the
-        position limits), the gripper closed at those the flow reads closed; False when a command was
-        refused."""
+        position limits), the gripper closed at those the flow reads closed and ``open_m`` apart at the others;
+        False when a command was refused."""
         c, cfg = self.controller, self.config
         here = inside_limits(self.robot, c.q_c, 0.0)  # a stop may end a tolerance past a limit
         ahead = inside_limits(self.robot, waypoints[1:], LIMIT_MARGIN_RAD) if len(waypoints) > 1 else here[None]
@@ -397,7 +403,7 @@ class JointExecutor:
         times = traj.waypoint_times
 
         def opening(t: float) -> float:
-            return CLOSED_M if closed[min(int(np.searchsorted(times, t, side="right")), len(closed) - 1)] else OPEN_M
+            return CLOSED_M if closed[min(int(np.searchsorted(times, t, side="right")), len(closed) - 1)] else open_m
 
         ok = c.follow(traj, opening)
         c.hold(cfg.settle_ticks, opening(traj.duration))
