@@ -33,7 +33,7 @@ RELEASED_CHECKPOINT = MODELS / "metaworld_realistic" / "model.pt"
 ROBOSUITE_CHECKPOINT = MODELS / "robosuite_50fps_roll25" / "model.pt"
 LEARNED_EXECUTOR = {"after_grasp": "follow", "grasp_search_m": 0.06, "finger_reading": "relative-gap",
                     "retry_missed": True, "saturation_reflex": True, "hold_stiffness": 0.3, "side_grasp": True,
-                    "release_past_held": True}
+                    "release_past_held": True, "close_ratio": 0.9, "release_ratio": 0.2}
 """How the executor runs a learned flow in the robosuite demo: as the learned test row ran (docs/robosuite.md)."""
 DEMO_FLOWS = ("model", "oracle")
 

@@ -113,6 +113,18 @@ class TransitionError(SolverError):
         super().__init__(status)
 
 
+class ReachError(SolverError):
+    """Inverse kinematics found no joint state that puts a frame at a target position.
+
+    Attributes:
+        target: the target position (3,), m, world.
+    """
+
+    def __init__(self, status: str, target: Any):
+        self.target = target
+        super().__init__(status)
+
+
 class CompilationError(SolverError):
     """The C compiler failed on a generated problem (``jit=True``).
 

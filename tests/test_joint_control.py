@@ -269,6 +269,31 @@ def test_a_retry_as_started_returns_the_fingers_half_open(lift):
     executor._follow(np.stack([c.q_c, c.q_c]), np.zeros(2, dtype=bool))  # fingers open again, for the others
 
 
+def test_a_stopped_plan_keeps_the_fingers_as_they_were_and_an_unreachable_grasp_fails_the_plan(lift):
+    """A plan stopped while its fingers hold (a reflex mid-carry) settles with them closed, not as the plan would
+    have ended (open: the carried can dropped, PickPlaceCan validation seed 28); a grasp whose target lies out of
+    the arm's reach fails its plan (never closed, nothing moved) instead of ending the episode."""
+    from ecflow_opt.sim.joint_executor import JointExecutor
+    from ecflow_opt.sim.robosuite_experts import CLOSED_M
+
+    executor = JointExecutor(lift, lambda scene: None)
+    c = executor.controller
+    q0 = c.q_c.copy()
+
+    def stopped(trajectory, opening):  # a reflex at the plan's first tick, the fingers commanded closed there
+        c.hold(1, opening(0.0))
+        return False
+
+    c.follow = stopped
+    assert not executor._follow(np.stack([q0, q0 + 0.05]), np.array([True, True, False]))
+    assert c.opening_c == CLOSED_M
+    del c.follow
+    far = np.array([0.0, 2.0, 0.1])
+    assert not executor._grasp(far + [0.0, 0.0, 0.1], far, np.eye(3))
+    assert executor.grasps == 0 and np.allclose(c.q_c, q0)
+    executor._follow(np.stack([c.q_c, c.q_c]), np.zeros(2, dtype=bool))  # fingers open again, for the others
+
+
 def test_a_grip_lost_opens_the_fingers_and_returns_the_arm_before_the_next_plan(lift):
     """``retry_lost``: a plan that would start with the gripper commanded closed on nothing (Lift's cube not
     held) asks for no flow: the fingers open where the hand is and the arm returns to where the episode began;

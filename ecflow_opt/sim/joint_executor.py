@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ECFlowError, InvalidInputError
+from ..errors import ECFlowError, InvalidInputError, ReachError
 from ..flow import Flow
 from ..free_space import surface_depth
 from ..grasp import along_ray, grasp_from_side, grasp_on_object
@@ -354,12 +354,15 @@ class JointExecutor:
 
     def _grasp(self, start: np.ndarray, point: np.ndarray, hand: np.ndarray) -> bool:
         """The tool centre point to ``start``, guarded to ``point``, close and hold, the hand at rotation ``hand``;
-        False (and never closed) where the reflex stopped an approach."""
+        False (and never closed) where the reflex stopped an approach or a target lies out of the arm's reach."""
         c, cfg = self.controller, self.config
         reach = [Leg(start, OPEN_M, rotation=hand)]
         grasp = [Leg(point, OPEN_M, rotation=hand), Leg(point, CLOSED_M, GRASP_HOLD_TICKS, rotation=hand)]
-        ok = run_legs(c, reach, cfg.plan_scale, LIMIT_MARGIN_RAD) and \
-            run_legs(c, grasp, cfg.approach_scale, LIMIT_MARGIN_RAD)
+        try:
+            ok = run_legs(c, reach, cfg.plan_scale, LIMIT_MARGIN_RAD) and \
+                run_legs(c, grasp, cfg.approach_scale, LIMIT_MARGIN_RAD)
+        except ReachError:  # a plan's grasp out of the arm's reach fails the plan, not the episode
+            ok = False
         c.hold(cfg.settle_ticks, CLOSED_M if ok else self._opening())
         self.grasps += int(ok)
         return ok
@@ -406,7 +409,7 @@ class JointExecutor:
             return CLOSED_M if closed[min(int(np.searchsorted(times, t, side="right")), len(closed) - 1)] else open_m
 
         ok = c.follow(traj, opening)
-        c.hold(cfg.settle_ticks, opening(traj.duration))
+        c.hold(cfg.settle_ticks, opening(traj.duration) if ok else c.opening_c)  # stopped: the fingers as they were
         return ok
 
     def run(self) -> dict:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ECFlowError
+from ..errors import ReachError
 from ..grasp import FINGER_DEPTH_M
 from ..ik import solve_ik
 from ..kinematics import frame_poses
@@ -194,7 +194,8 @@ def _reach(robot, T: np.ndarray, q: np.ndarray) -> np.ndarray:
         q_goal, _ = solve_ik(robot, T, q, TCP_FRAME, rotation_weight=weight, max_iter=300)
         if np.linalg.norm(frame_poses(robot, q_goal, [TCP_FRAME])[0][:3, 3] - T[:3, 3]) < IK_TOLERANCE_M:
             return q_goal
-    raise ECFlowError(f"the tool centre point's target {np.round(T[:3, 3], 3)} is out of the arm's reach")
+    raise ReachError(f"the tool centre point's target {np.round(T[:3, 3], 3)} is out of the arm's reach",
+                     T[:3, 3].copy())
 
 
 def run_legs(controller: JointController, legs: list[Leg], scale: float = PLAN_SCALE, margin_rad: float = 0.0
