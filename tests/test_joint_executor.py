@@ -46,6 +46,17 @@ def test_a_guarded_approach_speed_outside_0_1_is_refused():
             JointExecutorConfig(approach_scale=bad)
 
 
+def test_finger_thresholds_outside_0_1_are_refused_and_the_release_share_defaults_to_the_closing_one():
+    from ecflow_opt.errors import InvalidInputError
+    from ecflow_opt.sim.joint_executor import JointExecutorConfig
+
+    for bad in ({"close_ratio": 1.0}, {"close_ratio": 0.0}, {"release_ratio": 0.0}, {"release_ratio": 1.2}):
+        with pytest.raises(InvalidInputError, match="release_ratio"):
+            JointExecutorConfig(**bad)
+    assert JointExecutorConfig(close_ratio=0.9).release_share == pytest.approx(0.1)
+    assert JointExecutorConfig(close_ratio=0.9, release_ratio=0.2).release_share == 0.2
+
+
 def test_a_plan_refused_for_late_residuals_keeps_the_frames_before_them():
     """A flow that is the arm's rigid motion for 4 frames and scatters after: the horizon's solve is refused for
     its residual, :func:`trusted_frames` keeps frames 1..4 (those before the first frame over the bound), and the
