@@ -197,11 +197,9 @@ def closed_states_relative(closure: np.ndarray, separation_now: float, closed_no
     expert opens to 7.8, so that no 6.4 cm level was ever passed), but still shows it.
 
     Open, the gripper closes at the first frame whose 3-frame median s̃_t lies ``change_m`` below the widest
-    s since it opened, max_{τ<t} s_τ; closed, it opens where s̃_t lies ``change_m`` above the narrowest since
-    it closed (a flip starts the new extreme at s̃_t). The extremes are taken on s itself, so that a one-frame
-    opening still counts, and on the frames before t, so that no frame flips the state against itself (the
-    widest read as a closing: PickPlaceCan validation seed 25); the median keeps one bad frame from flipping
-    the state. An unseen frame holds the closure before it; frame 0 is
+    s since it opened, max s_τ; closed, it opens where s̃_t lies ``change_m`` above the narrowest since it
+    closed. The extremes are taken on s itself, so that a one-frame opening still counts; the median keeps
+    one bad frame from flipping the state. An unseen frame holds the closure before it; frame 0 is
     ``closed_now``.
 
     With the full opening ``full_m``, closed, it opens where s̃_t has risen by the fraction ρ (``release_ratio``,
@@ -220,9 +218,11 @@ def closed_states_relative(closure: np.ndarray, separation_now: float, closed_no
     def rise(narrowest: float) -> float:
         return change_m if full_m is None else share * max(full_m - narrowest, 0.0)
 
-    for t in range(1, len(s)):  # each frame against the extreme of the frames before it
+    for t in range(1, len(s)):
         was = closed[t - 1]
+        extreme = min(extreme, s[t]) if was else max(extreme, s[t])
         flips = smooth[t] > extreme + rise(extreme) if was else smooth[t] < extreme - change_m
         closed[t] = was != flips
-        extreme = smooth[t] if flips else (min(extreme, s[t]) if was else max(extreme, s[t]))
+        if flips:
+            extreme = s[t]
     return closed
