@@ -2,9 +2,9 @@
 
 Per plan: ``solve_horizon`` on the scene's robot gives joint waypoints q_0..q_T (the fingers kept out of the
 arm's fit; only up to the frame before the robot leaves the view or the flow stops being a rigid motion of the
-arm, where it does: :func:`trusted_frames`), the flow's finger motion
-whether the gripper is closed at each of them
-(:func:`ecflow_opt.gripper.closed_waypoints`), TOPP-RA the trajectory and the
+arm, where it does: :func:`trusted_frames`), the flow's finger motion whether the gripper is closed at each of
+them (:func:`ecflow_opt.gripper.closed_waypoints`; with ``release_past_held``, fingers that hold something open
+only past it), TOPP-RA the trajectory and the
 :class:`~ecflow_opt.sim.joint_control.JointController` the torques. Where the gripper must close while it is
 open, a grasp phase runs instead: the tool centre point to ``approach_height_m`` short of the grasp point
 (:func:`grasp_point`) along the plan's own way in (:func:`approach_direction`, never from below), to it as a
@@ -12,7 +12,9 @@ guarded move (``approach_scale``), close and hold, the hand as the plan holds it
 run them; an approach the reflex stopped does not close); then, with ``after_grasp="follow"``, the plan's own
 frames after the grasp, closed as the flow says, or (``"replan"``) the next plan from the grasp. From above,
 the grasp is placed on the axis of the object the depth sensor shows there, halfway up
-(:func:`ecflow_opt.grasp.grasp_on_object`), and approached straight down. A grasp that closed on nothing
+(:func:`ecflow_opt.grasp.grasp_on_object`), and approached straight down; from the side (``side_grasp``), on
+the centre of the face ahead of the hand (:func:`ecflow_opt.grasp.grasp_from_side`). A grasp out of the arm's
+reach fails its plan; a plan stopped by the reflex keeps the fingers as they were. A grasp that closed on nothing
 may be retried from the episode's start (``retry_missed``), and so may a grip lost since (``retry_lost``).
 Every waypoint and grasp goal stays :data:`LIMIT_MARGIN_RAD` inside the position limits. The episode replans
 after each plan, up to ``max_plans``.
