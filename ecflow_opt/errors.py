@@ -168,6 +168,7 @@ __all__ = [
     "JointLimitError",
     "MissingDependencyError",
     "PlanRejectedError",
+    "ReachError",
     "RenderingError",
     "RobotModelError",
     "SolverError",

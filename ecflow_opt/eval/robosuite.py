@@ -27,7 +27,7 @@ from ..errors import InvalidInputError
 from ..gripper import FINGER_READINGS
 from ..parallel import add_executor_arguments, check_executor
 from ..provenance import code_version
-from ..sim.joint_executor import AFTER_GRASP
+from ..sim.joint_executor_config import AFTER_GRASP
 from ..sim.mujoco_scene import PERCEPTIONS
 from ..sim.robosuite_env import ROBOSUITE_TASKS
 from .flow_sources import add_flow_arguments, check_flow_arguments, checkpoint_sha256, flow_source
