@@ -114,10 +114,12 @@ def run_robosuite_demo(task: str = "Lift", seed: int = 0, out: str | Path = "dem
 
     from .sim.joint_executor import JointExecutor, JointExecutorConfig
     from .sim.recorder import Recorder
+    from .sim.robosuite_env import robosuite_task_name
     from .sim.robosuite_scene import RobosuiteScene
 
     if flow not in DEMO_FLOWS:
         raise InvalidInputError(f"flow must be one of {DEMO_FLOWS}, got {flow!r}")
+    task = robosuite_task_name(task)  # `--task lift`, as the CLI is typed
     config = (JointExecutorConfig() if flow == "oracle" else
               JointExecutorConfig(**LEARNED_EXECUTOR))
     with RobosuiteScene(task, seed, perception=perception) as scene:

@@ -58,13 +58,14 @@ def test_demo_refuses_a_missing_checkpoint(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_robosuite_demo_writes_a_joint_level_rollout(tmp_path, capsys):
-    """`ecflow demo --suite robosuite --task Lift` (the oracle's flow by default): the Panda lifts the cube at
-    the joint level; the video's first frame is the scene's render, one frame per 33 ticks."""
+    """`ecflow demo --suite robosuite --task lift` (the oracle's flow by default; task names case aside): the
+    Panda lifts the cube at the joint level; the video's first frame is the scene's render, one frame per 33
+    ticks."""
     pytest.importorskip("robosuite")
     from ecflow_opt.data.video import read_video
     from ecflow_opt.sim.robosuite_scene import RobosuiteScene
 
-    assert cli(["demo", "--suite", "robosuite", "--task", "Lift", "--seed", "2", "--out", str(tmp_path)]) == 0
+    assert cli(["demo", "--suite", "robosuite", "--task", "lift", "--seed", "2", "--out", str(tmp_path)]) == 0
     assert "Lift seed 2: success" in capsys.readouterr().out
     record = json.loads((tmp_path / "Lift_seed2_result.json").read_text())
     assert record["success"] and record["refused_commands"] == 0 and record["code_version"]

@@ -14,6 +14,17 @@ def test_unknown_tasks_are_refused(tmp_path, capsys):
     assert "unknown robosuite tasks" in capsys.readouterr().err
 
 
+def test_task_names_are_taken_case_aside():
+    from ecflow_opt.errors import InvalidInputError
+    from ecflow_opt.eval.selection import parse_robosuite_tasks
+    from ecflow_opt.sim.robosuite_env import robosuite_task_name
+
+    assert parse_robosuite_tasks("lift, DOOR,PickPlaceCan") == ["Lift", "Door", "PickPlaceCan"]
+    assert robosuite_task_name(" pickplacecan ") == "PickPlaceCan"
+    with pytest.raises(InvalidInputError, match="Lift"):
+        robosuite_task_name("lifts")
+
+
 def test_tracking_summary_takes_the_worst_joint_per_episode():
     records = [{"tracking_rms_rad": [0.001, 0.003], "tracking_max_rad": [0.01, 0.002], "refused_commands": 1},
                {"tracking_rms_rad": [0.002, 0.001], "tracking_max_rad": [0.004, 0.003], "saturated_ticks": 7,

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ..errors import InvalidInputError
-from ..sim.robosuite_env import ROBOSUITE_TASKS
+from ..sim.robosuite_env import ROBOSUITE_TASKS, TASKS_BY_LOWER
 from ..sim.tasks import AVDC_CAMERAS, AVDC_TASKS, METAWORLD_CAMERAS, PAPER_TASKS, task_info
 
 
@@ -40,9 +40,9 @@ def parse_cameras(text: str) -> list[str]:
 
 
 def parse_robosuite_tasks(text: str) -> list[str]:
-    """Comma-separated robosuite task names (``"Lift,Door"``), each one of ``ROBOSUITE_TASKS``."""
+    """Comma-separated robosuite task names (``"Lift,Door"``), each one of ``ROBOSUITE_TASKS``, case aside."""
     names = [t.strip() for t in text.split(",") if t.strip()]
-    unknown = [t for t in names if t not in ROBOSUITE_TASKS]
+    unknown = [t for t in names if t.lower() not in TASKS_BY_LOWER]
     if unknown or not names:
         raise InvalidInputError(f"unknown robosuite tasks {unknown}; choose from {', '.join(ROBOSUITE_TASKS)}")
-    return names
+    return [TASKS_BY_LOWER[t.lower()] for t in names]

@@ -19,6 +19,18 @@ ROBOSUITE_INSTALL = ("bash setup.sh, or: pip install --no-deps robosuite==1.5.2 
                      "(robosuite's own pins would pull numpy<2 through mink and a second OpenCV build)")
 
 
+TASKS_BY_LOWER = {t.lower(): t for t in ROBOSUITE_TASKS}
+"""Each task by its name in lower case: the command lines take names case aside."""
+
+
+def robosuite_task_name(name: str) -> str:
+    """The task of ``ROBOSUITE_TASKS`` that ``name`` names, case aside (``"lift"`` → ``"Lift"``)."""
+    found = TASKS_BY_LOWER.get(str(name).strip().lower())
+    if found is None:
+        raise InvalidInputError(f"robosuite task must be one of {ROBOSUITE_TASKS} (case aside), got {name!r}")
+    return found
+
+
 def make_env(task: str, seed: int):
     """A reset robosuite ``task`` with the Panda whose object layout and initial joint noise are fixed by
     ``seed`` (same seed, same layout). No renderer of its own, no episode horizon."""
