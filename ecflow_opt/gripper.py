@@ -128,18 +128,26 @@ def closed_waypoints(flow: Flow, solution: Solution, robot: str | Robot, separat
     fully open, both close at the same separation; ``"relative-gap"``: so, but opening by ``release_ratio``
     of the gap left to full opening, by default ``1 − close_ratio``).
     """
+    robot = load_robot(robot)
+    return closed_from_separations(flow_separations(flow, solution, robot, separation_now), closed_now,
+                                   close_ratio, finger_separation(robot), reading, release_ratio)
+
+
+def closed_from_separations(separations: np.ndarray, closed_now: bool, close_ratio: float, full_m: float,
+                            reading: str = "absolute", release_ratio: float | None = None
+                            ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`closed_waypoints` from the flow's finger ``separations`` at frames 0..T (:func:`flow_separations`,
+    m, NaN where unseen) and the full opening ``full_m``: (closed, seen) at each frame."""
     if reading not in FINGER_READINGS:
         raise InvalidInputError(f"reading must be one of {FINGER_READINGS}, got {reading!r}")
-    robot = load_robot(robot)
-    closure = separation_now - flow_separations(flow, solution, robot, separation_now)
-    seen = np.isfinite(closure)
-    full = finger_separation(robot)
+    now = float(separations[0])
+    closure = now - separations
     if reading in ("relative", "relative-gap"):
-        closed = closed_states_relative(closure, separation_now, closed_now, (1.0 - close_ratio) * full,
-                                        full if reading == "relative-gap" else None, release_ratio)
+        closed = closed_states_relative(closure, now, closed_now, (1.0 - close_ratio) * full_m,
+                                        full_m if reading == "relative-gap" else None, release_ratio)
     else:
-        closed = closed_states(closure, separation_now, closed_now, close_ratio * full)
-    return closed, seen
+        closed = closed_states(closure, now, closed_now, close_ratio * full_m)
+    return closed, np.isfinite(closure)
 
 
 def flow_separations(flow: Flow, solution: Solution, robot: str | Robot, separation_now: float) -> np.ndarray:

@@ -32,7 +32,7 @@ from ..flow import Flow
 from ..free_space import surface_depth
 from ..grasp import along_ray, grasp_from_side, grasp_on_object
 from ..gripper import (
-    closed_waypoints,
+    closed_from_separations,
     closed_while_holding,
     finger_names,
     finger_separation,
@@ -189,10 +189,9 @@ class JointExecutor:
         self.solve_status.append(sol.status)
         if not sol.ok:
             return None
-        now = scene.gripper_separation()
-        closed, seen = closed_waypoints(flow, sol, self.robot, now, self._opening() == CLOSED_M, cfg.close_ratio,
-                                        cfg.finger_reading, cfg.release_share)
-        separations = flow_separations(flow, sol, self.robot, now)
+        separations = flow_separations(flow, sol, self.robot, scene.gripper_separation())
+        closed, seen = closed_from_separations(separations, self._opening() == CLOSED_M, cfg.close_ratio,
+                                               self.full_opening, cfg.finger_reading, cfg.release_share)
         if closed[0]:
             closed = self._held_reading(closed, separations, 0)
         return flow, sol, closed, seen, separations
