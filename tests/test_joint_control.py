@@ -129,10 +129,11 @@ def test_a_plan_beyond_the_limits_is_refused_and_the_arm_stops(lift):
 
 def test_a_plan_into_the_table_trips_the_reflex_and_the_arm_yields(lift):
     """The hand driven 15 cm below the table top: the tracking error passes the reflex threshold, the plan
-    stops (not refused: no limit was broken) and the command comes to rest where the arm is."""
+    stops (not refused: no limit was broken) and the command comes to rest where the arm is; the stop, begun
+    from where the arm is, keeps the error under the tracking bound (braking from the command: 0.054 rad)."""
     from ecflow_opt.ik import solve_ik
     from ecflow_opt.kinematics import frame_poses
-    from ecflow_opt.sim.joint_control import REFLEX_ERROR_RAD, JointController
+    from ecflow_opt.sim.joint_control import REFLEX_ERROR_RAD, TRACKING_BOUND_RAD, JointController
     from ecflow_opt.sim.robosuite_experts import TCP_FRAME
 
     robot = lift.robot
@@ -148,6 +149,8 @@ def test_a_plan_into_the_table_trips_the_reflex_and_the_arm_yields(lift):
         assert control.tracking.reflexes == 1 and control.tracking.refused_commands == 0
         assert np.allclose(control.v_c, 0.0, atol=1e-6)
         assert np.abs(control.q_c - lift.joint_state()[0]).max() < REFLEX_ERROR_RAD  # rested where the arm is
+        assert max(control.tracking.max_rad()) < TRACKING_BOUND_RAD
+        print("MAXERR", max(control.tracking.max_rad()))
         assert frame_poses(robot, lift.joint_state()[0], [TCP_FRAME])[0][2, 3] > table_z - 0.03
     finally:
         lift.set_state(state)
@@ -333,9 +336,12 @@ def test_the_saturation_reflex_trips_earlier_only_with_a_motor_at_its_limit(lift
 
 def test_a_compliant_hold_softens_the_impedance_and_its_reflexes_alike(lift):
     """``hold_stiffness`` s: on ticks with the fingers commanded closed, K_p s ω² and K_d 2ζ√s ω (the damping ratio
-    kept), and the reflexes trip at an error 1/s as large (the same contact force); open, as in free space."""
+    kept), and the reflexes trip at an error 1/s as large (the same contact force) up to the cap under the tracking
+    bound; open, as in free space."""
     from ecflow_opt.dynamics import inverse_dynamics
-    from ecflow_opt.sim.joint_control import REFLEX_ERROR_RAD, JointController
+    from ecflow_opt.sim.joint_control import REFLEX_CAP_RAD, REFLEX_ERROR_RAD, TRACKING_BOUND_RAD, JointController
+
+    assert REFLEX_ERROR_RAD < REFLEX_CAP_RAD < TRACKING_BOUND_RAD
 
     with pytest.raises(InvalidInputError, match="hold_stiffness"):
         JointController(lift, hold_stiffness=0.0)
@@ -351,8 +357,11 @@ def test_a_compliant_hold_softens_the_impedance_and_its_reflexes_alike(lift):
             assert c.send(c.q_c, np.zeros(7), np.zeros(7), opening) and c.compliance == share
     finally:
         lift.set_state(state)
-    for compliance, error, trips in ((s, 0.5 * REFLEX_ERROR_RAD / s, False), (s, 1.5 * REFLEX_ERROR_RAD / s, True),
-                                     (1.0, 1.5 * REFLEX_ERROR_RAD, True)):
+    mild = 0.9  # 1/s larger thresholds below the cap
+    for compliance, error, trips in ((mild, 0.98 * REFLEX_ERROR_RAD / mild, False),
+                                     (mild, 1.02 * REFLEX_ERROR_RAD / mild, True),
+                                     (1.0, 1.5 * REFLEX_ERROR_RAD, True), (1.0, 0.98 * REFLEX_ERROR_RAD, False),
+                                     (s, 0.98 * REFLEX_CAP_RAD, False), (s, 1.02 * REFLEX_CAP_RAD, True)):
         c.compliance = compliance
         c.tracking.errors.append(np.r_[error, np.zeros(6)])
-        assert c._pressed() is trips
+        assert c._pressed() is trips, (compliance, error)

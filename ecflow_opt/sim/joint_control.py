@@ -16,9 +16,12 @@ Each control tick (period Δt):
 
 A **compliant hold** (``hold_stiffness`` s < 1): on ticks whose fingers are commanded closed, K_p = s ω² and
 K_d = 2ζ√s ω (the same damping ratio), and the reflexes' error thresholds grow by 1/s, so that they trip at the
-same contact force. A hand gripping a mechanism (a lever on its axis) cannot follow a planned path that departs
-from the mechanism's own by millimetres without pressing on it: a stiff hold saturates the wrist's motors
-(docs/robosuite.md, "The hand's roll on Door").
+same contact force, up to :data:`REFLEX_CAP_RAD`. A hand gripping a mechanism (a lever on its axis) cannot follow
+a planned path that departs from the mechanism's own by millimetres without pressing on it: a stiff hold
+saturates the wrist's motors (docs/robosuite.md, "The hand's roll on Door").
+
+A **reflex** stops the plan from where the arm is, and yields again wherever the arm, pushed on past its motors'
+range, runs a reflex's error ahead of the stop: the error stays under :data:`TRACKING_BOUND_RAD`.
 """
 
 from __future__ import annotations
@@ -50,6 +53,14 @@ SATURATED_REFLEX_RAD = 0.006
 reflex too: past free-space tracking with a motor at its limit, the arm is pressed on something it cannot move,
 and braking from the plans' speed adds about 0.015 rad before the stop holds (a Franka stops on a torque
 limit as on a collision)."""
+MAX_YIELDS = 20
+"""A reflex's stop begins again from where the arm is at most this many times (an arm pushed on for good)."""
+TRACKING_BOUND_RAD = 0.02
+"""The tracking error the executor keeps under on every joint (issue 21's bound)."""
+REFLEX_CAP_RAD = 0.018
+"""No reflex threshold, however compliant the hold, lies above this: a reflex trips at most one tick's growth
+(under 0.001 rad at the plans' speeds) past it, and its stop begins where the arm is, so the error stays under
+:data:`TRACKING_BOUND_RAD`."""
 
 
 def inside_limits(robot: Robot, q: np.ndarray, margin_rad: float) -> np.ndarray:
@@ -226,29 +237,54 @@ class JointController:
         for _ in range(int(ticks)):
             self.send(self.q_c, zero, zero, opening)
 
-    def _come_to_rest(self, opening: float, at: np.ndarray | None = None) -> bool:
+    def _come_to_rest(self, opening: float, at: np.ndarray | None = None, yielding: bool = False) -> bool:
         """Send Ruckig's jerk-limited stop from the last command (:func:`_stop_move`); False at its first refused
-        command (what follows it was computed from a command that was not sent). At rest already: True."""
-        moving = np.max(np.abs(self.v_c)) > REST_TOLERANCE or np.max(np.abs(self.a_c)) > REST_TOLERANCE
-        if at is None and not moving:
-            return True
-        for state in _stop_move(self.robot, self.dt, self.q_c, self.v_c, self.a_c, at):
-            if not self.send(*state, opening):
-                return False
+        command (what follows it was computed from a command that was not sent). At rest already: True.
+        ``yielding``: on a tick whose error trips the reflex, the stop begins again from where the arm is
+        (:meth:`_yield`), up to :data:`MAX_YIELDS` times."""
+        for _ in range(MAX_YIELDS + 1):
+            moving = np.max(np.abs(self.v_c)) > REST_TOLERANCE or np.max(np.abs(self.a_c)) > REST_TOLERANCE
+            if at is None and not moving:
+                return True
+            pressed = False
+            for state in _stop_move(self.robot, self.dt, self.q_c, self.v_c, self.a_c, at):
+                if not self.send(*state, opening):
+                    return False
+                if yielding and self._pressed():
+                    pressed = True
+                    break
+            if not pressed:
+                return True
+            self._yield()
+            at = None if at is None else self.q_c
         return True
 
+    def _yield(self) -> None:
+        """The command moved to where the arm is (measured q, q̇, inside the limits; the command's q̈ kept, so
+        the jerk stays bounded)."""
+        q, v = self.scene.joint_state()[:2]
+        self.q_c = np.clip(q, self.robot.lower, self.robot.upper)
+        self.v_c = np.clip(v, -self.robot.velocity_limit, self.robot.velocity_limit)
+
     def _stop(self, opening: float, yield_: bool) -> None:
-        """Ruckig's jerk-limited stop from the last command; pressed against something (``yield_``), the command
-        then moves, jerk-limited, back to where the arm is, so that it stops pressing."""
-        if self._come_to_rest(opening) and yield_:
-            self._come_to_rest(opening, self.scene.joint_state()[0])
+        """Ruckig's jerk-limited stop from the last command. Pressed against something (``yield_``), the stop
+        begins from where the arm is instead, and again wherever the arm, pushed on past its motors' range,
+        runs a reflex's error from it: a stop braking from the command would press on through the contact,
+        0.007-0.02 rad past the reflex's error, before it held. The command then moves, jerk-limited, back to
+        where the arm is, so that it stops pressing."""
+        if yield_:
+            self._yield()
+        if self._come_to_rest(opening, yielding=yield_) and yield_:
+            self._come_to_rest(opening, self.scene.joint_state()[0], yielding=True)
 
     def _pressed(self) -> bool:
-        """Whether the last tick's error, times the tick's stiffness share (a compliant hold's 1/s larger error is
-        the same force), trips the reflex: past ``reflex_rad``, or (``saturation_reflex``) past
-        :data:`SATURATED_REFLEX_RAD` with the torque saturated."""
-        error = float(np.max(np.abs(self.tracking.errors[-1]))) * self.compliance  # the same force, held or not
-        return error > self.reflex_rad or (self.saturation_reflex and self.saturated and error > SATURATED_REFLEX_RAD)
+        """Whether the last tick's error trips the reflex: past ``reflex_rad``, or (``saturation_reflex``) past
+        :data:`SATURATED_REFLEX_RAD` with the torque saturated, each divided by the tick's stiffness share (a
+        compliant hold's 1/s larger error is the same force) and capped at :data:`REFLEX_CAP_RAD`."""
+        error = float(np.max(np.abs(self.tracking.errors[-1])))
+        over = min(self.reflex_rad / self.compliance, REFLEX_CAP_RAD)
+        saturated = min(SATURATED_REFLEX_RAD / self.compliance, REFLEX_CAP_RAD)
+        return error > over or (self.saturation_reflex and self.saturated and error > saturated)
 
     def follow(self, trajectory: JointTrajectory, opening) -> bool:
         """Execute ``trajectory`` (from the last command, at rest) as jerk-limited commands (:func:`jerk_limited`),
