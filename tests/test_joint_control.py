@@ -297,6 +297,28 @@ def test_a_stopped_plan_keeps_the_fingers_as_they_were_and_an_unreachable_grasp_
     executor._follow(np.stack([c.q_c, c.q_c]), np.zeros(2, dtype=bool))  # fingers open again, for the others
 
 
+def test_a_plan_stopped_with_the_fingers_open_returns_the_arm_to_its_start(lift):
+    """``retry_stopped``: a plan that failed with the fingers open (here a move stopped away from the start) ends
+    with the arm back where the episode began, every command within the limits; one that failed holding
+    something (fingers commanded closed) stays where it stopped; off, nothing moves after the failure."""
+    from ecflow_opt.sim.joint_executor import JointExecutor, JointExecutorConfig
+
+    for retry, closed, home in ((True, False, True), (True, True, False), (False, False, False)):
+        executor = JointExecutor(lift, lambda scene: None, JointExecutorConfig(retry_stopped=retry))
+        c = executor.controller
+        away = executor.home + np.r_[0.1, -0.1, 0.0, 0.1, 0.0, 0.0, 0.0]
+
+        def stopped(c=c, away=away, closed=closed, executor=executor):  # a plan whose move failed away from home
+            executor._follow(np.stack([c.q_c, away]), np.full(2, closed))
+            return False
+
+        executor._plan_and_run = stopped
+        assert not executor.plan_and_run()
+        assert np.allclose(c.q_c, executor.home if home else away, atol=1e-6), (retry, closed)
+        assert c.tracking.refused_commands == 0 and c.tracking.state_violations == 0
+        executor._follow(np.stack([c.q_c, executor.home]), np.zeros(2, dtype=bool))  # back, open, for the others
+
+
 def test_a_grip_lost_opens_the_fingers_and_returns_the_arm_before_the_next_plan(lift):
     """``retry_lost``: a plan that would start with the gripper commanded closed on nothing (Lift's cube not
     held) asks for no flow: the fingers open where the hand is and the arm returns to where the episode began;

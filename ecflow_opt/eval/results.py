@@ -14,8 +14,8 @@ ROBOSUITE_SETTINGS = ("flow", "checkpoint", "train_data", "ddim_steps", "samples
                       "height", "horizon", "points", "perception", "max_seconds", "max_plans",
                       "after_grasp", "grasp_search_m", "free_space", "grasp_ray", "side_grasp", "finger_reading",
                       "close_ratio", "release_ratio",
-                      "retry_missed", "retry_lost", "retry_as_started", "saturation_reflex", "release_past_held",
-                      "hold_stiffness")
+                      "retry_missed", "retry_lost", "retry_stopped", "retry_as_started", "saturation_reflex",
+                      "release_past_held", "hold_stiffness")
 """A robosuite episode's settings."""
 # settings added after results were first written: what records without them ran with
 _SETTING_DEFAULTS = {"sampling": "links", "checkpoint": None, "train_data": None, "ddim_steps": 5,
@@ -23,7 +23,7 @@ _SETTING_DEFAULTS = {"sampling": "links", "checkpoint": None, "train_data": None
                      "snap_grasp": 0.0, "perception": "ideal", "after_grasp": "replan",
                      "grasp_search_m": 0.0, "free_space": False, "grasp_ray": False, "side_grasp": False,
                      "finger_reading": "absolute", "close_ratio": 0.8, "release_ratio": None,
-                     "retry_missed": False, "retry_lost": False, "retry_as_started": False,
+                     "retry_missed": False, "retry_lost": False, "retry_stopped": False, "retry_as_started": False,
                      "saturation_reflex": False, "release_past_held": False, "hold_stiffness": 1.0}
 _OLD_NAMES = {"balanced": "links", "area": "uniform"}  # the first names of the sampling settings
 

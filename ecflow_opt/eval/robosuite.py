@@ -118,6 +118,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--retry-lost", dest="retry_lost", action="store_true",
                    help="where a plan starts with the gripper closed on nothing (what it held slipped out), open, "
                         "return to the start and plan again")
+    p.add_argument("--retry-stopped", dest="retry_stopped", action="store_true",
+                   help="after a plan that failed with the fingers open (a stopped move, a failed solve), return to "
+                        "the start and plan again")
     p.add_argument("--retry-as-started", dest="retry_as_started", action="store_true",
                    help="a retry also returns the fingers to the separation they began at (half open), as the demos "
                         "begin")

@@ -208,7 +208,14 @@ class JointExecutor:
         return out
 
     def plan_and_run(self) -> bool:
-        """One plan, executed; False when its solve failed or a command was refused."""
+        """One plan, executed; False when its solve failed or a move was stopped (refused or a reflex), the arm
+        then returned to where the episode began where ``retry_stopped`` asks for it and the fingers are open."""
+        ok = self._plan_and_run()
+        if not ok and self.config.retry_stopped and self._opening() != CLOSED_M:
+            self._back_home(hold_open=False)
+        return ok
+
+    def _plan_and_run(self) -> bool:
         cfg, c = self.config, self.controller
         if cfg.retry_lost and self._lost():
             return self._back_home()
@@ -268,15 +275,15 @@ class JointExecutor:
         self.lost_grips += int(lost)
         return lost
 
-    def _back_home(self, out: Leg | None = None) -> bool:
+    def _back_home(self, out: Leg | None = None, hold_open: bool = True) -> bool:
         """After a missed grasp the hand out to ``out`` (open), after a lost grip (``out`` None) the fingers
-        opened where the hand is; then the arm to where the episode began, and with ``retry_as_started`` the
-        fingers to the separation they began at."""
+        opened where the hand is (``hold_open``); then the arm to where the episode began, and with
+        ``retry_as_started`` the fingers to the separation they began at."""
         c, cfg = self.controller, self.config
-        if out is None:
-            c.hold(cfg.settle_ticks, OPEN_M)
-        elif not run_legs(c, [out], cfg.approach_scale, LIMIT_MARGIN_RAD):
+        if out is not None and not run_legs(c, [out], cfg.approach_scale, LIMIT_MARGIN_RAD):
             return False
+        if out is None and hold_open:
+            c.hold(cfg.settle_ticks, OPEN_M)
         fingers = self.start_separation if cfg.retry_as_started else OPEN_M
         return self._follow(np.stack([c.q_c, self.home]), np.zeros(2, dtype=bool), fingers)
 

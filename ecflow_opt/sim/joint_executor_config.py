@@ -65,7 +65,11 @@ class JointExecutorConfig:
             :data:`MISSED_GRASP_M` at the start of a plan: what it held slipped out) is retried as a missed
             one: the fingers open where the hand is, the arm returns to where the episode began and the next
             plan is asked from there.
-        retry_as_started: a retry (``retry_missed``, ``retry_lost``) also returns the fingers to the separation
+        retry_stopped: a plan that failed with the fingers open (a reflex stopped its approach or its move, a
+            grasp lay out of reach, its solve failed) is retried as a missed grasp: the arm returns to where
+            the episode began and the next plan is asked from there, not from where the arm stopped, a state
+            the demos never show.
+        retry_as_started: a retry (``retry_missed``, ``retry_lost``, ``retry_stopped``) also returns the fingers to the separation
             they began the episode at (the Panda's half-open 4.2 cm, as every demo begins), not fully open.
         saturation_reflex: the reflex also trips where a tick's torque saturates with the tracking error past
             :data:`~ecflow_opt.sim.joint_control.SATURATED_REFLEX_RAD` (the arm pressed on what its motors
@@ -100,6 +104,7 @@ class JointExecutorConfig:
     side_grasp: bool = False
     retry_missed: bool = False
     retry_lost: bool = False
+    retry_stopped: bool = False
     retry_as_started: bool = False
     saturation_reflex: bool = False
     release_past_held: bool = False
