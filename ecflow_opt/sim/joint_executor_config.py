@@ -69,8 +69,9 @@ class JointExecutorConfig:
             grasp lay out of reach, its solve failed) is retried as a missed grasp: the arm returns to where
             the episode began and the next plan is asked from there, not from where the arm stopped, a state
             the demos never show.
-        retry_as_started: a retry (``retry_missed``, ``retry_lost``, ``retry_stopped``) also returns the fingers to the separation
-            they began the episode at (the Panda's half-open 4.2 cm, as every demo begins), not fully open.
+        retry_as_started: a retry (``retry_missed``, ``retry_lost``, ``retry_stopped``) also returns the
+            fingers to the separation they began the episode at (the Panda's half-open 4.2 cm, as every demo
+            begins), not fully open.
         saturation_reflex: the reflex also trips where a tick's torque saturates with the tracking error past
             :data:`~ecflow_opt.sim.joint_control.SATURATED_REFLEX_RAD` (the arm pressed on what its motors
             cannot move: stopped early, the braking stays within the tracking bound).
