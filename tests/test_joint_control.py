@@ -39,6 +39,26 @@ def test_jerk_limited_commands_keep_every_limit(franka, rng):
         assert np.allclose(np.diff(q, axis=0) / DT, 0.5 * (v[1:] + v[:-1]), atol=0.05 * franka.velocity_limit.max())
 
 
+def test_a_plan_is_cut_before_a_joint_step_no_demo_could_make(franka):
+    """``feasible_frames``: with frames at most 1.04 s apart, a 4.3 rad step of joint 7 (a flipped wrist,
+    beyond its 2.61 rad/s times 1.04 s) at frame 6 leaves frames 1-5; at frame 1, none; steps within every
+    joint's velocity limit times the interval, or no interval, leave the plan whole (None)."""
+    from ecflow_opt.sim.joint_executor import feasible_frames
+
+    rng = np.random.default_rng(0)
+    steps = rng.uniform(-0.3, 0.3, (8, 7))
+    plan = lambda s: np.cumsum(np.vstack([np.zeros(7), s]), axis=0)  # noqa: E731
+    assert feasible_frames(plan(steps), franka, 1.04) is None and feasible_frames(plan(steps), franka, None) is None
+    flipped = steps.copy()
+    flipped[5, 6] = -4.3
+    assert feasible_frames(plan(flipped), franka, 1.04) == 5
+    assert feasible_frames(plan(flipped), franka, 2.0) is None  # 4.3 rad within 2.61 rad/s for 2 s
+    flipped[0, 0] = 0.99 * franka.velocity_limit[0] * 1.04  # just within: frame 1 kept
+    assert feasible_frames(plan(flipped), franka, 1.04) == 5
+    flipped[0, 0] = 1.01 * franka.velocity_limit[0] * 1.04
+    assert feasible_frames(plan(flipped), franka, 1.04) == 0
+
+
 def test_limit_violations_name_each_limit(franka):
     n, z = franka.n_dof, np.zeros(franka.n_dof)
     q = 0.5 * (franka.lower + franka.upper)

@@ -102,3 +102,16 @@ def test_bad_requests(dataset):
         FlowTrainingSet(dataset, start="middle")
     with pytest.raises(IndexError):
         FlowTrainingSet(dataset)[5]
+
+
+def test_the_longest_frame_interval_is_that_of_a_sample_spanning_an_episode(dataset):
+    """Over episodes of 20 and 31 frames at 80 fps, T = 8: the 31-frame episode's samples from frame 0 step
+    round(30 j / 8), at most 4 frames, so 4 / 80 s; the same as the training set's own frame indices give."""
+    from ecflow_opt.data.training import longest_frame_interval_s
+
+    assert longest_frame_interval_s(dataset, 8) == pytest.approx(4 / 80)
+    view = FlowTrainingSet(dataset, horizon=8, n_points=8)
+    gaps = [np.diff(view.frame_indices(ep.n_frames, 0)).max() / ep.fps for ep in dataset]
+    assert longest_frame_interval_s(dataset, 8) == pytest.approx(max(gaps))
+    with pytest.raises(InvalidInputError, match="horizon"):
+        longest_frame_interval_s(dataset, 0)

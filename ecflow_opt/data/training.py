@@ -26,6 +26,21 @@ from ..errors import InvalidInputError, MissingDependencyError
 
 STARTS = ("first", "random", "mixed")
 
+
+def longest_frame_interval_s(dataset, horizon: int = 8) -> float:
+    """The longest time between two of a sample's T+1 frames over the episodes of ``dataset`` (a
+    :class:`~ecflow_opt.data.store.FlowDataset`), in s: a sample from frame 0 spans the whole episode, so
+    max_e max_j (k_{j+1} − k_j) / fps_e. A learned flow's frames lie no farther apart than this, and no joint of
+    the demos' arm moved farther between two of them than its velocity limit times it."""
+    if int(horizon) != horizon or horizon < 1:
+        raise InvalidInputError(f"horizon must be a positive integer, got {horizon}")
+    gaps = [np.diff(np.round(np.linspace(0, ep.n_frames - 1, int(horizon) + 1))).max() / ep.fps
+            for ep in dataset]
+    if not gaps:
+        raise InvalidInputError("the dataset has no episodes")
+    return float(max(gaps))
+
+
 try:
     import torch
     from torch.utils.data import Dataset

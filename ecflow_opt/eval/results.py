@@ -13,7 +13,7 @@ SETTINGS = ("flow", "mode", "gripper", "camera", "width", "height", "horizon", "
 ROBOSUITE_SETTINGS = ("flow", "checkpoint", "train_data", "ddim_steps", "samples", "select", "mode", "camera", "width",
                       "height", "horizon", "points", "perception", "max_seconds", "max_plans",
                       "after_grasp", "grasp_search_m", "free_space", "grasp_ray", "side_grasp", "finger_reading",
-                      "close_ratio", "release_ratio",
+                      "close_ratio", "release_ratio", "frame_interval_s",
                       "retry_missed", "retry_lost", "retry_stopped", "retry_as_started", "saturation_reflex",
                       "release_past_held", "hold_stiffness")
 """A robosuite episode's settings."""
@@ -22,7 +22,7 @@ _SETTING_DEFAULTS = {"sampling": "links", "checkpoint": None, "train_data": None
                      "point_filter": "on", "samples": 1, "select": "mean",
                      "snap_grasp": 0.0, "perception": "ideal", "after_grasp": "replan",
                      "grasp_search_m": 0.0, "free_space": False, "grasp_ray": False, "side_grasp": False,
-                     "finger_reading": "absolute", "close_ratio": 0.8, "release_ratio": None,
+                     "finger_reading": "absolute", "close_ratio": 0.8, "release_ratio": None, "frame_interval_s": None,
                      "retry_missed": False, "retry_lost": False, "retry_stopped": False, "retry_as_started": False,
                      "saturation_reflex": False, "release_past_held": False, "hold_stiffness": 1.0}
 _OLD_NAMES = {"balanced": "links", "area": "uniform"}  # the first names of the sampling settings

@@ -118,6 +118,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--retry-lost", dest="retry_lost", action="store_true",
                    help="where a plan starts with the gripper closed on nothing (what it held slipped out), open, "
                         "return to the start and plan again")
+    p.add_argument("--frame-interval-s", dest="frame_interval_s", type=float, default=None,
+                   help="the longest time between two flow frames in the training demos (s; ecflow_opt.data."
+                        "training.longest_frame_interval_s): plans are cut before a joint step no demo could make")
     p.add_argument("--retry-stopped", dest="retry_stopped", action="store_true",
                    help="after a plan that failed with the fingers open (a stopped move, a failed solve), return to "
                         "the start and plan again")

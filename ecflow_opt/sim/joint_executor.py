@@ -66,6 +66,18 @@ def trusted_frames(sol) -> int | None:
     return bad - 1 if bad is not None and bad > 1 else None
 
 
+def feasible_frames(waypoints: np.ndarray, robot, interval_s: float | None) -> int | None:
+    """The frames 1..k of a plan before the first whose joint step from the one before exceeds, on some joint,
+    its velocity limit times ``interval_s`` (the longest time between two of the flow's frames in the demos): a
+    step no demo's arm could have made (a solve flipping the wrist, 3.8-4.3 rad between two frames: robosuite
+    validation PickPlaceCan seeds 25, 28, 36 and 38). None where every step could be made (or no
+    ``interval_s``); 0 where the first cannot."""
+    if interval_s is None:
+        return None
+    jumps = np.any(np.abs(np.diff(waypoints, axis=0)) > robot.velocity_limit * interval_s, axis=1)
+    return int(np.argmax(jumps)) if jumps.any() else None
+
+
 def grasp_point(tcps: np.ndarray, last_open: int, first_closed: int, rise_m: float = GRASP_RISE_M) -> np.ndarray:
     """Where the fingers closed, from the tool centre points of a plan whose gripper is open at waypoint
     ``last_open`` and closed at ``first_closed``: the sparse frames rarely catch the moment, so at the lowest
@@ -181,13 +193,10 @@ class JointExecutor:
         solve = self._solver()
         flow, sol = best_reproduced(flows, solve)
         self.first_flow = self.first_flow or flow
-        keep = None if sol.ok else trusted_frames(sol)
-        if keep is not None:  # plan the frames that can be trusted
-            flow = flow.truncated(keep)
-            sol = solve(flow)
+        flow, sol = self._executable(flow, sol, solve)
         self.flow_s, self.solve_s = self.flow_s + t1 - t0, self.solve_s + time.perf_counter() - t1
-        self.solve_status.append(sol.status)
-        if not sol.ok:
+        self.solve_status.append("a joint step no demo could make at frame 1" if sol is None else sol.status)
+        if sol is None or not sol.ok:
             return None
         separations = flow_separations(flow, sol, self.robot, scene.gripper_separation())
         closed, seen = closed_from_separations(separations, self._opening() == CLOSED_M, cfg.close_ratio,
@@ -195,6 +204,22 @@ class JointExecutor:
         if closed[0]:
             closed = self._held_reading(closed, separations, 0)
         return flow, sol, closed, seen, separations
+
+    def _executable(self, flow: Flow, sol, solve: Callable[[Flow], object]) -> tuple[Flow, object]:
+        """The flow and solve of the frames that can be executed: where the solve failed, those before its
+        first bad frame (:func:`trusted_frames`); then those before a joint step no demo could make
+        (:func:`feasible_frames`), the solve None where even the first could not be made."""
+        keep = None if sol.ok else trusted_frames(sol)
+        if keep is not None:
+            flow = flow.truncated(keep)
+            sol = solve(flow)
+        feasible = feasible_frames(sol.waypoints, self.robot, self.config.frame_interval_s) if sol.ok else None
+        if feasible == 0:
+            return flow, None
+        if feasible is not None:
+            flow = flow.truncated(feasible)
+            sol = solve(flow)
+        return flow, sol
 
     def _held_reading(self, closed: np.ndarray, separations: np.ndarray, w: int) -> np.ndarray:
         """``closed`` with its waypoints from ``w`` on read as fingers holding what they hold now

@@ -65,6 +65,10 @@ class JointExecutorConfig:
             :data:`MISSED_GRASP_M` at the start of a plan: what it held slipped out) is retried as a missed
             one: the fingers open where the hand is, the arm returns to where the episode began and the next
             plan is asked from there.
+        frame_interval_s: the longest time between two of the flow's frames in the demos the model learned
+            from (s; :func:`~ecflow_opt.data.training.longest_frame_interval_s`): a plan's frames are cut before
+            the first whose joint step exceeds the velocity limit times it
+            (:func:`~ecflow_opt.sim.joint_executor.feasible_frames`; None: never).
         retry_stopped: a plan that failed with the fingers open (a reflex stopped its approach or its move, a
             grasp lay out of reach, its solve failed) is retried as a missed grasp: the arm returns to where
             the episode began and the next plan is asked from there, not from where the arm stopped, a state
@@ -105,6 +109,7 @@ class JointExecutorConfig:
     side_grasp: bool = False
     retry_missed: bool = False
     retry_lost: bool = False
+    frame_interval_s: float | None = None
     retry_stopped: bool = False
     retry_as_started: bool = False
     saturation_reflex: bool = False
@@ -127,7 +132,8 @@ class JointExecutorConfig:
         if self.max_plans < 1 or self.max_seconds <= 0 or not 0 < self.plan_scale <= 1 \
                 or not 0 < self.approach_scale <= 1 or not self.grasp_search_m >= 0 \
                 or not 0 < self.hold_stiffness <= 1 or not 0 < self.close_ratio < 1 \
-                or not 0 < self.release_share < 1:
+                or not 0 < self.release_share < 1 \
+                or not (self.frame_interval_s is None or self.frame_interval_s > 0):
             raise InvalidInputError("max_plans >= 1, max_seconds > 0, plan_scale, approach_scale and hold_stiffness "
-                                    "in (0, 1], close_ratio and release_ratio in (0, 1) and grasp_search_m >= 0 "
-                                    "are required")
+                                    "in (0, 1], close_ratio and release_ratio in (0, 1), grasp_search_m >= 0 "
+                                    "and frame_interval_s > 0 are required")
