@@ -407,3 +407,24 @@ def test_a_compliant_hold_softens_the_impedance_and_its_reflexes_alike(lift):
         c.compliance = compliance
         c.tracking.errors.append(np.r_[error, np.zeros(6)])
         assert c._pressed() is trips, (compliance, error)
+
+
+def test_a_command_yielding_to_the_arm_stays_inside_the_limits(lift):
+    """``_yield``: an arm pushed past joint 7's lower limit and past every velocity limit leaves the command
+    ``YIELD_MARGIN_RAD`` inside the position limit and on the velocity limits, its acceleration kept."""
+    from types import SimpleNamespace
+
+    from ecflow_opt.sim.joint_control import YIELD_MARGIN_RAD, JointController
+
+    c = JointController(lift)
+    robot = lift.robot
+    q, v, a = (np.array(x, dtype=float) for x in lift.joint_state())
+    q[6] = robot.lower[6] - 1e-4
+    c.a_c = np.full(7, 0.5)
+    c.scene = SimpleNamespace(joint_state=lambda: (q, -2.0 * robot.velocity_limit, a))
+    c._yield()
+    assert c.q_c[6] == pytest.approx(robot.lower[6] + YIELD_MARGIN_RAD)
+    np.testing.assert_allclose(c.v_c, -robot.velocity_limit)
+    np.testing.assert_allclose(c.a_c, 0.5)
+    np.testing.assert_allclose(c.q_c[:6], np.clip(q[:6], robot.lower[:6] + YIELD_MARGIN_RAD,
+                                                  robot.upper[:6] - YIELD_MARGIN_RAD))

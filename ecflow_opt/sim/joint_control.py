@@ -55,6 +55,10 @@ and braking from the plans' speed adds about 0.015 rad before the stop holds (a 
 limit as on a collision)."""
 MAX_YIELDS = 20
 """A reflex's stop begins again from where the arm is at most this many times (an arm pushed on for good)."""
+YIELD_MARGIN_RAD = 0.005
+"""A command yielding to the arm stays this far inside the position limits: one on a limit leaves the next
+plan's first commands there, and a compliant hold lags past it (by 0.0045 rad, PickPlaceCan validation seed
+28 with four draws a plan, joint 7), while the reflex's own threshold lies well above it."""
 TRACKING_BOUND_RAD = 0.02
 """The tracking error the executor keeps under on every joint (issue 21's bound)."""
 REFLEX_CAP_RAD = 0.018
@@ -260,10 +264,10 @@ class JointController:
         return True
 
     def _yield(self) -> None:
-        """The command moved to where the arm is (measured q, q̇, inside the limits; the command's q̈ kept, so
-        the jerk stays bounded)."""
+        """The command moved to where the arm is (measured q, q̇; q at least :data:`YIELD_MARGIN_RAD` inside the
+        position limits, q̇ within its limits; the command's q̈ kept, so the jerk stays bounded)."""
         q, v = self.scene.joint_state()[:2]
-        self.q_c = np.clip(q, self.robot.lower, self.robot.upper)
+        self.q_c = inside_limits(self.robot, q, YIELD_MARGIN_RAD)
         self.v_c = np.clip(v, -self.robot.velocity_limit, self.robot.velocity_limit)
 
     def _stop(self, opening: float, yield_: bool) -> None:
@@ -275,7 +279,8 @@ class JointController:
         if yield_:
             self._yield()
         if self._come_to_rest(opening, yielding=yield_) and yield_:
-            self._come_to_rest(opening, self.scene.joint_state()[0], yielding=True)
+            here = inside_limits(self.robot, self.scene.joint_state()[0], YIELD_MARGIN_RAD)
+            self._come_to_rest(opening, here, yielding=True)
 
     def _pressed(self) -> bool:
         """Whether the last tick's error trips the reflex: past ``reflex_rad``, or (``saturation_reflex``) past
