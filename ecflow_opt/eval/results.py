@@ -13,7 +13,7 @@ SETTINGS = ("flow", "mode", "gripper", "camera", "width", "height", "horizon", "
 ROBOSUITE_SETTINGS = ("flow", "checkpoint", "train_data", "ddim_steps", "samples", "select", "mode", "camera", "width",
                       "height", "horizon", "points", "perception", "max_seconds", "max_plans",
                       "after_grasp", "grasp_search_m", "free_space", "grasp_ray", "side_grasp", "finger_reading",
-                      "close_ratio", "release_ratio", "frame_interval_s",
+                      "close_ratio", "release_ratio", "frame_interval_s", "approach_scale",
                       "retry_missed", "retry_lost", "retry_stopped", "retry_as_started", "saturation_reflex",
                       "release_past_held", "hold_stiffness")
 """A robosuite episode's settings."""

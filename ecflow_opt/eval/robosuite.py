@@ -27,7 +27,7 @@ from ..errors import InvalidInputError
 from ..gripper import FINGER_READINGS
 from ..parallel import add_executor_arguments, check_executor
 from ..provenance import code_version
-from ..sim.joint_executor_config import AFTER_GRASP
+from ..sim.joint_executor_config import AFTER_GRASP, APPROACH_SCALE
 from ..sim.mujoco_scene import PERCEPTIONS
 from ..sim.robosuite_env import ROBOSUITE_TASKS
 from .flow_sources import add_flow_arguments, check_flow_arguments, checkpoint_sha256, flow_source
@@ -118,6 +118,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--retry-lost", dest="retry_lost", action="store_true",
                    help="where a plan starts with the gripper closed on nothing (what it held slipped out), open, "
                         "return to the start and plan again")
+    p.add_argument("--approach-scale", dest="approach_scale", type=float, default=APPROACH_SCALE,
+                   help=f"the fraction of the limits for a grasp's last 10 cm and its way back out (default "
+                        f"{APPROACH_SCALE})")
     p.add_argument("--frame-interval-s", dest="frame_interval_s", type=float, default=None,
                    help="the longest time between two flow frames in the training demos (s; ecflow_opt.data."
                         "training.longest_frame_interval_s): plans are cut before a joint step no demo could make")
