@@ -274,7 +274,7 @@ class JointController:
         """Ruckig's jerk-limited stop from the last command. Pressed against something (``yield_``), the stop
         begins from where the arm is instead, and again wherever the arm, pushed on past its motors' range,
         runs a reflex's error from it: a stop braking from the command would press on through the contact,
-        0.007-0.02 rad past the reflex's error, before it held. The command then moves, jerk-limited, back to
+        0.006-0.024 rad past the reflex's error, before it held. The command then moves, jerk-limited, back to
         where the arm is, so that it stops pressing."""
         if yield_:
             self._yield()
