@@ -2,7 +2,8 @@
 
 Per plan: ``solve_horizon`` on the scene's robot gives joint waypoints q_0..q_T (the fingers kept out of the
 arm's fit; only up to the frame before the robot leaves the view or the flow stops being a rigid motion of the
-arm, where it does: :func:`trusted_frames`), the flow's finger motion whether the gripper is closed at each of
+arm, where it does: :func:`trusted_frames`; with ``frame_interval_s``, only up to the frame before a joint step no
+demo's arm could have made: :func:`feasible_frames`), the flow's finger motion whether the gripper is closed at each of
 them (:func:`ecflow_opt.gripper.closed_waypoints`; with ``release_past_held``, fingers that hold something open
 only past it), TOPP-RA the trajectory and the
 :class:`~ecflow_opt.sim.joint_control.JointController` the torques. Where the gripper must close while it is
@@ -15,7 +16,8 @@ the grasp is placed on the axis of the object the depth sensor shows there, half
 (:func:`ecflow_opt.grasp.grasp_on_object`), and approached straight down; from the side (``side_grasp``), on
 the centre of the face ahead of the hand (:func:`ecflow_opt.grasp.grasp_from_side`). A grasp out of the arm's
 reach fails its plan; a plan stopped by the reflex keeps the fingers as they were. A grasp that closed on nothing
-may be retried from the episode's start (``retry_missed``), and so may a grip lost since (``retry_lost``).
+may be retried from the episode's start (``retry_missed``), and so may a grip lost since (``retry_lost``) and a
+plan that failed with the fingers open (``retry_stopped``).
 Every waypoint and grasp goal stays :data:`LIMIT_MARGIN_RAD` inside the position limits. The episode replans
 after each plan, up to ``max_plans``.
 """
@@ -241,6 +243,7 @@ class JointExecutor:
         return ok
 
     def _plan_and_run(self) -> bool:
+        """One plan, executed (:meth:`plan_and_run`) without the retry of a failed one."""
         cfg, c = self.config, self.controller
         if cfg.retry_lost and self._lost():
             return self._back_home()
