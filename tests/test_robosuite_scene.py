@@ -87,11 +87,11 @@ def test_the_depth_sensor_sees_no_visualisation_site(scene):
     """robosuite draws the gripper's axis down to the table (``grip_site_cylinder``, a site): its RGB and a
     render with sites show it, the depth render does not; away from it the two depths agree."""
     sensed = scene.render_depth()
-    scene._depth_options.sitegroup[:] = 1
+    scene._sensor_options.sitegroup[:] = 1
     try:
         with_sites = scene.render_depth()
     finally:
-        scene._depth_options.sitegroup[:] = 0
+        scene._sensor_options.sitegroup[:] = 0
     drawn = np.abs(with_sites - sensed) > 1e-4
     assert drawn.sum() > 50  # the site is there to be drawn
     assert np.all(with_sites[drawn] < sensed[drawn])  # in front of what lies behind it

@@ -82,7 +82,8 @@ class MujocoScene:
     hidden_groups: tuple[int, ...] = ()
     """Geom groups the camera does not show (e.g. collision geoms)."""
     depth_shows_sites = True
-    """Whether depth renders show the model's visible sites (visualisation aids, no surface a sensor sees)."""
+    """Whether depth and segmentation renders show the model's visible sites (visualisation aids: no surface a
+    sensor sees, and in a segmentation they would hide the geoms behind them)."""
 
     def _attach(self, model, data, robot: Robot, robot_root: str, camera: str, width: int, height: int,
                 perception: str, sensor: DepthSensor | None, render_with: MujocoScene | None) -> None:
@@ -94,10 +95,10 @@ class MujocoScene:
         self.camera()  # validates the camera name
         self._renderer, self._options = None, self.mujoco.MjvOption()
         self._options.geomgroup[list(self.hidden_groups)] = 0
-        self._depth_options = self.mujoco.MjvOption()
-        self._depth_options.geomgroup[list(self.hidden_groups)] = 0
+        self._sensor_options = self.mujoco.MjvOption()  # depth and segmentation: what a sensor's pixels are
+        self._sensor_options.geomgroup[list(self.hidden_groups)] = 0
         if not self.depth_shows_sites:
-            self._depth_options.sitegroup[:] = 0
+            self._sensor_options.sitegroup[:] = 0
         if render_with is not None and (type(render_with) is not type(self) or render_with.width != self.width
                                         or render_with.height != self.height):
             raise InvalidInputError("render_with must be a scene of the same kind and image size")
@@ -155,14 +156,15 @@ class MujocoScene:
         elif kind == "segmentation":
             r.enable_segmentation_rendering()
         r.update_scene(self.data, camera=self.camera_name,
-                       scene_option=self._depth_options if kind == "depth" else self._options)
+                       scene_option=self._options if kind == "rgb" else self._sensor_options)
         return r.render()
 
     def render_rgb(self) -> np.ndarray:
         return self._render("rgb").copy()
 
     def render_depth(self) -> np.ndarray:
-        """(H, W) metres along the optical axis (of the geoms alone unless :attr:`depth_shows_sites`)."""
+        """(H, W) metres along the optical axis (of the geoms alone unless :attr:`depth_shows_sites`; so is
+        :meth:`render_geoms`)."""
         return self._render("depth").astype(float)
 
     def render_geoms(self) -> np.ndarray:
