@@ -27,6 +27,12 @@ from ..errors import InvalidInputError, MissingDependencyError
 STARTS = ("first", "random", "mixed")
 
 
+def frame_indices(n_frames: int, start: int, horizon: int) -> np.ndarray:
+    """T+1 frame indices from ``start`` to an episode's last frame, uniformly spaced:
+    k_j = round(s + j (F−1−s)/T)."""
+    return np.round(np.linspace(start, n_frames - 1, horizon + 1)).astype(int)
+
+
 def longest_frame_interval_s(dataset, horizon: int = 8) -> float:
     """The longest time between two of a sample's T+1 frames over the episodes of ``dataset`` (a
     :class:`~ecflow_opt.data.store.FlowDataset`), in s: a sample from frame 0 spans the whole episode, so
@@ -34,8 +40,7 @@ def longest_frame_interval_s(dataset, horizon: int = 8) -> float:
     the demos' arm moved farther between two of them than its velocity limit times it."""
     if int(horizon) != horizon or horizon < 1:
         raise InvalidInputError(f"horizon must be a positive integer, got {horizon}")
-    gaps = [np.diff(np.round(np.linspace(0, ep.n_frames - 1, int(horizon) + 1))).max() / ep.fps
-            for ep in dataset]
+    gaps = [np.diff(frame_indices(ep.n_frames, 0, int(horizon))).max() / ep.fps for ep in dataset]
     if not gaps:
         raise InvalidInputError("the dataset has no episodes")
     return float(max(gaps))
@@ -130,8 +135,8 @@ class FlowTrainingSet(Dataset):
         return len(self.episodes) * self.samples_per_episode
 
     def frame_indices(self, n_frames: int, start: int) -> np.ndarray:
-        """T+1 frame indices from ``start`` to the last frame, uniformly spaced."""
-        return np.round(np.linspace(start, n_frames - 1, self.horizon + 1)).astype(int)
+        """T+1 frame indices from ``start`` to the last frame, uniformly spaced (:func:`frame_indices`)."""
+        return frame_indices(n_frames, start, self.horizon)
 
     def __getitem__(self, i: int) -> dict:
         if not 0 <= i < len(self):

@@ -263,12 +263,15 @@ class JointController:
             at = None if at is None else self.q_c
         return True
 
+    def _arm_position(self) -> np.ndarray:
+        """Where the arm is: its measured q, at least :data:`YIELD_MARGIN_RAD` inside the position limits."""
+        return inside_limits(self.robot, self.scene.joint_state()[0], YIELD_MARGIN_RAD)
+
     def _yield(self) -> None:
-        """The command moved to where the arm is (measured q, q̇; q at least :data:`YIELD_MARGIN_RAD` inside the
-        position limits, q̇ within its limits; the command's q̈ kept, so the jerk stays bounded)."""
-        q, v = self.scene.joint_state()[:2]
-        self.q_c = inside_limits(self.robot, q, YIELD_MARGIN_RAD)
-        self.v_c = np.clip(v, -self.robot.velocity_limit, self.robot.velocity_limit)
+        """The command moved to where the arm is (:meth:`_arm_position`, and its measured q̇ within the velocity
+        limits; the command's q̈ kept, so the jerk stays bounded)."""
+        self.q_c = self._arm_position()
+        self.v_c = np.clip(self.scene.joint_state()[1], -self.robot.velocity_limit, self.robot.velocity_limit)
 
     def _stop(self, opening: float, yield_: bool) -> None:
         """Ruckig's jerk-limited stop from the last command. Pressed against something (``yield_``), the stop
@@ -279,8 +282,7 @@ class JointController:
         if yield_:
             self._yield()
         if self._come_to_rest(opening, yielding=yield_) and yield_:
-            here = inside_limits(self.robot, self.scene.joint_state()[0], YIELD_MARGIN_RAD)
-            self._come_to_rest(opening, here, yielding=True)
+            self._come_to_rest(opening, self._arm_position(), yielding=True)
 
     def _pressed(self) -> bool:
         """Whether the last tick's error trips the reflex: past ``reflex_rad``, or (``saturation_reflex``) past

@@ -81,7 +81,7 @@ class MujocoScene:
     seed = 0
     hidden_groups: tuple[int, ...] = ()
     """Geom groups the camera does not show (e.g. collision geoms)."""
-    depth_shows_sites = True
+    sensors_see_sites = True
     """Whether depth and segmentation renders show the model's visible sites (visualisation aids: no surface a
     sensor sees, and in a segmentation they would hide the geoms behind them)."""
 
@@ -93,12 +93,9 @@ class MujocoScene:
         self.model, self.data, self.robot = model, data, robot
         self.camera_name, self.width, self.height = camera, int(width), int(height)
         self.camera()  # validates the camera name
-        self._renderer, self._options = None, self.mujoco.MjvOption()
-        self._options.geomgroup[list(self.hidden_groups)] = 0
-        self._sensor_options = self.mujoco.MjvOption()  # depth and segmentation: what a sensor's pixels are
-        self._sensor_options.geomgroup[list(self.hidden_groups)] = 0
-        if not self.depth_shows_sites:
-            self._sensor_options.sitegroup[:] = 0
+        self._renderer = None
+        self._options = self._render_options(sites=True)  # RGB, as the videos were recorded
+        self._sensor_options = self._render_options(self.sensors_see_sites)  # depth and segmentation
         if render_with is not None and (type(render_with) is not type(self) or render_with.width != self.width
                                         or render_with.height != self.height):
             raise InvalidInputError("render_with must be a scene of the same kind and image size")
@@ -110,6 +107,14 @@ class MujocoScene:
         self._qvel = np.array([m.jnt_dofadr[m.joint(j).id] for j in robot.joint_names])
         grip = robot.gripper.joints if robot.gripper is not None else ()
         self._grip_qpos = np.array([m.jnt_qposadr[m.joint(j).id] for j in grip], dtype=int)
+
+    def _render_options(self, sites: bool):
+        """The renderer's options: the :attr:`hidden_groups` of geoms hidden, and every site unless ``sites``."""
+        options = self.mujoco.MjvOption()
+        options.geomgroup[list(self.hidden_groups)] = 0
+        if not sites:
+            options.sitegroup[:] = 0
+        return options
 
     # ------------------------------------------------------------------------------------ state
     def camera(self) -> Camera:
@@ -163,7 +168,7 @@ class MujocoScene:
         return self._render("rgb").copy()
 
     def render_depth(self) -> np.ndarray:
-        """(H, W) metres along the optical axis (of the geoms alone unless :attr:`depth_shows_sites`; so is
+        """(H, W) metres along the optical axis (of the geoms alone unless :attr:`sensors_see_sites`; so is
         :meth:`render_geoms`)."""
         return self._render("depth").astype(float)
 

@@ -50,7 +50,7 @@ class RobosuiteScene(MujocoScene):
     """
 
     hidden_groups = (0,)  # collision geoms
-    depth_shows_sites = False  # the gripper's axis drawn to the table (grip_site_cylinder) is no surface
+    sensors_see_sites = False  # the gripper's axis drawn to the table (grip_site_cylinder) is no surface
 
     def __init__(self, task: str, seed: int = 0, camera: str = "agentview", width: int = 320, height: int = 240,
                  perception: str = "ideal", sensor: DepthSensor | None = None,
