@@ -134,17 +134,18 @@ def closed_waypoints(flow: Flow, solution: Solution, robot: str | Robot, separat
 
 
 def closed_from_separations(separations: np.ndarray, closed_now: bool, close_ratio: float, full_m: float,
-                            reading: str = "absolute", release_ratio: float | None = None
-                            ) -> tuple[np.ndarray, np.ndarray]:
+                            reading: str = "absolute", release_ratio: float | None = None,
+                            own_frame: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """:func:`closed_waypoints` from the flow's finger ``separations`` at frames 0..T (:func:`flow_separations`,
-    m, NaN where unseen) and the full opening ``full_m``: (closed, seen) at each frame."""
+    m, NaN where unseen) and the full opening ``full_m``: (closed, seen) at each frame (``own_frame``: the
+    relative readings' flip needs the frame's own separation past the change too)."""
     if reading not in FINGER_READINGS:
         raise InvalidInputError(f"reading must be one of {FINGER_READINGS}, got {reading!r}")
     now = float(separations[0])
     closure = now - separations
     if reading in ("relative", "relative-gap"):
         closed = closed_states_relative(closure, now, closed_now, (1.0 - close_ratio) * full_m,
-                                        full_m if reading == "relative-gap" else None, release_ratio)
+                                        full_m if reading == "relative-gap" else None, release_ratio, own_frame)
     else:
         closed = closed_states(closure, now, closed_now, close_ratio * full_m)
     return closed, np.isfinite(closure)
@@ -156,17 +157,18 @@ def flow_separations(flow: Flow, solution: Solution, robot: str | Robot, separat
     return separation_now - np.concatenate([[0.0], gripper_closure(flow, solution, load_robot(robot))])
 
 
-def closed_while_holding(separations: np.ndarray, held_m: float, release_ratio: float, full_m: float) -> np.ndarray:
+def closed_while_holding(separations: np.ndarray, held_m: float, release_ratio: float, full_m: float,
+                         own_frame: bool = False) -> np.ndarray:
     """Closed at frames 0..k of a plan whose fingers, closed at frame 0, hold something ``held_m`` apart
     (measured), from the flow's ``separations`` there (m, NaN where unseen): floored at ``held_m``, since
     fingers closed on an object cannot close through it and a flow that shows them doing so shows something
     else (Door: the hand's roll read as the fingers' closing, 4.8 → 0.3 → 3.9 cm with the lever held at 4.2,
     validation seed 32), then read as :func:`closed_states_relative` reads a closed gripper with the full
     opening ``full_m``: open where the median rises by ``release_ratio`` r of the gap from ``held_m`` to full
-    opening, s̃_t > h + r (full − h)."""
+    opening, s̃_t > h + r (full − h) (``own_frame``: and s_t too)."""
     s = np.where(np.isfinite(separations), np.maximum(separations, held_m), np.nan)
     s[0] = held_m
-    return closed_states_relative(held_m - s, held_m, True, release_ratio * full_m, full_m)
+    return closed_states_relative(held_m - s, held_m, True, release_ratio * full_m, full_m, own_frame=own_frame)
 
 
 def _held_closure(closure: np.ndarray) -> np.ndarray:
@@ -198,7 +200,8 @@ def closed_states(closure: np.ndarray, separation_now: float, closed_now: bool, 
 
 
 def closed_states_relative(closure: np.ndarray, separation_now: float, closed_now: bool, change_m: float,
-                           full_m: float | None = None, release_ratio: float | None = None) -> np.ndarray:
+                           full_m: float | None = None, release_ratio: float | None = None,
+                           own_frame: bool = False) -> np.ndarray:
     """Closed at frames 0..T, from the flow's ``closure`` there (m, 0 at frame 0, NaN where unseen), by how the
     separation s_t = ``separation_now`` − closure_t moves rather than where it lies: a learned flow shows the
     fingers' motion damped (robosuite PickPlaceCan validation seeds 25-29: opened to 5.1-6.9 cm where the
@@ -215,6 +218,10 @@ def closed_states_relative(closure: np.ndarray, separation_now: float, closed_no
     held keeps the fingers apart, so a release opens them by less than a closing on nothing closes them
     (PickPlaceCan validation seed 27: the can held at 5.0 cm, the flow's release from 4.0 to 5.6 cm, its median
     1.59 cm up: short of 1.6).
+
+    With ``own_frame``, a frame flips the state only where s_t itself lies past the change too: the median
+    of a frame at the widest opening so far may lie below it (robosuite Door validation seed 41: 8.0, 11.4,
+    9.8 cm, closed at frame 1 with the hand 25 cm short of the lever).
     """
     s = separation_now - _held_closure(closure)
     smooth = median_filter(s, size=3, mode="nearest")
@@ -229,7 +236,9 @@ def closed_states_relative(closure: np.ndarray, separation_now: float, closed_no
     for t in range(1, len(s)):
         was = closed[t - 1]
         extreme = min(extreme, s[t]) if was else max(extreme, s[t])
-        flips = smooth[t] > extreme + rise(extreme) if was else smooth[t] < extreme - change_m
+        level = extreme + rise(extreme) if was else extreme - change_m
+        median_past, own_past = (smooth[t] > level, s[t] > level) if was else (smooth[t] < level, s[t] < level)
+        flips = median_past and (own_past or not own_frame)
         closed[t] = was != flips
         if flips:
             extreme = s[t]

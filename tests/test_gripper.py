@@ -171,3 +171,30 @@ def test_an_unknown_finger_reading_is_refused():
 
     with pytest.raises(InvalidInputError, match="finger_reading"):
         JointExecutorConfig(finger_reading="level")
+
+
+def test_the_own_frame_keeps_a_widest_frame_open_that_its_median_closes():
+    """Door validation seed 41's second plan (the release's flow): 8.0, 11.4, 9.8, 6.9 cm. Frame 1's median
+    (9.8) lies 1.6 cm under the 11.4 it shows itself, so the median alone closes there; with the frame's own
+    separation required past the change too, frame 2 (9.8 cm, median 9.8) is the first to close."""
+    from ecflow_opt.gripper import closed_states_relative
+
+    sep = np.array([0.080, 0.114, 0.098, 0.069, 0.056, np.nan, np.nan, 0.082, 0.050])
+    median = closed_states_relative(0.08 - sep, 0.08, False, 0.008, full_m=0.08)
+    own = closed_states_relative(0.08 - sep, 0.08, False, 0.008, full_m=0.08, own_frame=True)
+    assert median[1] and not own[1]
+    assert own[2]
+    np.testing.assert_array_equal(own[2:], median[2:])
+    # clipped to the full opening (the executor's clip_opening), the closing waits for the fall below 8 cm
+    clipped = closed_states_relative(0.08 - np.minimum(sep, 0.08), 0.08, False, 0.008, full_m=0.08, own_frame=True)
+    np.testing.assert_array_equal(clipped[:4], [False, False, False, True])
+
+
+def test_the_own_frame_changes_nothing_where_frame_and_median_agree():
+    """Stack's pattern (a clean open, close, open): the own-frame reading is the median's."""
+    from ecflow_opt.gripper import closed_states_relative
+
+    sep = np.array([0.042, 0.087, 0.087, 0.055, np.nan, 0.054, 0.054, 0.090, 0.088])
+    for full in (None, 0.08):
+        np.testing.assert_array_equal(closed_states_relative(0.042 - sep, 0.042, False, 0.016, full),
+                                      closed_states_relative(0.042 - sep, 0.042, False, 0.016, full, own_frame=True))

@@ -107,6 +107,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the gripper closed where the flow's finger separation lies below a level (absolute) or "
                         "has fallen from the widest it showed (relative; relative-gap: and opens again by a share "
                         "of the gap left to full opening, not a fixed change)")
+    p.add_argument("--clip-opening", dest="clip_opening", action="store_true",
+                   help="clip the flow's finger separations to the full opening before reading them")
+    p.add_argument("--own-frame", dest="own_frame", action="store_true",
+                   help="relative readings: a frame flips the gripper only where its own separation, not only its "
+                        "3-frame median, has moved by the change")
     p.add_argument("--close-ratio", dest="close_ratio", type=float, default=0.8,
                    help="the gripper closes where the flow's finger separation lies below this share of the full "
                         "opening (absolute) or has fallen by 1 minus it (relative readings; default 0.8)")

@@ -5,10 +5,10 @@ arm's fit; only up to the frame before the robot leaves the view or the flow sto
 arm, where it does: :func:`trusted_frames`; with ``frame_interval_s``, only up to the frame before a joint step no
 demo's arm could have made: :func:`feasible_frames`), the flow's finger motion whether the gripper is closed at each of
 them (:func:`ecflow_opt.gripper.closed_waypoints`; with ``release_past_held``, fingers that hold something open
-only past it), TOPP-RA the trajectory and the
-:class:`~ecflow_opt.sim.joint_control.JointController` the torques. Where the gripper must close while it is
-open, a grasp phase runs instead: the tool centre point to ``approach_height_m`` short of the grasp point
-(:func:`grasp_point`) along the plan's own way in (:func:`approach_direction`, never from below), to it as a
+only past it; with ``clip_opening``, the flow's separations clipped to the full opening first), TOPP-RA the
+trajectory and the :class:`~ecflow_opt.sim.joint_control.JointController` the torques. Where the gripper must
+close while it is open, a grasp phase runs instead: the tool centre point to ``approach_height_m`` short of the
+grasp point (:func:`grasp_point`) along the plan's own way in (:func:`approach_direction`, never from below), to it as a
 guarded move (``approach_scale``), close and hold, the hand as the plan holds it there (legs as the experts
 run them; an approach the reflex stopped does not close); then, with ``after_grasp="follow"``, the plan's own
 frames after the grasp, closed as the flow says, or (``"replan"``) the next plan from the grasp. From above,
@@ -201,8 +201,11 @@ class JointExecutor:
         if sol is None or not sol.ok:
             return None
         separations = flow_separations(flow, sol, self.robot, scene.gripper_separation())
+        if cfg.clip_opening:  # fingers cannot open past their full opening: a flow showing it shows the hand's roll
+            separations = np.clip(separations, 0.0, self.full_opening)
         closed, seen = closed_from_separations(separations, self._opening() == CLOSED_M, cfg.close_ratio,
-                                               self.full_opening, cfg.finger_reading, cfg.release_share)
+                                               self.full_opening, cfg.finger_reading, cfg.release_share,
+                                               cfg.own_frame)
         if closed[0]:
             closed = self._held_reading(closed, separations, 0)
         return flow, sol, closed, seen, separations
@@ -231,7 +234,7 @@ class JointExecutor:
             return closed
         out = closed.copy()
         out[w:] = closed_while_holding(separations[w:], self.scene.gripper_separation(),
-                                       self.config.release_share, self.full_opening)
+                                       self.config.release_share, self.full_opening, self.config.own_frame)
         return out
 
     def plan_and_run(self) -> bool:

@@ -90,6 +90,11 @@ class JointExecutorConfig:
             it has fallen by ``1 − close_ratio`` of it from the widest the flow showed (``"relative"``: a
             learned flow shows the fingers' motion damped); ``"relative-gap"`` opens again where it has risen
             by ``1 − close_ratio`` of the gap left to full opening (a held object keeps the fingers apart).
+        clip_opening: the flow's finger separations clipped to [0, the full opening] before they are read
+            (fingers cannot open wider: a flow showing 9.5-11.9 cm shows something else, robosuite Door
+            validation seeds 41 and 43).
+        own_frame: the relative readings flip the gripper only where a frame's own separation, not only its
+            3-frame median, lies past the change (:func:`~ecflow_opt.gripper.closed_states_relative`).
     """
 
     mode: str = "full"
@@ -116,6 +121,8 @@ class JointExecutorConfig:
     release_past_held: bool = False
     hold_stiffness: float = 1.0
     finger_reading: str = "absolute"
+    clip_opening: bool = False
+    own_frame: bool = False
 
     @property
     def release_share(self) -> float:
