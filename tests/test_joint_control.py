@@ -339,6 +339,38 @@ def test_a_plan_stopped_with_the_fingers_open_returns_the_arm_to_its_start(lift)
         executor._follow(np.stack([c.q_c, executor.home]), np.zeros(2, dtype=bool))  # back, open, for the others
 
 
+def test_a_stopped_plan_retreats_straight_up_before_the_arm_returns(lift):
+    """``retreat_up``: the retry of a plan stopped with the fingers open first raises the tool centre point
+    ``approach_height_m`` straight up from where the plan stopped (the hand's rotation kept), then returns the
+    arm to the start, every command within the limits."""
+    from ecflow_opt.kinematics import frame_poses
+    from ecflow_opt.sim.joint_executor import JointExecutor, JointExecutorConfig
+    from ecflow_opt.sim.robosuite_experts import TCP_FRAME
+
+    executor = JointExecutor(lift, lambda scene: None, JointExecutorConfig(retry_stopped=True, retreat_up=True))
+    robot, c = executor.robot, executor.controller
+    away = executor.home + np.r_[0.1, 0.1, 0.0, -0.1, 0.0, 0.0, 0.0]
+    stopped_at, tcps = [], []
+    c.on_tick = lambda ctl: tcps.append(frame_poses(robot, ctl.q_c, [TCP_FRAME])[0])
+
+    def stopped():
+        executor._follow(np.stack([c.q_c, away]), np.zeros(2, dtype=bool))
+        stopped_at.append(len(tcps))
+        return False
+
+    executor._plan_and_run = stopped
+    assert not executor.plan_and_run()
+    start = tcps[stopped_at[0] - 1]
+    rise = np.array([t[2, 3] - start[2, 3] for t in tcps[stopped_at[0]:]])
+    top = tcps[stopped_at[0] + int(np.argmax(rise))]
+    assert rise.max() == pytest.approx(executor.config.approach_height_m, abs=2e-3)
+    np.testing.assert_allclose(top[:2, 3], start[:2, 3], atol=2e-3)  # straight up
+    np.testing.assert_allclose(top[:3, :3], start[:3, :3], atol=1e-2)  # the hand's rotation kept
+    np.testing.assert_allclose(c.q_c, executor.home, atol=1e-6)
+    assert c.tracking.refused_commands == 0 and c.tracking.state_violations == 0
+    c.on_tick = None
+
+
 def test_a_grip_lost_opens_the_fingers_and_returns_the_arm_before_the_next_plan(lift):
     """``retry_lost``: a plan that would start with the gripper commanded closed on nothing (Lift's cube not
     held) asks for no flow: the fingers open where the hand is and the arm returns to where the episode began;

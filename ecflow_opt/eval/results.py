@@ -15,7 +15,8 @@ ROBOSUITE_SETTINGS = ("flow", "checkpoint", "train_data", "ddim_steps", "samples
                       "after_grasp", "grasp_search_m", "free_space", "grasp_ray", "side_grasp", "finger_reading",
                       "close_ratio", "release_ratio", "frame_interval_s", "approach_scale",
                       "retry_missed", "retry_lost", "retry_stopped", "retry_as_started", "saturation_reflex",
-                      "release_past_held", "hold_stiffness", "clip_opening", "own_frame")
+                      "release_past_held", "hold_stiffness", "clip_opening", "own_frame",
+                      "retreat_up")
 """A robosuite episode's settings."""
 # settings added after results were first written: what records without them ran with
 _SETTING_DEFAULTS = {"sampling": "links", "checkpoint": None, "train_data": None, "ddim_steps": 5,
@@ -25,7 +26,8 @@ _SETTING_DEFAULTS = {"sampling": "links", "checkpoint": None, "train_data": None
                      "finger_reading": "absolute", "close_ratio": 0.8, "release_ratio": None, "frame_interval_s": None,
                      "retry_missed": False, "retry_lost": False, "retry_stopped": False, "retry_as_started": False,
                      "saturation_reflex": False, "release_past_held": False, "hold_stiffness": 1.0,
-                     "clip_opening": False, "own_frame": False}
+                     "clip_opening": False, "own_frame": False,
+                     "retreat_up": False}
 _OLD_NAMES = {"balanced": "links", "area": "uniform"}  # the first names of the sampling settings
 
 

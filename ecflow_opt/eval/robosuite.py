@@ -132,6 +132,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--retry-stopped", dest="retry_stopped", action="store_true",
                    help="after a plan that failed with the fingers open (a stopped move, a failed solve), return to "
                         "the start and plan again")
+    p.add_argument("--retreat-up", dest="retreat_up", action="store_true",
+                   help="a retry after a lost grip or a stopped plan first raises the hand 10 cm straight up")
     p.add_argument("--retry-as-started", dest="retry_as_started", action="store_true",
                    help="a retry also returns the fingers to the separation they began at (half open), as the demos "
                         "begin")

@@ -17,7 +17,8 @@ the grasp is placed on the axis of the object the depth sensor shows there, half
 the centre of the face ahead of the hand (:func:`ecflow_opt.grasp.grasp_from_side`). A grasp out of the arm's
 reach fails its plan; a plan stopped by the reflex keeps the fingers as they were. A grasp that closed on nothing
 may be retried from the episode's start (``retry_missed``), and so may a grip lost since (``retry_lost``) and a
-plan that failed with the fingers open (``retry_stopped``).
+plan that failed with the fingers open (``retry_stopped``), the hand first rising out of what it touches
+(``retreat_up``) where it has not backed out of a grasp.
 Every waypoint and grasp goal stays :data:`LIMIT_MARGIN_RAD` inside the position limits. The episode replans
 after each plan, up to ``max_plans``.
 """
@@ -315,8 +316,23 @@ class JointExecutor:
             return False
         if out is None and hold_open:
             c.hold(cfg.settle_ticks, OPEN_M)
+        if out is None and cfg.retreat_up:
+            self._rise()
         fingers = self.start_separation if cfg.retry_as_started else OPEN_M
         return self._follow(np.stack([c.q_c, self.home]), np.zeros(2, dtype=bool), fingers)
+
+    def _rise(self) -> None:
+        """The tool centre point straight up by ``approach_height_m``, guarded (``approach_scale``), the hand's
+        rotation and the fingers kept: out of what the hand touches, as the experts rise after a release (the
+        arm's way back in joint space struck the bin with the can released in it, a placed can's success needing
+        the hand 4.2 cm off it: PickPlaceCan validation seed 33). Stopped or out of reach, the arm stays where
+        it is."""
+        c, cfg = self.controller, self.config
+        up = frame_poses(self.robot, c.q_c, [TCP_FRAME])[0][:3, 3] + np.array([0.0, 0.0, cfg.approach_height_m])
+        try:
+            run_legs(c, [Leg(up, self._opening())], cfg.approach_scale, LIMIT_MARGIN_RAD)
+        except ReachError:
+            pass
 
     def _follow(self, waypoints: np.ndarray, closed: np.ndarray, open_m: float = OPEN_M) -> bool:
         """The arm from where it stands through ``waypoints[1:]`` (TOPP-RA; :data:`LIMIT_MARGIN_RAD` inside the

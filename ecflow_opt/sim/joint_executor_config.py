@@ -73,6 +73,9 @@ class JointExecutorConfig:
             grasp lay out of reach, its solve failed) is retried as a missed grasp: the arm returns to where
             the episode began and the next plan is asked from there, not from where the arm stopped, a state
             the demos never show.
+        retreat_up: a retry after a lost grip or a stopped plan (``retry_lost``, ``retry_stopped``) first raises
+            the tool centre point straight up by ``approach_height_m``, guarded, before the arm returns (a
+            missed grasp already backs out along its way in).
         retry_as_started: a retry (``retry_missed``, ``retry_lost``, ``retry_stopped``) also returns the
             fingers to the separation they began the episode at (the Panda's half-open 4.2 cm, as every demo
             begins), not fully open.
@@ -117,6 +120,7 @@ class JointExecutorConfig:
     frame_interval_s: float | None = None
     retry_stopped: bool = False
     retry_as_started: bool = False
+    retreat_up: bool = False
     saturation_reflex: bool = False
     release_past_held: bool = False
     hold_stiffness: float = 1.0
