@@ -371,6 +371,20 @@ def test_a_stopped_plan_retreats_straight_up_before_the_arm_returns(lift):
     c.on_tick = None
 
 
+def test_a_plan_stopped_just_before_its_release_lets_go_only_with_release_on_stop(lift):
+    """``release_on_stop``: a plan stopped, fingers closed, on its way to the last closed waypoint before the
+    flow opens them opens them; stopped earlier, or with the option off, they stay closed."""
+    from ecflow_opt.sim.joint_executor import JointExecutor, JointExecutorConfig
+    from ecflow_opt.sim.robosuite_experts import CLOSED_M, OPEN_M
+
+    closed = np.array([True, True, True, False, False])
+    for release, heading, now, expected in ((True, 2, CLOSED_M, OPEN_M), (True, 1, CLOSED_M, CLOSED_M),
+                                            (False, 2, CLOSED_M, CLOSED_M), (True, 4, OPEN_M, OPEN_M)):
+        executor = JointExecutor(lift, lambda scene: None, JointExecutorConfig(release_on_stop=release))
+        executor.controller.opening_c = now
+        assert executor._stopped_opening(closed, heading, OPEN_M) == expected, (release, heading)
+
+
 def test_a_grip_lost_opens_the_fingers_and_returns_the_arm_before_the_next_plan(lift):
     """``retry_lost``: a plan that would start with the gripper commanded closed on nothing (Lift's cube not
     held) asks for no flow: the fingers open where the hand is and the arm returns to where the episode began;

@@ -16,7 +16,7 @@ ROBOSUITE_SETTINGS = ("flow", "checkpoint", "train_data", "ddim_steps", "samples
                       "close_ratio", "release_ratio", "frame_interval_s", "approach_scale",
                       "retry_missed", "retry_lost", "retry_stopped", "retry_as_started", "saturation_reflex",
                       "release_past_held", "hold_stiffness", "clip_opening", "own_frame",
-                      "retreat_up")
+                      "retreat_up", "release_on_stop")
 """A robosuite episode's settings."""
 # settings added after results were first written: what records without them ran with
 _SETTING_DEFAULTS = {"sampling": "links", "checkpoint": None, "train_data": None, "ddim_steps": 5,
@@ -27,7 +27,7 @@ _SETTING_DEFAULTS = {"sampling": "links", "checkpoint": None, "train_data": None
                      "retry_missed": False, "retry_lost": False, "retry_stopped": False, "retry_as_started": False,
                      "saturation_reflex": False, "release_past_held": False, "hold_stiffness": 1.0,
                      "clip_opening": False, "own_frame": False,
-                     "retreat_up": False}
+                     "retreat_up": False, "release_on_stop": False}
 _OLD_NAMES = {"balanced": "links", "area": "uniform"}  # the first names of the sampling settings
 
 

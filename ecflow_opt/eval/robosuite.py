@@ -134,6 +134,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "the start and plan again")
     p.add_argument("--retreat-up", dest="retreat_up", action="store_true",
                    help="a retry after a lost grip or a stopped plan first raises the hand 10 cm straight up")
+    p.add_argument("--release-on-stop", dest="release_on_stop", action="store_true",
+                   help="a plan stopped with the fingers closed just before the waypoint where the flow opens them "
+                        "opens them where it stopped")
     p.add_argument("--retry-as-started", dest="retry_as_started", action="store_true",
                    help="a retry also returns the fingers to the separation they began at (half open), as the demos "
                         "begin")

@@ -337,19 +337,30 @@ class JointExecutor:
     def _follow(self, waypoints: np.ndarray, closed: np.ndarray, open_m: float = OPEN_M) -> bool:
         """The arm from where it stands through ``waypoints[1:]`` (TOPP-RA; :data:`LIMIT_MARGIN_RAD` inside the
         position limits), the gripper closed at those the flow reads closed and ``open_m`` apart at the others;
-        False when a command was refused."""
+        False when a command was refused. Stopped, the fingers stay as they were, or with ``release_on_stop``
+        open where the waypoint after the one the arm was heading to opens them (:meth:`_stopped_opening`)."""
         c, cfg = self.controller, self.config
         here = inside_limits(self.robot, c.q_c, 0.0)  # a stop may end a tolerance past a limit
         ahead = inside_limits(self.robot, waypoints[1:], LIMIT_MARGIN_RAD) if len(waypoints) > 1 else here[None]
         traj = time_parameterize(np.vstack([here, ahead]), self.robot, cfg.plan_scale, cfg.plan_scale)
-        times = traj.waypoint_times
+        times, heading = traj.waypoint_times, [0]
 
         def opening(t: float) -> float:
-            return CLOSED_M if closed[min(int(np.searchsorted(times, t, side="right")), len(closed) - 1)] else open_m
+            heading[0] = min(int(np.searchsorted(times, t, side="right")), len(closed) - 1)
+            return CLOSED_M if closed[heading[0]] else open_m
 
         ok = c.follow(traj, opening)
-        c.hold(cfg.settle_ticks, opening(traj.duration) if ok else c.opening_c)  # stopped: the fingers as they were
+        c.hold(cfg.settle_ticks, opening(traj.duration) if ok else self._stopped_opening(closed, heading[0], open_m))
         return ok
+
+    def _stopped_opening(self, closed: np.ndarray, heading: int, open_m: float) -> float:
+        """The fingers after a plan stopped on its way to waypoint ``heading``: as they were, or, with
+        ``release_on_stop``, ``open_m`` where they are closed there and the next waypoint opens them (what the
+        hand lowered has touched down short of where the plan lets go: PickPlaceCan validation seed 25, the can
+        in its bin quadrant, lifted out again by the next plan)."""
+        c = self.controller
+        releases = heading + 1 < len(closed) and closed[heading] and not closed[heading + 1]
+        return open_m if self.config.release_on_stop and releases and c.opening_c == CLOSED_M else c.opening_c
 
     def run(self) -> dict:
         """The episode; its record (success, plans, ticks, tracking errors, refused commands, timings)."""

@@ -76,6 +76,9 @@ class JointExecutorConfig:
         retreat_up: a retry after a lost grip or a stopped plan (``retry_lost``, ``retry_stopped``) first raises
             the tool centre point straight up by ``approach_height_m``, guarded, before the arm returns (a
             missed grasp already backs out along its way in).
+        release_on_stop: a plan stopped (a reflex) with the fingers closed on its way to a waypoint after which
+            the flow opens them opens them where it stopped (:meth:`~ecflow_opt.sim.joint_executor.
+            JointExecutor._stopped_opening`).
         retry_as_started: a retry (``retry_missed``, ``retry_lost``, ``retry_stopped``) also returns the
             fingers to the separation they began the episode at (the Panda's half-open 4.2 cm, as every demo
             begins), not fully open.
@@ -121,6 +124,7 @@ class JointExecutorConfig:
     retry_stopped: bool = False
     retry_as_started: bool = False
     retreat_up: bool = False
+    release_on_stop: bool = False
     saturation_reflex: bool = False
     release_past_held: bool = False
     hold_stiffness: float = 1.0
