@@ -34,7 +34,8 @@ ROBOSUITE_CHECKPOINT = MODELS / "robosuite_50fps_roll25" / "model.pt"
 LEARNED_EXECUTOR = {"after_grasp": "follow", "grasp_search_m": 0.06, "finger_reading": "relative-gap",
                     "retry_missed": True, "saturation_reflex": True, "hold_stiffness": 0.3, "side_grasp": True,
                     "release_past_held": True, "close_ratio": 0.9, "release_ratio": 0.2, "retry_stopped": True,
-                    "retry_lost": True, "max_plans": 5, "frame_interval_s": 1.04}
+                    "retry_lost": True, "max_plans": 5, "frame_interval_s": 1.04, "clip_opening": True,
+                    "own_frame": True, "release_on_stop": True}
 """How the executor runs a learned flow in the robosuite demo: as the learned test row ran (docs/robosuite.md)."""
 DEMO_FLOWS = ("model", "oracle")
 

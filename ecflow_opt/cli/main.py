@@ -16,7 +16,7 @@ def _add_demo(sub) -> None:
     demo = sub.add_parser("demo", help="one Meta-World episode with the released flow model: video + flow overlay")
     demo.add_argument("--suite", choices=("metaworld", "robosuite"), default="metaworld",
                       help="robosuite: the Panda at the joint level (the oracle's flow by default; --flow model: "
-                           "models/robosuite_50fps_roll25/model.pt, 0.84 on the test seeds: docs/robosuite.md)")
+                           "models/robosuite_50fps_roll25/model.pt, 0.85 on the test seeds: docs/robosuite.md)")
     demo.add_argument("--task", help="the suite's task (default door-open; robosuite: Lift)")
     demo.add_argument("--seed", type=int, default=0, help="layout seed (0-24 were held out of training)")
     demo.add_argument("--flow", choices=("model", "oracle"),
