@@ -15,7 +15,8 @@ frames after the grasp, closed as the flow says, or (``"replan"``) the next plan
 the grasp is placed on the axis of the object the depth sensor shows there, halfway up
 (:func:`ecflow_opt.grasp.grasp_on_object`), and approached straight down; from the side (``side_grasp``), on
 the centre of the face ahead of the hand (:func:`ecflow_opt.grasp.grasp_from_side`). A grasp out of the arm's
-reach fails its plan; a plan stopped by the reflex keeps the fingers as they were. A grasp that closed on nothing
+reach fails its plan; a plan stopped by the reflex keeps the fingers as they were (with ``release_on_stop``, it
+opens them where the flow was about to). A grasp that closed on nothing
 may be retried from the episode's start (``retry_missed``), and so may a grip lost since (``retry_lost``) and a
 plan that failed with the fingers open (``retry_stopped``), the hand first rising out of what it touches
 (``retreat_up``) where it has not backed out of a grasp.
