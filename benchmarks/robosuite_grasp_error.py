@@ -2,7 +2,7 @@
 
 For each task and seed, the episode's first plan is made as ``python -m ecflow_opt.eval.robosuite`` makes it
 (the source's flow from the first image, realistic perception, ``solve_horizon``, the fingers' reading); where
-it closes the gripper, its grasp estimate (:func:`~ecflow_opt.sim.joint_executor.grasp_estimate`) and the grasp
+it closes the gripper, its grasp estimate (:func:`~ecflow_opt.sim.plan_grasp.grasp_estimate`) and the grasp
 placed on the object the depth shows (``--grasp-search-m``) are compared with the expert's first closing target
 from the same start, simulator truth: the yardstick. Per episode:
   - ``closes``: the first plan closes the gripper (1) or not (0);
@@ -42,7 +42,8 @@ def expert_grasp(scene) -> np.ndarray:
 def one(job: tuple[str, int, dict[str, str], float]) -> tuple[str, int, dict[str, dict[str, float]]]:
     """Worker: every source's first plan of (task, seed) and its grasp against the expert's."""
     from ecflow_opt.eval.flow_sources import flow_source
-    from ecflow_opt.sim.joint_executor import JointExecutor, JointExecutorConfig, grasp_begins, grasp_estimate
+    from ecflow_opt.sim.joint_executor import JointExecutor, JointExecutorConfig
+    from ecflow_opt.sim.plan_grasp import grasp_begins, grasp_estimate
     from ecflow_opt.sim.robosuite_scene import RobosuiteScene
 
     task, seed, sources, search_m = job

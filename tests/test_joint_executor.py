@@ -7,7 +7,7 @@ import pytest
 
 pytest.importorskip("robosuite")
 
-from ecflow_opt.sim.joint_executor import approach_direction, grasp_point  # noqa: E402
+from ecflow_opt.sim.plan_grasp import approach_direction, grasp_point  # noqa: E402
 
 
 def test_a_grasp_under_the_first_closed_waypoint_when_the_hand_has_not_risen():
@@ -86,7 +86,7 @@ def test_a_plan_descending_onto_a_point_and_closing_there_is_read_as_a_grasp_at_
     estimate is that point, its way in straight up, its hand the one of the last open waypoint."""
     from ecflow_opt.ik import solve_ik
     from ecflow_opt.kinematics import frame_poses
-    from ecflow_opt.sim.joint_executor import grasp_estimate
+    from ecflow_opt.sim.plan_grasp import grasp_estimate
     from ecflow_opt.sim.robosuite_experts import TCP_FRAME
     from ecflow_opt.sim.robosuite_scene import RobosuiteScene
 

@@ -8,7 +8,7 @@ them (:func:`ecflow_opt.gripper.closed_waypoints`; with ``release_past_held``, f
 only past it; with ``clip_opening``, the flow's separations clipped to the full opening first), TOPP-RA the
 trajectory and the :class:`~ecflow_opt.sim.joint_control.JointController` the torques. Where the gripper must
 close while it is open, a grasp phase runs instead: the tool centre point to ``approach_height_m`` short of the
-grasp point (:func:`grasp_point`) along the plan's own way in (:func:`approach_direction`, never from below), to it as a
+grasp point along the plan's own way in (never from below: :mod:`ecflow_opt.sim.plan_grasp`), to it as a
 guarded move (``approach_scale``), close and hold, the hand as the plan holds it there (legs as the experts
 run them; an approach the reflex stopped does not close); then, with ``after_grasp="follow"``, the plan's own
 frames after the grasp, closed as the flow says, or (``"replan"``) the next plan from the grasp. From above,
@@ -48,19 +48,14 @@ from ..tabletop import lift_image
 from ..timing import time_parameterize
 from .joint_control import REFLEX_ERROR_RAD, JointController, inside_limits
 from .joint_executor_config import MISSED_GRASP_M, JointExecutorConfig
+from .plan_grasp import grasp_begins, grasp_estimate
 from .predicted_flow import best_reproduced
 from .robosuite_experts import CLOSED_M, GRASP_HOLD_TICKS, OPEN_M, TCP_FRAME, Leg, run_legs
 
-GRASP_RISE_M = 0.05  # the pick experts rise 8-15 cm before they move over; a lever turns up 2-3 cm
 LIMIT_MARGIN_RAD = REFLEX_ERROR_RAD
 """Every plan's waypoints and grasp goals keep this far inside the position limits: the arm tracks within the
 reflex's bound or is stopped, so its measured state stays inside them (on a limit, it read past it on about
 half the ticks: robosuite PickPlaceCan validation seed 29, 461 ticks, by < 5e-5 rad)."""
-LEVEL_COS = 0.5
-"""A way in from below is levelled where at least this much of it is level, else taken from above (a hand
-rising to a grasp point over it came up through what holds the object: docs/robosuite.md)."""
-
-
 def trusted_frames(sol) -> int | None:
     """The frames 1..k of a failed plan that can still be executed (k ≥ 1), or None: those before the solve's
     ``first_bad_frame``, where the robot leaves the view or the residual first passes the bound (a learned flow
@@ -80,53 +75,6 @@ def feasible_frames(waypoints: np.ndarray, robot, interval_s: float | None) -> i
         return None
     jumps = np.any(np.abs(np.diff(waypoints, axis=0)) > robot.velocity_limit * interval_s, axis=1)
     return int(np.argmax(jumps)) if jumps.any() else None
-
-
-def grasp_point(tcps: np.ndarray, last_open: int, first_closed: int, rise_m: float = GRASP_RISE_M) -> np.ndarray:
-    """Where the fingers closed, from the tool centre points of a plan whose gripper is open at waypoint
-    ``last_open`` and closed at ``first_closed``: the sparse frames rarely catch the moment, so at the lowest
-    height between the two, under the first closed waypoint, or, where the hand had already risen by more than
-    ``rise_m`` there (a lift or carry under way), under the last open one."""
-    low = tcps[last_open: first_closed + 1, 2].min()
-    point = (tcps[first_closed] if tcps[first_closed, 2] - low <= rise_m else tcps[last_open]).copy()
-    point[2] = low
-    return point
-
-
-def approach_direction(path: np.ndarray, point: np.ndarray, min_m: float = 0.02,
-                       level_cos: float = LEVEL_COS) -> np.ndarray:
-    """Unit direction from the grasp ``point`` back along the plan's own ``path`` of tool centre points up to
-    it: towards the last of them at least ``min_m`` away (straight up when none is). Never from below: what
-    lies under a grasp holds the object up, so a way in from below is levelled, d ← (d_x, d_y, 0) / ‖·‖, or,
-    where less than ``level_cos`` of it is level, comes straight from above."""
-    away = path - point
-    far = np.flatnonzero(np.linalg.norm(away, axis=1) >= min_m)
-    if len(far) == 0:
-        return np.array([0.0, 0.0, 1.0])
-    d = away[far[-1]] / np.linalg.norm(away[far[-1]])
-    if d[2] >= 0.0:
-        return d
-    level = np.linalg.norm(d[:2])
-    return np.array([d[0] / level, d[1] / level, 0.0]) if level >= level_cos else np.array([0.0, 0.0, 1.0])
-
-
-def grasp_estimate(robot, waypoints: np.ndarray, closed: np.ndarray, seen: np.ndarray
-                   ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
-    """A plan's grasp, read from its waypoints (T+1, n) and where the flow has the gripper ``closed`` and
-    ``seen``, open at waypoint 0 and closed at some later one: (the first closed waypoint w, the grasp point
-    (:func:`grasp_point`, between the last seen open waypoint and w), the way in (:func:`approach_direction`),
-    the hand's rotation (3x3) at the last open waypoint)."""
-    w = int(np.argmax(closed))
-    last_open = max(1, int(np.flatnonzero(seen[:w])[-1])) if seen[:w].any() else max(w - 1, 1)
-    poses = frame_poses(robot, waypoints, [TCP_FRAME])[:, 0]
-    tcps = poses[:, :3, 3]
-    point = grasp_point(tcps, last_open, w)
-    return w, point, approach_direction(tcps[: last_open + 1], point), poses[last_open, :3, :3]
-
-
-def grasp_begins(closed: np.ndarray) -> bool:
-    """Whether a plan's gripper, open at waypoint 0, closes at a later one: the plan starts with a grasp."""
-    return bool(not closed[0] and closed.any())
 
 
 class JointExecutor:
