@@ -50,7 +50,7 @@ from .joint_control import REFLEX_ERROR_RAD, JointController, inside_limits
 from .joint_executor_config import MISSED_GRASP_M, JointExecutorConfig
 from .plan_grasp import grasp_begins, grasp_estimate
 from .predicted_flow import best_reproduced
-from .robosuite_experts import CLOSED_M, GRASP_HOLD_TICKS, OPEN_M, TCP_FRAME, Leg, run_legs
+from .robosuite_experts import CLOSED_M, GRASP_HOLD_TICKS, OPEN_M, TCP_FRAME, UP, Leg, run_legs
 
 LIMIT_MARGIN_RAD = REFLEX_ERROR_RAD
 """Every plan's waypoints and grasp goals keep this far inside the position limits: the arm tracks within the
@@ -277,7 +277,7 @@ class JointExecutor:
         the hand 4.2 cm off it: PickPlaceCan validation seed 33). Stopped or out of reach, the arm stays where
         it is."""
         c, cfg = self.controller, self.config
-        up = frame_poses(self.robot, c.q_c, [TCP_FRAME])[0][:3, 3] + np.array([0.0, 0.0, cfg.approach_height_m])
+        up = frame_poses(self.robot, c.q_c, [TCP_FRAME])[0][:3, 3] + cfg.approach_height_m * UP
         try:
             run_legs(c, [Leg(up, self._opening())], cfg.approach_scale, LIMIT_MARGIN_RAD)
         except ReachError:
@@ -292,14 +292,15 @@ class JointExecutor:
         here = inside_limits(self.robot, c.q_c, 0.0)  # a stop may end a tolerance past a limit
         ahead = inside_limits(self.robot, waypoints[1:], LIMIT_MARGIN_RAD) if len(waypoints) > 1 else here[None]
         traj = time_parameterize(np.vstack([here, ahead]), self.robot, cfg.plan_scale, cfg.plan_scale)
-        times, heading = traj.waypoint_times, [0]
+        times, heading = traj.waypoint_times, 0  # heading: the waypoint the arm last moved towards
 
         def opening(t: float) -> float:
-            heading[0] = min(int(np.searchsorted(times, t, side="right")), len(closed) - 1)
-            return CLOSED_M if closed[heading[0]] else open_m
+            nonlocal heading
+            heading = min(int(np.searchsorted(times, t, side="right")), len(closed) - 1)
+            return CLOSED_M if closed[heading] else open_m
 
         ok = c.follow(traj, opening)
-        c.hold(cfg.settle_ticks, opening(traj.duration) if ok else self._stopped_opening(closed, heading[0], open_m))
+        c.hold(cfg.settle_ticks, opening(traj.duration) if ok else self._stopped_opening(closed, heading, open_m))
         return ok
 
     def _stopped_opening(self, closed: np.ndarray, heading: int, open_m: float) -> float:
